@@ -1,0 +1,118 @@
+//! The error type of the core.
+
+use core::fmt;
+
+/// Errors of the core. Never a panic on bad input.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Error {
+    /// An invalid setting: which field, its value, and why.
+    Config {
+        /// Name of the offending setting, e.g. `"tau"` or `"q[3]"`.
+        field: String,
+        /// The offending value, as text.
+        value: String,
+        /// Why it was refused, e.g. `"must be finite and > 0"`.
+        reason: String,
+    },
+    /// An invalid per-call input (wrong length, non-finite value where one is required).
+    Input {
+        /// Name of the offending argument.
+        field: String,
+        /// Why it was refused.
+        reason: String,
+    },
+    /// A numerical failure (e.g. a covariance that is not positive definite).
+    Numerical {
+        /// What failed.
+        reason: String,
+    },
+}
+
+/// Result type of the core.
+pub type Result<T> = core::result::Result<T, Error>;
+
+impl Error {
+    /// An [`Error::Config`] for setting `field` holding `value`, refused because `reason`.
+    pub fn config(
+        field: impl Into<String>,
+        value: impl fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
+        Error::Config {
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`Error::Input`] for argument `field`, refused because `reason`.
+    pub fn input(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        Error::Input {
+            field: field.into(),
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`Error::Numerical`] failure described by `reason`.
+    pub fn numerical(reason: impl Into<String>) -> Self {
+        Error::Numerical {
+            reason: reason.into(),
+        }
+    }
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Config {
+                field,
+                value,
+                reason,
+            } => write!(f, "invalid setting {field} = {value}: {reason}"),
+            Error::Input { field, reason } => write!(f, "invalid input {field}: {reason}"),
+            Error::Numerical { reason } => write!(f, "numerical failure: {reason}"),
+        }
+    }
+}
+
+impl std::error::Error for Error {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_display_names_field_value_and_reason() {
+        let e = Error::config("tau", -1.0, "must be finite and > 0");
+        assert_eq!(
+            e.to_string(),
+            "invalid setting tau = -1: must be finite and > 0"
+        );
+        assert_eq!(
+            e,
+            Error::Config {
+                field: "tau".into(),
+                value: "-1".into(),
+                reason: "must be finite and > 0".into()
+            }
+        );
+    }
+
+    #[test]
+    fn input_and_numerical_display() {
+        assert_eq!(
+            Error::input("u", "expected shape (3,), got (2,)").to_string(),
+            "invalid input u: expected shape (3,), got (2,)"
+        );
+        assert_eq!(
+            Error::numerical("P is not positive definite").to_string(),
+            "numerical failure: P is not positive definite"
+        );
+    }
+
+    #[test]
+    fn is_std_error() {
+        fn takes(_: &dyn std::error::Error) {}
+        takes(&Error::numerical("x"));
+    }
+}

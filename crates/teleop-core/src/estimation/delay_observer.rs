@@ -1,0 +1,591 @@
+//! The round-trip delay observer: the Padé model (16)–(18) and an active observer (19)–(20),
+//! read as DESIGN §3.6 reads them, plus a change detector and a model bank that re-acquire
+//! the delay after a jump.
+//!
+//! The master sends its position `u` forward; the slave echoes the last master sample it
+//! received, so the echo is `y(t) = u(t − τ)`. The delay is modelled by the order-`n` Padé
+//! approximant in the *scaled* realisation ([`Realization::Scaled`]): states `w` in the
+//! units of `u`, `A = A₁/τ`, `B = B₁/τ`, `C = C₁`, `D = (−1)ⁿ`. An extended Kalman filter
+//! estimates `x = [w; τ]` with `τ` a random walk (eq. 19 with `S = 1`). Per tick:
+//!
+//! 1. fuse the echo `y_k = C₁ w + D u_k` (Joseph form, [`joseph_update`]);
+//! 2. average the normalised innovation squared; when the average exceeds a threshold the
+//!    model no longer fits (the delay jumped): re-acquire `τ` from a bank of fixed-delay
+//!    Padé models run beside the filter on the same input, refined by a parabola through
+//!    the best model's neighbours, and reset the covariance;
+//! 3. clamp `τ` to `[τ_min, τ_max]` (Assumption 1);
+//! 4. propagate over the tick with `u_k` held: `w⁺ = A_d(τ) w + B_d(τ) u_k`, where `A_d`
+//!    and `B_d` come from one exponential of `[[A₁, B₁], [0, 0]]·dt/τ`, and the Jacobian's
+//!    last column uses `∂A_d/∂τ = −(h/τ) A₁ A_d`, `∂B_d/∂τ = −(h/τ) A_d B₁` (`h = dt/τ`).
+//!
+//! [`DelayObserver`] is generic over the state size `S = n + 1` so that the tick works on
+//! static matrices and allocates nothing; [`AnyDelayObserver`] picks `S` from a run-time
+//! order. The NumPy twin is `teleop_asp.reference.delay_observer`.
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+
+use crate::estimation::kalman::{joseph_update, symmetrize};
+use crate::estimation::pade::{pade_ss, Realization, MAX_ORDER};
+use crate::linalg::expm_taylor;
+use crate::{validate, Error, Result};
+
+/// Every setting of a [`DelayObserver`]. [`DelayObserverSettings::new`] gives the defaults.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DelayObserverSettings {
+    /// Padé order `n`, `1..=10`.
+    pub order: usize,
+    /// Tick in seconds.
+    pub dt: f64,
+    /// Initial delay estimate (s), within `[tau_min, tau_max]`.
+    pub tau0: f64,
+    /// Lower bound of the estimate (s), `> 0`.
+    pub tau_min: f64,
+    /// Upper bound of the estimate (s), `> tau_min`.
+    pub tau_max: f64,
+    /// Process-noise covariance added per tick on `[w; τ]`, `(n+1) × (n+1)`, symmetric
+    /// positive semi-definite (`w` in the units of `u`, `τ` in s).
+    pub q: DMatrix<f64>,
+    /// Variance of one echo measurement (units of `u` squared), `> 0`.
+    pub r: f64,
+    /// Initial covariance, `(n+1) × (n+1)`, symmetric positive definite.
+    pub p0: DMatrix<f64>,
+    /// Enable the change detector and the model bank.
+    pub reacquire: bool,
+    /// Number of fixed-delay models, evenly spaced on `[tau_min, tau_max]`, `≥ 3`.
+    pub bank_size: usize,
+    /// Time constant (s) of the bank's exponentially weighted squared output errors, `≥ dt`.
+    pub bank_window: f64,
+    /// Time constant (s) of the averaged normalised innovation squared, `≥ dt`.
+    pub detect_window: f64,
+    /// Re-acquire when that average exceeds this (it averages 1 when the model fits), `> 0`.
+    pub detect_threshold: f64,
+    /// Time (s) after a re-acquisition during which no other is made, `≥ 0`.
+    pub holdoff: f64,
+}
+
+impl DelayObserverSettings {
+    /// The defaults for Padé order `order`: `dt = 1 ms`, `τ₀ = 0.1 s` on `[0.01, 0.5] s`,
+    /// `q = 10⁻¹⁰·I`, `r = 10⁻⁶` (1 mrad noise), `p0 = 10⁻²·I`, re-acquisition on with 50
+    /// models, 20 ms windows, threshold 4 and a 30 ms hold-off. See `docs/delay_observer.md`.
+    pub fn new(order: usize) -> Self {
+        let s = order + 1;
+        Self {
+            order,
+            dt: 1e-3,
+            tau0: 0.1,
+            tau_min: 0.01,
+            tau_max: 0.5,
+            q: DMatrix::from_diagonal_element(s, s, 1e-10),
+            r: 1e-6,
+            p0: DMatrix::from_diagonal_element(s, s, 1e-2),
+            reacquire: true,
+            bank_size: 50,
+            bank_window: 0.02,
+            detect_window: 0.02,
+            detect_threshold: 4.0,
+            holdoff: 0.03,
+        }
+    }
+
+    /// The settings printed in section IV.A: order 2, `R_t = 10⁻⁴`,
+    /// `Q_t = diag(10⁻⁷, 10⁻⁷, 10⁻⁶)`, `P_t0 = diag(10⁻⁶, 10⁻⁶, 10⁻⁴)`, no re-acquisition.
+    /// The printed initial delay 0 lies outside every valid range; it is read as `tau_min`.
+    pub fn paper(dt: f64) -> Self {
+        let mut s = Self::new(2);
+        s.dt = dt;
+        s.tau0 = s.tau_min;
+        s.q = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1e-7, 1e-7, 1e-6]));
+        s.r = 1e-4;
+        s.p0 = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![1e-6, 1e-6, 1e-4]));
+        s.reacquire = false;
+        s
+    }
+
+    /// Check every setting; the error names the first invalid field and its value.
+    pub fn validate(&self) -> Result<()> {
+        validate::order_in("order", self.order, 1, MAX_ORDER)?;
+        let s = self.order + 1;
+        validate::positive("dt", self.dt)?;
+        validate::positive("tau_min", self.tau_min)?;
+        validate::positive("tau_max", self.tau_max)?;
+        validate::less_than("tau_min", self.tau_min, "tau_max", self.tau_max)?;
+        validate::finite("tau0", self.tau0)?;
+        if !(self.tau_min..=self.tau_max).contains(&self.tau0) {
+            return Err(Error::config(
+                "tau0",
+                self.tau0,
+                format!(
+                    "must lie in [tau_min, tau_max] = [{}, {}]",
+                    self.tau_min, self.tau_max
+                ),
+            ));
+        }
+        validate::positive("r", self.r)?;
+        check_shape("q", &self.q, s)?;
+        validate::psd("q", &self.q)?;
+        check_shape("p0", &self.p0, s)?;
+        validate::spd("p0", &self.p0)?;
+        if self.bank_size < 3 {
+            return Err(Error::config("bank_size", self.bank_size, "must be >= 3"));
+        }
+        validate::positive("bank_window", self.bank_window)?;
+        at_least_dt("bank_window", self.bank_window, self.dt)?;
+        validate::positive("detect_window", self.detect_window)?;
+        at_least_dt("detect_window", self.detect_window, self.dt)?;
+        validate::positive("detect_threshold", self.detect_threshold)?;
+        validate::nonnegative("holdoff", self.holdoff)?;
+        Ok(())
+    }
+}
+
+fn check_shape(field: &str, m: &DMatrix<f64>, s: usize) -> Result<()> {
+    if m.nrows() != s || m.ncols() != s {
+        return Err(Error::config(
+            field,
+            format!("{}x{} matrix", m.nrows(), m.ncols()),
+            format!("must be {s}x{s} (order + 1)"),
+        ));
+    }
+    Ok(())
+}
+
+fn at_least_dt(field: &str, v: f64, dt: f64) -> Result<()> {
+    if v < dt {
+        return Err(Error::config(field, v, format!("must be >= dt = {dt}")));
+    }
+    Ok(())
+}
+
+/// The delay observer with state size `S = order + 1` (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct DelayObserver<const S: usize> {
+    settings: DelayObserverSettings,
+    /// `A₁` in the top-left `n × n` block, zeros elsewhere.
+    a1: SMatrix<f64, S, S>,
+    /// `B₁` in the first `n` entries, 0 last.
+    b1: SVector<f64, S>,
+    /// `C₁` in the first `n` entries, 0 last (so `Cᵀx` ignores `τ`).
+    c1: SVector<f64, S>,
+    d: f64,
+    q: SMatrix<f64, S, S>,
+    x: SVector<f64, S>,
+    p: SMatrix<f64, S, S>,
+    alpha: f64,
+    beta: f64,
+    holdoff_ticks: u64,
+    cool: u64,
+    nis_avg: f64,
+    skipped: u64,
+    reacquisitions: u64,
+    spacing: f64,
+    grid: Vec<f64>,
+    /// Per bank model: the exponential of `[[A₁, B₁], [0, 0]]·dt/τ_j`.
+    bank_e: Vec<SMatrix<f64, S, S>>,
+    /// Per bank model: `[w_j; u]` (the last entry is overwritten with `u` each tick).
+    bank_z: Vec<SVector<f64, S>>,
+    bank_j: Vec<f64>,
+}
+
+impl<const S: usize> DelayObserver<S> {
+    /// Build from validated settings; `settings.order + 1` must equal `S`.
+    pub fn new(settings: &DelayObserverSettings) -> Result<Self> {
+        settings.validate()?;
+        let n = settings.order;
+        if n + 1 != S {
+            return Err(Error::config(
+                "order",
+                n,
+                format!("this observer is built for order {}", S.saturating_sub(1)),
+            ));
+        }
+        let ss = pade_ss(1.0, n, Realization::Scaled)?;
+        let mut a1 = SMatrix::<f64, S, S>::zeros();
+        let mut b1 = SVector::<f64, S>::zeros();
+        let mut c1 = SVector::<f64, S>::zeros();
+        for i in 0..n {
+            for j in 0..n {
+                a1[(i, j)] = ss.a[(i, j)];
+            }
+            b1[i] = ss.b[i];
+            c1[i] = ss.c[i];
+        }
+        let q = SMatrix::<f64, S, S>::from_fn(|i, j| settings.q[(i, j)]);
+        let p = SMatrix::<f64, S, S>::from_fn(|i, j| settings.p0[(i, j)]);
+        let mut x = SVector::<f64, S>::zeros();
+        x[n] = settings.tau0;
+        let k = settings.bank_size;
+        let spacing = (settings.tau_max - settings.tau_min) / (k - 1) as f64;
+        let grid: Vec<f64> = (0..k)
+            .map(|j| {
+                // As numpy.linspace: exact end points.
+                if j == k - 1 {
+                    settings.tau_max
+                } else {
+                    settings.tau_min + j as f64 * spacing
+                }
+            })
+            .collect();
+        let mut me = Self {
+            settings: settings.clone(),
+            a1,
+            b1,
+            c1,
+            d: ss.d,
+            q,
+            x,
+            p,
+            alpha: settings.dt / settings.detect_window,
+            beta: settings.dt / settings.bank_window,
+            holdoff_ticks: (settings.holdoff / settings.dt).round() as u64,
+            cool: 0,
+            nis_avg: 1.0,
+            skipped: 0,
+            reacquisitions: 0,
+            spacing,
+            grid: Vec::new(),
+            bank_e: Vec::with_capacity(k),
+            bank_z: vec![SVector::<f64, S>::zeros(); k],
+            bank_j: vec![0.0; k],
+        };
+        for &tau in &grid {
+            let e = me.exponential(tau);
+            me.bank_e.push(e);
+        }
+        me.grid = grid;
+        Ok(me)
+    }
+
+    /// `exp([[A₁, B₁], [0, 0]]·dt/τ)`: `A_d` top-left, `B_d` in the last column.
+    fn exponential(&self, tau: f64) -> SMatrix<f64, S, S> {
+        let h = self.settings.dt / tau;
+        let mut m = self.a1 * h;
+        let n = S - 1;
+        for i in 0..n {
+            m[(i, n)] = self.b1[i] * h;
+        }
+        expm_taylor(&m)
+    }
+
+    /// One tick: fuse the echo `y` received now, then propagate with the position `u` sent
+    /// now. A non-finite `y` skips the update and is counted ([`Self::skipped`]); a
+    /// non-finite `u` is an [`Error::Input`] and leaves the observer untouched. Returns the
+    /// delay estimate (s), within `[tau_min, tau_max]`. Allocates nothing.
+    pub fn step(&mut self, u: f64, y: f64) -> Result<f64> {
+        if !u.is_finite() {
+            return Err(Error::input("u", "must be finite"));
+        }
+        let n = S - 1;
+        if y.is_finite() {
+            if self.settings.reacquire {
+                for (z, jc) in self.bank_z.iter().zip(self.bank_j.iter_mut()) {
+                    let e = y - (self.c1.dot(z) + self.d * u);
+                    *jc = (1.0 - self.beta) * *jc + self.beta * (e * e);
+                }
+            }
+            let h = self.c1.transpose();
+            let nu = SVector::<f64, 1>::new(y - (self.c1.dot(&self.x) + self.d * u));
+            let r = SMatrix::<f64, 1, 1>::new(self.settings.r);
+            match joseph_update(&mut self.x, &mut self.p, &nu, &h, &r) {
+                Ok(nis) => {
+                    self.nis_avg = (1.0 - self.alpha) * self.nis_avg + self.alpha * nis;
+                    if self.cool > 0 {
+                        self.cool -= 1;
+                    } else if self.settings.reacquire
+                        && self.nis_avg > self.settings.detect_threshold
+                    {
+                        self.reacquire_now();
+                    }
+                }
+                // Cannot happen with r > 0 and P kept symmetric PSD; if it does, the
+                // measurement is dropped like a non-finite one.
+                Err(_) => self.skipped += 1,
+            }
+        } else {
+            self.skipped += 1;
+        }
+        self.x[n] = self.x[n].clamp(self.settings.tau_min, self.settings.tau_max);
+        if self.settings.reacquire {
+            for (z, e) in self.bank_z.iter_mut().zip(self.bank_e.iter()) {
+                z[n] = u;
+                *z = e * *z;
+            }
+        }
+        self.predict(u);
+        Ok(self.x[n])
+    }
+
+    /// Re-acquire `τ` from the bank: best model, parabola through its neighbours' costs.
+    fn reacquire_now(&mut self) {
+        let n = S - 1;
+        let jc = &self.bank_j;
+        let mut j = 0;
+        for i in 1..jc.len() {
+            if jc[i] < jc[j] {
+                j = i;
+            }
+        }
+        let mut tau = self.grid[j];
+        if j > 0 && j + 1 < jc.len() {
+            let (a, b, c) = (jc[j - 1], jc[j], jc[j + 1]);
+            let den = a - 2.0 * b + c;
+            if den > 0.0 {
+                tau += 0.5 * (a - c) / den * self.spacing;
+            }
+        }
+        for i in 0..n {
+            self.x[i] = self.bank_z[j][i];
+        }
+        self.x[n] = tau;
+        self.p = SMatrix::<f64, S, S>::zeros();
+        for i in 0..n {
+            self.p[(i, i)] = self.settings.r;
+        }
+        self.p[(n, n)] = self.spacing * self.spacing;
+        self.nis_avg = 1.0;
+        self.cool = self.holdoff_ticks;
+        self.reacquisitions += 1;
+    }
+
+    /// (19)–(20) propagation over one tick with `u` held.
+    fn predict(&mut self, u: f64) {
+        let n = S - 1;
+        let tau = self.x[n];
+        let h = self.settings.dt / tau;
+        let e = self.exponential(tau);
+        let mut w = self.x;
+        w[n] = 0.0;
+        let ad_w = e * w;
+        let ad_b1u = e * (self.b1 * u);
+        let dcol = (self.a1 * ad_w + ad_b1u) * (-(h / tau));
+        let mut f = e;
+        for i in 0..n {
+            f[(i, n)] = dcol[i];
+        }
+        let mut z = self.x;
+        z[n] = u;
+        let mut x_new = e * z;
+        x_new[n] = tau;
+        self.x = x_new;
+        let mut p = f * self.p * f.transpose() + self.q;
+        symmetrize(&mut p);
+        self.p = p;
+    }
+
+    /// The delay estimate `τ̂` (s).
+    pub fn tau(&self) -> f64 {
+        self.x[S - 1]
+    }
+    /// The state estimate `[w; τ]`.
+    pub fn x(&self) -> &SVector<f64, S> {
+        &self.x
+    }
+    /// Its covariance.
+    pub fn p(&self) -> &SMatrix<f64, S, S> {
+        &self.p
+    }
+    /// The settings it was built with.
+    pub fn settings(&self) -> &DelayObserverSettings {
+        &self.settings
+    }
+    /// Measurements skipped (non-finite, or a failed update).
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+    /// Re-acquisitions made so far.
+    pub fn reacquisitions(&self) -> u64 {
+        self.reacquisitions
+    }
+    /// The averaged normalised innovation squared the change detector watches.
+    pub fn nis_avg(&self) -> f64 {
+        self.nis_avg
+    }
+}
+
+/// A [`DelayObserver`] whose order is chosen at run time (1 to 10).
+///
+/// Its size is that of the largest variant (order 10, about 2 kB); it is built once per
+/// observer, and boxing the variants would only add an indirection to every tick.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum AnyDelayObserver {
+    /// Order 1.
+    O1(DelayObserver<2>),
+    /// Order 2.
+    O2(DelayObserver<3>),
+    /// Order 3.
+    O3(DelayObserver<4>),
+    /// Order 4.
+    O4(DelayObserver<5>),
+    /// Order 5.
+    O5(DelayObserver<6>),
+    /// Order 6.
+    O6(DelayObserver<7>),
+    /// Order 7.
+    O7(DelayObserver<8>),
+    /// Order 8.
+    O8(DelayObserver<9>),
+    /// Order 9.
+    O9(DelayObserver<10>),
+    /// Order 10.
+    O10(DelayObserver<11>),
+}
+
+macro_rules! each {
+    ($self:expr, $o:ident => $body:expr) => {
+        match $self {
+            AnyDelayObserver::O1($o) => $body,
+            AnyDelayObserver::O2($o) => $body,
+            AnyDelayObserver::O3($o) => $body,
+            AnyDelayObserver::O4($o) => $body,
+            AnyDelayObserver::O5($o) => $body,
+            AnyDelayObserver::O6($o) => $body,
+            AnyDelayObserver::O7($o) => $body,
+            AnyDelayObserver::O8($o) => $body,
+            AnyDelayObserver::O9($o) => $body,
+            AnyDelayObserver::O10($o) => $body,
+        }
+    };
+}
+
+impl AnyDelayObserver {
+    /// Build the observer of order `settings.order`.
+    pub fn new(settings: &DelayObserverSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(match settings.order {
+            1 => Self::O1(DelayObserver::new(settings)?),
+            2 => Self::O2(DelayObserver::new(settings)?),
+            3 => Self::O3(DelayObserver::new(settings)?),
+            4 => Self::O4(DelayObserver::new(settings)?),
+            5 => Self::O5(DelayObserver::new(settings)?),
+            6 => Self::O6(DelayObserver::new(settings)?),
+            7 => Self::O7(DelayObserver::new(settings)?),
+            8 => Self::O8(DelayObserver::new(settings)?),
+            9 => Self::O9(DelayObserver::new(settings)?),
+            _ => Self::O10(DelayObserver::new(settings)?),
+        })
+    }
+    /// See [`DelayObserver::step`].
+    pub fn step(&mut self, u: f64, y: f64) -> Result<f64> {
+        each!(self, o => o.step(u, y))
+    }
+    /// See [`DelayObserver::tau`].
+    pub fn tau(&self) -> f64 {
+        each!(self, o => o.tau())
+    }
+    /// The state estimate `[w; τ]`, copied (allocates).
+    pub fn x_vec(&self) -> Vec<f64> {
+        each!(self, o => o.x().iter().copied().collect())
+    }
+    /// The covariance, copied row-major (allocates).
+    pub fn p_row_major(&self) -> Vec<f64> {
+        each!(self, o => o.p().transpose().iter().copied().collect())
+    }
+    /// See [`DelayObserver::settings`].
+    pub fn settings(&self) -> &DelayObserverSettings {
+        each!(self, o => o.settings())
+    }
+    /// See [`DelayObserver::skipped`].
+    pub fn skipped(&self) -> u64 {
+        each!(self, o => o.skipped())
+    }
+    /// See [`DelayObserver::reacquisitions`].
+    pub fn reacquisitions(&self) -> u64 {
+        each!(self, o => o.reacquisitions())
+    }
+    /// See [`DelayObserver::nis_avg`].
+    pub fn nis_avg(&self) -> f64 {
+        each!(self, o => o.nis_avg())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `y_k = u_{k−d}` for a 0.2 Hz sine of 0.3 rad, delay `d` ticks, a little
+    /// deterministic "noise".
+    fn run(obs: &mut AnyDelayObserver, d: usize, ticks: usize) -> f64 {
+        let dt = 1e-3;
+        let u = |k: usize| 0.3 * (2.0 * std::f64::consts::PI * 0.2 * k as f64 * dt).sin();
+        let mut tau = 0.0;
+        for k in 0..ticks {
+            let y = if k >= d { u(k - d) } else { 0.0 } + 1e-4 * ((k * 7919 % 13) as f64 - 6.0);
+            tau = obs.step(u(k), y).unwrap();
+        }
+        tau
+    }
+
+    #[test]
+    fn constant_delay_is_found_for_every_order() {
+        for order in 1..=10 {
+            let mut obs = AnyDelayObserver::new(&DelayObserverSettings::new(order)).unwrap();
+            let tau = run(&mut obs, 120, 3000);
+            assert!((tau - 0.12).abs() < 2e-3, "order {order}: tau {tau}");
+            assert!(obs.x_vec().iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn covariance_stays_symmetric_positive_definite() {
+        let mut obs = DelayObserver::<3>::new(&DelayObserverSettings::new(2)).unwrap();
+        for k in 0..3000 {
+            let u = (k as f64 * 1e-3).sin();
+            let y = if k > 100 {
+                ((k - 100) as f64 * 1e-3).sin()
+            } else {
+                0.0
+            };
+            obs.step(u, y).unwrap();
+            let p = obs.p();
+            assert_eq!(*p, p.transpose());
+            assert!(p.cholesky().is_some(), "tick {k}");
+        }
+    }
+
+    #[test]
+    fn non_finite_inputs_are_handled() {
+        let mut obs = DelayObserver::<3>::new(&DelayObserverSettings::new(2)).unwrap();
+        let before = obs.x;
+        assert!(matches!(obs.step(f64::NAN, 0.0), Err(Error::Input { .. })));
+        assert_eq!(obs.x, before);
+        obs.step(0.1, f64::INFINITY).unwrap();
+        obs.step(0.1, f64::NAN).unwrap();
+        assert_eq!(obs.skipped(), 2);
+        assert!(obs.x.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn invalid_settings_name_the_field() {
+        let field = |s: &DelayObserverSettings| match AnyDelayObserver::new(s) {
+            Err(Error::Config { field, .. }) => field,
+            other => panic!("expected a config error, got {other:?}"),
+        };
+        let mut s = DelayObserverSettings::new(11);
+        assert_eq!(field(&s), "order");
+        s = DelayObserverSettings::new(2);
+        s.dt = 0.0;
+        assert_eq!(field(&s), "dt");
+        s = DelayObserverSettings::new(2);
+        s.tau_min = 0.6;
+        assert_eq!(field(&s), "tau_min");
+        s = DelayObserverSettings::new(2);
+        s.q[(1, 1)] = -1.0;
+        assert_eq!(field(&s), "q");
+        s = DelayObserverSettings::new(2);
+        s.p0 = DMatrix::zeros(3, 3);
+        assert_eq!(field(&s), "p0");
+        s = DelayObserverSettings::new(2);
+        s.p0 = DMatrix::identity(2, 2);
+        assert_eq!(field(&s), "p0");
+        s = DelayObserverSettings::new(2);
+        s.r = f64::NAN;
+        assert_eq!(field(&s), "r");
+        s = DelayObserverSettings::new(2);
+        s.tau0 = 1.0;
+        assert_eq!(field(&s), "tau0");
+        s = DelayObserverSettings::new(2);
+        s.bank_size = 2;
+        assert_eq!(field(&s), "bank_size");
+        assert!(DelayObserver::<4>::new(&DelayObserverSettings::new(2)).is_err());
+    }
+}

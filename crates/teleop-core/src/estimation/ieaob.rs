@@ -1,0 +1,849 @@
+//! The improved extended active observer (IEAOB), eqs. (3), (13), (21)–(23).
+//!
+//! A continuous–discrete extended Kalman filter over
+//! `X = [q (N), q̇ (N), θ (P), v_v (N), v_c (N), T_ext (N)]`, `S = 5N + P`, for any
+//! [`RobotModel`], with the measurement `Y = q + η` (3b). Per tick ([`Ieaob::step`]):
+//!
+//! 1. measurement update in Joseph form ([`joseph_update`]), the innovation covariance
+//!    Cholesky-factored; then `θ` is projected back into its valid set (inertia floor);
+//! 2. (beyond the paper) a two-sided CUSUM test on each joint's normalised innovation;
+//!    when it fires, an unexplained force has appeared: the variances of that joint's
+//!    `q`, `q̇` and `T_ext` are re-opened (see `docs/ieaob.md`);
+//! 3. propagation over the tick with the torque held (zero-order hold): one classical
+//!    Runge–Kutta step of `Ẋ = f(X, u)` and of the transition matrix `Φ̇ = FΦ`, then
+//!    `P ← ΦPΦᵀ + ½dt(ΦQ_cΦᵀ + Q_c)`: the Riccati equation (13b) without its measurement
+//!    term (which step 1 replaces), solved over the tick ([`Ieaob::predict`]).
+//!
+//! `f` puts the acceleration in row 2 (DESIGN §3.1):
+//! `q̈ = M⁻¹(−V q̇ − g − T_f + u ± T_ext)`, with `T_f = v_c ∘ tanh(q̇/ε) + v_v ∘ q̇` (2), the
+//! sign smoothed by `tanh` in `f` and in its Jacobian alike, so `F` is the Jacobian of the
+//! model actually propagated.
+//!
+//! `q` (the settings' `Q`) is the variance added per tick, so `Q_c = Q/dt` in the ODE;
+//! `r` is the variance of one measurement (rad²).
+//!
+//! The state size is checked at compile time:
+//!
+//! ```compile_fail
+//! use teleop_core::estimation::ieaob::{Ieaob, IeaobSettings, Side};
+//! use teleop_core::model::PhantomJoint1;
+//! // S = 5 is not 5·1 + 1: refused when the constructor is instantiated.
+//! let s = IeaobSettings::<1, 5> {
+//!     dt: 1e-3,
+//!     x0: nalgebra::SVector::zeros(),
+//!     q: nalgebra::SMatrix::zeros(),
+//!     r: nalgebra::SMatrix::identity(),
+//!     p0: nalgebra::SMatrix::identity(),
+//!     eps: 1e-3,
+//!     jump: None,
+//! };
+//! let _ = Ieaob::<PhantomJoint1, 1, 1, 5>::new(PhantomJoint1::default(), Side::Slave, s);
+//! ```
+
+use core::fmt;
+use core::str::FromStr;
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::estimation::kalman::{joseph_update, symmetrize};
+use crate::model::{PhantomJoint1, RobotModel};
+use crate::{validate, Error, Result};
+
+/// Which device an observer watches: the sign with which the external torque enters (1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Side {
+    /// The master (1a): `+T_h`.
+    Master,
+    /// The slave (1b), and the VIM's virtual slave (11): `−T_e`.
+    Slave,
+}
+
+impl Side {
+    /// `+1` for the master, `−1` for the slave.
+    pub fn sign(self) -> f64 {
+        match self {
+            Side::Master => 1.0,
+            Side::Slave => -1.0,
+        }
+    }
+
+    /// `"master"` or `"slave"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Side::Master => "master",
+            Side::Slave => "slave",
+        }
+    }
+}
+
+impl fmt::Display for Side {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Side {
+    type Err = Error;
+
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "master" => Ok(Side::Master),
+            "slave" => Ok(Side::Slave),
+            _ => Err(Error::config("side", s, "must be 'master' or 'slave'")),
+        }
+    }
+}
+
+/// Settings of the force-jump detector (beyond the paper; `docs/ieaob.md`).
+///
+/// Per joint `j`, with the normalised innovation `e = ν_j / √S_jj` (`S_jj = P_jj + R_jj`
+/// of the prior): `g⁺ ← max(0, g⁺ + e − drift)`, `g⁻ ← max(0, g⁻ − e − drift)`. When
+/// either exceeds `threshold`, the detector fires: `P[q_j]`, `P[q̇_j]`, `P[T_j]` grow by
+/// `var_q`, `var_qd`, `var_t`, both statistics restart at zero and stay there for
+/// `refractory` ticks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JumpSettings {
+    /// CUSUM drift `k` (in units of the innovation's standard deviation), `≥ 0`.
+    pub drift: f64,
+    /// CUSUM threshold `h`, `> 0`.
+    pub threshold: f64,
+    /// Variance added to `P[q_j, q_j]` on a detection, rad².
+    pub var_q: f64,
+    /// Variance added to `P[q̇_j, q̇_j]` on a detection, (rad/s)².
+    pub var_qd: f64,
+    /// Variance added to `P[T_j, T_j]` on a detection, (N·m)².
+    pub var_t: f64,
+    /// Ticks after a detection during which the statistics are held at zero.
+    pub refractory: u32,
+}
+
+impl Default for JumpSettings {
+    /// `drift 0.5`, `threshold 10` (a false alarm every ~70 s of white innovations),
+    /// `var_q 1e-6`, `var_qd 1e-2`, `var_t 1e-4`, `refractory 200`.
+    fn default() -> Self {
+        Self {
+            drift: 0.5,
+            threshold: 10.0,
+            var_q: 1e-6,
+            var_qd: 1e-2,
+            var_t: 1e-4,
+            refractory: 200,
+        }
+    }
+}
+
+impl JumpSettings {
+    fn validate(&self) -> Result<()> {
+        validate::nonnegative("cusum_drift", self.drift)?;
+        validate::positive("cusum_threshold", self.threshold)?;
+        validate::nonnegative("jump_var_q", self.var_q)?;
+        validate::nonnegative("jump_var_qd", self.var_qd)?;
+        validate::nonnegative("jump_var_t", self.var_t)
+    }
+}
+
+/// Settings of an [`Ieaob`] with `N` joints and `S` states.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IeaobSettings<const N: usize, const S: usize> {
+    /// Tick, s (`> 0`).
+    pub dt: f64,
+    /// Initial estimate `X̂₀` (finite, `θ` valid for the model).
+    pub x0: SVector<f64, S>,
+    /// Process-noise covariance, the variance added **per tick** (`Q_c = q/dt`); PSD.
+    pub q: SMatrix<f64, S, S>,
+    /// Measurement covariance, the variance of one position sample (rad²); SPD.
+    pub r: SMatrix<f64, N, N>,
+    /// Initial covariance `P₀`; SPD.
+    pub p0: SMatrix<f64, S, S>,
+    /// Smoothing velocity `ε` of the Coulomb sign `tanh(q̇/ε)`, rad/s (`> 0`).
+    pub eps: f64,
+    /// The force-jump detector, or `None` (the paper's filter).
+    pub jump: Option<JumpSettings>,
+}
+
+/// Largest `dt·λ` of one RK4 step of the propagation (see [`Ieaob::substeps`]).
+pub const RK4_STEP: f64 = 0.5;
+/// Most RK4 substeps in one tick.
+pub const MAX_SUBSTEPS: usize = 50;
+
+/// Default smoothing velocity of the Coulomb sign, rad/s.
+pub const DEFAULT_EPS: f64 = 1e-3;
+
+/// Section IV.A's `X̂₀` of the master (its model exact).
+pub const PHANTOM_X0_MASTER: [f64; 6] = [0.0, 0.0, 5.0e-3, -1.5e-3, 1.0e-3, 0.0];
+/// Section IV.A's `X̂₀` of the slave (its model 20 % low).
+pub const PHANTOM_X0_SLAVE: [f64; 6] = [0.0, 0.0, 4.0e-3, -1.2e-3, 0.8e-3, 0.0];
+/// Tuned per-tick process-noise variances of `[q, q̇, M, v_v, v_c, T_ext]`.
+pub const PHANTOM_Q_DEFAULT: [f64; 6] = [1e-14, 1e-10, 1e-20, 1e-20, 1e-20, 1e-12];
+/// Tuned measurement variance: `σ = 10⁻⁴ rad`, about an encoder's quantisation noise.
+pub const PHANTOM_R_DEFAULT: f64 = 1e-8;
+/// Tuned initial covariance.
+pub const PHANTOM_P0_DEFAULT: [f64; 6] = [1e-8, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4];
+/// Section IV.A's printed `Q`.
+pub const PHANTOM_Q_PAPER: [f64; 6] = [1e-7, 1e-7, 1e-7, 1e-7, 1e-7, 1e-6];
+/// Section IV.A's printed `R`.
+pub const PHANTOM_R_PAPER: f64 = 1e-4;
+/// Section IV.A's printed `P₀`.
+pub const PHANTOM_P0_PAPER: [f64; 6] = [1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-4];
+
+impl IeaobSettings<1, 6> {
+    /// The tuned defaults for a 1-DOF Phantom joint on `side` (`docs/ieaob.md`): section
+    /// IV.A's `X̂₀`, [`PHANTOM_Q_DEFAULT`], [`PHANTOM_R_DEFAULT`], [`PHANTOM_P0_DEFAULT`],
+    /// [`DEFAULT_EPS`], the detector on with [`JumpSettings::default`].
+    pub fn phantom(side: Side, dt: f64) -> Self {
+        Self {
+            dt,
+            x0: Self::x0_of(side),
+            q: SMatrix::from_diagonal(&SVector::from(PHANTOM_Q_DEFAULT)),
+            r: SMatrix::<f64, 1, 1>::new(PHANTOM_R_DEFAULT),
+            p0: SMatrix::from_diagonal(&SVector::from(PHANTOM_P0_DEFAULT)),
+            eps: DEFAULT_EPS,
+            jump: Some(JumpSettings::default()),
+        }
+    }
+
+    /// Section IV.A as printed (`Q`, `R`, `P₀`, `X̂₀` of `side`), the detector off.
+    pub fn phantom_paper(side: Side, dt: f64) -> Self {
+        Self {
+            dt,
+            x0: Self::x0_of(side),
+            q: SMatrix::from_diagonal(&SVector::from(PHANTOM_Q_PAPER)),
+            r: SMatrix::<f64, 1, 1>::new(PHANTOM_R_PAPER),
+            p0: SMatrix::from_diagonal(&SVector::from(PHANTOM_P0_PAPER)),
+            eps: DEFAULT_EPS,
+            jump: None,
+        }
+    }
+
+    fn x0_of(side: Side) -> SVector<f64, 6> {
+        SVector::from(match side {
+            Side::Master => PHANTOM_X0_MASTER,
+            Side::Slave => PHANTOM_X0_SLAVE,
+        })
+    }
+}
+
+/// The IEAOB of one device: robot model `R` with `N` joints and `P` parameters, `S = 5N + P`
+/// states.
+#[derive(Debug, Clone)]
+pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
+    model: R,
+    side: Side,
+    dt: f64,
+    eps: f64,
+    qc: SMatrix<f64, S, S>,
+    r: SMatrix<f64, N, N>,
+    h: SMatrix<f64, N, S>,
+    jump: Option<JumpSettings>,
+    x: SVector<f64, S>,
+    p: SMatrix<f64, S, S>,
+    g_pos: SVector<f64, N>,
+    g_neg: SVector<f64, N>,
+    hold: [u32; N],
+    detections: u64,
+    skipped: u64,
+    nis: f64,
+}
+
+/// The IEAOB of the 1-DOF Phantom joint (37): `X = [q, q̇, M, v_v, v_c, T_ext]`.
+pub type PhantomJoint1Ieaob = Ieaob<PhantomJoint1, 1, 1, 6>;
+
+impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<R, N, P, S> {
+    const STATE_SIZE_OK: () = assert!(S == 5 * N + P, "Ieaob needs S = 5N + P");
+
+    /// Index of `q̇` in `X`.
+    pub const QD: usize = N;
+    /// Index of `θ` in `X`.
+    pub const THETA: usize = 2 * N;
+    /// Index of `v_v` in `X`.
+    pub const VV: usize = 2 * N + P;
+    /// Index of `v_c` in `X`.
+    pub const VC: usize = 3 * N + P;
+    /// Index of `T_ext` in `X`.
+    pub const TEXT: usize = 4 * N + P;
+
+    /// Build an observer, validating every setting; errors name the field
+    /// (`"dt"`, `"x0[2]"`, `"q[5]"`, `"r"`, `"p0[1]"`, `"eps"`, `"cusum_threshold"`, ...).
+    pub fn new(model: R, side: Side, settings: IeaobSettings<N, S>) -> Result<Self> {
+        #[allow(clippy::let_unit_value)]
+        let () = Self::STATE_SIZE_OK;
+        let IeaobSettings {
+            dt,
+            x0,
+            q,
+            r,
+            p0,
+            eps,
+            jump,
+        } = settings;
+        validate::positive("dt", dt)?;
+        for (i, v) in x0.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(Error::config(format!("x0[{i}]"), v, "must be finite"));
+            }
+        }
+        let theta: SVector<f64, P> = x0.fixed_rows::<P>(Self::THETA).into_owned();
+        if let Some((i, reason)) = model.invalid_theta(&theta) {
+            let k = Self::THETA + i;
+            return Err(Error::config(format!("x0[{k}]"), x0[k], reason));
+        }
+        check_diagonal("q", &q, false)?;
+        check_psd("q", &q)?;
+        if N == 1 {
+            validate::positive("r", r[(0, 0)])?;
+        } else {
+            check_diagonal("r", &r, true)?;
+        }
+        validate::spd("r", &r)?;
+        check_diagonal("p0", &p0, true)?;
+        validate::spd("p0", &p0)?;
+        validate::positive("eps", eps)?;
+        if let Some(j) = &jump {
+            j.validate()?;
+        }
+        let mut h = SMatrix::<f64, N, S>::zeros();
+        for j in 0..N {
+            h[(j, j)] = 1.0;
+        }
+        Ok(Self {
+            model,
+            side,
+            dt,
+            eps,
+            qc: q / dt,
+            r,
+            h,
+            jump,
+            x: x0,
+            p: p0,
+            g_pos: SVector::zeros(),
+            g_neg: SVector::zeros(),
+            hold: [0; N],
+            detections: 0,
+            skipped: 0,
+            nis: 0.0,
+        })
+    }
+
+    /// `f(X, u)` of (22a) (acceleration in row 2) and its Jacobian `F` (22b), with the
+    /// smooth sign. Fails if `M(q, θ)` is not positive definite.
+    pub fn f_and_jacobian(
+        &self,
+        x: &SVector<f64, S>,
+        u: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
+        let q: SVector<f64, N> = x.fixed_rows::<N>(0).into_owned();
+        let qd: SVector<f64, N> = x.fixed_rows::<N>(Self::QD).into_owned();
+        let th: SVector<f64, P> = x.fixed_rows::<P>(Self::THETA).into_owned();
+        let vv: SVector<f64, N> = x.fixed_rows::<N>(Self::VV).into_owned();
+        let vc: SVector<f64, N> = x.fixed_rows::<N>(Self::VC).into_owned();
+        let t: SVector<f64, N> = x.fixed_rows::<N>(Self::TEXT).into_owned();
+        let sign = self.side.sign();
+        let tanh = qd.map(|v| (v / self.eps).tanh());
+        // (23) with the smooth sign.
+        let tf = vc.component_mul(&tanh) + vv.component_mul(&qd);
+        let b = u + t * sign
+            - self.model.coriolis_torque(&q, &qd, &th)
+            - self.model.gravity(&q, &th)
+            - tf;
+        let m = self.model.inertia(&q, &th);
+        let chol = m
+            .cholesky()
+            .ok_or_else(|| Error::numerical("inertia matrix is not positive definite"))?;
+        let a = chol.solve(&b);
+
+        let mut f = SVector::<f64, S>::zeros();
+        f.fixed_rows_mut::<N>(0).copy_from(&qd);
+        f.fixed_rows_mut::<N>(Self::QD).copy_from(&a);
+
+        let sech2 = tanh.map(|v| 1.0 - v * v);
+        let dtf_dqd = vv + vc.component_mul(&sech2) / self.eps;
+        // (22b), row 2.
+        let f21 = -chol.solve(
+            &(self.model.d_inertia_a_dq(&q, &th, &a)
+                + self.model.d_coriolis_dq(&q, &qd, &th)
+                + self.model.d_gravity_dq(&q, &th)),
+        );
+        let f22 = -chol
+            .solve(&(self.model.d_coriolis_dqd(&q, &qd, &th) + SMatrix::from_diagonal(&dtf_dqd)));
+        let f23 = -chol.solve(
+            &(self.model.d_inertia_a_dtheta(&q, &th, &a)
+                + self.model.d_coriolis_dtheta(&q, &qd, &th)
+                + self.model.d_gravity_dtheta(&q, &th)),
+        );
+        let f24 = -chol.solve(&SMatrix::<f64, N, N>::from_diagonal(&qd));
+        let f25 = -chol.solve(&SMatrix::<f64, N, N>::from_diagonal(&tanh));
+        let f26 = chol.solve(&SMatrix::<f64, N, N>::identity()) * sign;
+
+        let mut fj = SMatrix::<f64, S, S>::zeros();
+        fj.fixed_view_mut::<N, N>(0, Self::QD)
+            .copy_from(&SMatrix::<f64, N, N>::identity());
+        fj.fixed_view_mut::<N, N>(Self::QD, 0).copy_from(&f21);
+        fj.fixed_view_mut::<N, N>(Self::QD, Self::QD)
+            .copy_from(&f22);
+        fj.fixed_view_mut::<N, P>(Self::QD, Self::THETA)
+            .copy_from(&f23);
+        fj.fixed_view_mut::<N, N>(Self::QD, Self::VV)
+            .copy_from(&f24);
+        fj.fixed_view_mut::<N, N>(Self::QD, Self::VC)
+            .copy_from(&f25);
+        fj.fixed_view_mut::<N, N>(Self::QD, Self::TEXT)
+            .copy_from(&f26);
+        Ok((f, fj))
+    }
+
+    /// Propagate `(x, P)` over one tick with `u` held, the discretisation of (13b) in
+    /// `docs/ieaob.md`: per (sub)step of length `h`, one classical RK4 step of
+    /// `Ẋ = f(X, u)` together with the transition matrix `Φ̇ = F(X) Φ`, `Φ(0) = I` (`F`
+    /// re-evaluated at each stage, so `Φ` is that of the trajectory actually taken), then
+    /// `P ← Φ P Φᵀ + ½ h (Φ Q_c Φᵀ + Q_c)`: the exact solution of the Riccati equation
+    /// without its measurement term, `P(h) = Φ P Φᵀ + ∫ Φ Q_c Φᵀ`, with the integral by the
+    /// trapezoid rule. A congruence plus a PSD term, so `P` stays symmetric positive
+    /// (semi-)definite whatever the step, which a Runge–Kutta step of `Ṗ = FP + PFᵀ + Q_c`
+    /// does not guarantee. One step per tick unless the `(q, q̇)` block of `F` is stiff (a
+    /// tiny `M̂` or a sharp smooth sign): then [`substeps`](Self::substeps) equal substeps.
+    /// Allocates nothing.
+    pub fn predict(
+        &self,
+        x: &SVector<f64, S>,
+        p: &SMatrix<f64, S, S>,
+        u: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
+        let n = self.substeps(x, u)?;
+        let dt = self.dt / n as f64;
+        let h = 0.5 * dt;
+        let w = dt / 6.0;
+        let eye = SMatrix::<f64, S, S>::identity();
+        let mut x = *x;
+        let mut p = *p;
+        for _ in 0..n {
+            // Stages of Φ̇ = FΦ from Φ = I: D1 = F1, D2 = F2 (I + h D1), ...
+            let (k1, d1) = self.f_and_jacobian(&x, u)?;
+            let (k2, f2) = self.f_and_jacobian(&(x + k1 * h), u)?;
+            let d2 = f2 * (eye + d1 * h);
+            let (k3, f3) = self.f_and_jacobian(&(x + k2 * h), u)?;
+            let d3 = f3 * (eye + d2 * h);
+            let (k4, f4) = self.f_and_jacobian(&(x + k3 * dt), u)?;
+            let d4 = f4 * (eye + d3 * dt);
+            x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * w;
+            let phi = eye + (d1 + d2 * 2.0 + d3 * 2.0 + d4) * w;
+            // (13b) over the step.
+            p = phi * p * phi.transpose() + (phi * self.qc * phi.transpose() + self.qc) * h;
+        }
+        symmetrize(&mut p);
+        Ok((x, p))
+    }
+
+    /// RK4 substeps of the tick from `(x, u)`: `⌈dt·λ / 0.5⌉` clamped to
+    /// `1..=`[`MAX_SUBSTEPS`], `λ` the largest absolute row sum of the `(q, q̇)` block of `F`
+    /// (a bound on its eigenvalues). With the Phantom's values `dt·λ ≈ 0.2`: one step.
+    pub fn substeps(&self, x: &SVector<f64, S>, u: &SVector<f64, N>) -> Result<usize> {
+        let (_, fj) = self.f_and_jacobian(x, u)?;
+        let mut lam = 0.0_f64;
+        for i in 0..2 * N {
+            let row: f64 = (0..2 * N).map(|j| fj[(i, j)].abs()).sum();
+            lam = lam.max(row);
+        }
+        if !lam.is_finite() {
+            return Err(Error::numerical("Jacobian is not finite"));
+        }
+        let n = (self.dt * lam / RK4_STEP).ceil();
+        Ok(if n <= 1.0 {
+            1
+        } else if n >= MAX_SUBSTEPS as f64 {
+            MAX_SUBSTEPS
+        } else {
+            n as usize
+        })
+    }
+
+    /// One tick: fuse the measurement `y` of this tick, then propagate over the tick with
+    /// the torque `u`. Returns the estimate for the next tick (the new [`Ieaob::x`]).
+    ///
+    /// A measurement with a NaN or infinite entry is not fused (counted in
+    /// [`Ieaob::skipped`]); the propagation still runs. A non-finite `u` is an
+    /// [`Error::Input`] for `"u"`; a numerical failure is an [`Error::Numerical`]; in both
+    /// cases the observer is left as it was. Allocates nothing unless it fails.
+    pub fn step(&mut self, y: &SVector<f64, N>, u: &SVector<f64, N>) -> Result<&SVector<f64, S>> {
+        if let Some(v) = u.iter().find(|v| !v.is_finite()) {
+            return Err(Error::input("u", format!("must be finite, got {v}")));
+        }
+        let mut x = self.x;
+        let mut p = self.p;
+        let mut g_pos = self.g_pos;
+        let mut g_neg = self.g_neg;
+        let mut hold = self.hold;
+        let mut detections = self.detections;
+        let mut skipped = self.skipped;
+        let mut nis = self.nis;
+
+        let fused = y.iter().all(|v| v.is_finite());
+        let mut e = SVector::<f64, N>::zeros();
+        if fused {
+            let nu = y - self.h * x;
+            for j in 0..N {
+                e[j] = nu[j] / (p[(j, j)] + self.r[(j, j)]).sqrt();
+            }
+            nis = joseph_update(&mut x, &mut p, &nu, &self.h, &self.r)?;
+            let mut th: SVector<f64, P> = x.fixed_rows::<P>(Self::THETA).into_owned();
+            self.model.project(&mut th);
+            x.fixed_rows_mut::<P>(Self::THETA).copy_from(&th);
+        } else {
+            skipped += 1;
+        }
+
+        if let Some(js) = &self.jump {
+            for j in 0..N {
+                if hold[j] > 0 {
+                    hold[j] -= 1;
+                } else if fused {
+                    g_pos[j] = (g_pos[j] + e[j] - js.drift).max(0.0);
+                    g_neg[j] = (g_neg[j] - e[j] - js.drift).max(0.0);
+                    if g_pos[j] > js.threshold || g_neg[j] > js.threshold {
+                        // A jump of T_ext at an unknown recent tick, which has already
+                        // moved q̇ and q: re-open the three.
+                        p[(j, j)] += js.var_q;
+                        p[(Self::QD + j, Self::QD + j)] += js.var_qd;
+                        p[(Self::TEXT + j, Self::TEXT + j)] += js.var_t;
+                        g_pos[j] = 0.0;
+                        g_neg[j] = 0.0;
+                        hold[j] = js.refractory;
+                        detections += 1;
+                    }
+                }
+            }
+        }
+
+        let (x_new, p_new) = self.predict(&x, &p, u)?;
+        if x_new.iter().chain(p_new.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::numerical("propagation produced a non-finite value"));
+        }
+        self.x = x_new;
+        self.p = p_new;
+        self.g_pos = g_pos;
+        self.g_neg = g_neg;
+        self.hold = hold;
+        self.detections = detections;
+        self.skipped = skipped;
+        self.nis = nis;
+        Ok(&self.x)
+    }
+
+    /// The state estimate `X̂` (after the last [`Ieaob::step`], the prediction for the
+    /// next tick).
+    pub fn x(&self) -> &SVector<f64, S> {
+        &self.x
+    }
+
+    /// Its covariance `P` (symmetric).
+    pub fn p(&self) -> &SMatrix<f64, S, S> {
+        &self.p
+    }
+
+    /// How many measurements were skipped as non-finite.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
+    /// How many times the force-jump detector fired (all joints).
+    pub fn detections(&self) -> u64 {
+        self.detections
+    }
+
+    /// The detector's statistics `(g⁺, g⁻)`, one entry per joint.
+    pub fn cusum(&self) -> (&SVector<f64, N>, &SVector<f64, N>) {
+        (&self.g_pos, &self.g_neg)
+    }
+
+    /// Normalised innovation squared of the last fused measurement (0 before any).
+    pub fn nis(&self) -> f64 {
+        self.nis
+    }
+
+    /// The side (sign of `T_ext`).
+    pub fn side(&self) -> Side {
+        self.side
+    }
+
+    /// The tick, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// The smoothing velocity of the Coulomb sign, rad/s.
+    pub fn eps(&self) -> f64 {
+        self.eps
+    }
+
+    /// The detector's settings, `None` when it is off.
+    pub fn jump(&self) -> Option<&JumpSettings> {
+        self.jump.as_ref()
+    }
+
+    /// The robot model.
+    pub fn model(&self) -> &R {
+        &self.model
+    }
+}
+
+/// Diagonal entries finite and `≥ 0` (`> 0` if `definite`); the error names `field[i]`.
+fn check_diagonal<const A: usize>(
+    field: &str,
+    m: &SMatrix<f64, A, A>,
+    definite: bool,
+) -> Result<()> {
+    for i in 0..A {
+        let v = m[(i, i)];
+        let ok = v.is_finite() && if definite { v > 0.0 } else { v >= 0.0 };
+        if !ok {
+            let need = if definite { "> 0" } else { ">= 0" };
+            return Err(Error::config(
+                format!("{field}[{i}]"),
+                v,
+                format!("must be finite and {need}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Finite, symmetric (as [`validate::spd`]) and positive semi-definite: the smallest
+/// eigenvalue is `≥ −A·ε·max|λ|` (rounding of an exactly singular matrix).
+fn check_psd<const A: usize>(field: &str, m: &SMatrix<f64, A, A>) -> Result<()> {
+    let mut scale = 0.0_f64;
+    for i in 0..A {
+        for j in 0..A {
+            let v = m[(i, j)];
+            if !v.is_finite() {
+                return Err(Error::config(
+                    format!("{field}[{i},{j}]"),
+                    v,
+                    "must be finite",
+                ));
+            }
+            scale = scale.max(v.abs());
+        }
+    }
+    for i in 0..A {
+        for j in (i + 1)..A {
+            if (m[(i, j)] - m[(j, i)]).abs() > validate::SYMMETRY_RTOL * scale {
+                return Err(Error::config(
+                    format!("{field}[{i},{j}]"),
+                    m[(i, j)],
+                    format!("must equal {field}[{j},{i}] = {} (symmetric)", m[(j, i)]),
+                ));
+            }
+        }
+    }
+    // Construction only: a dynamic copy is fine here.
+    let eig = nalgebra::DMatrix::from_fn(A, A, |i, j| m[(i, j)]).symmetric_eigenvalues();
+    let big = eig.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
+    let small = eig.iter().fold(f64::INFINITY, |a, &v| a.min(v));
+    if small < -(A as f64) * f64::EPSILON * big {
+        return Err(Error::config(
+            field,
+            format!("min eigenvalue {small}"),
+            "must be positive semi-definite",
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Vector1, Vector6};
+
+    fn slave() -> PhantomJoint1Ieaob {
+        Ieaob::new(
+            PhantomJoint1::default(),
+            Side::Slave,
+            IeaobSettings::phantom(Side::Slave, 1e-3),
+        )
+        .unwrap()
+    }
+
+    fn field_of<T: fmt::Debug>(r: Result<T>) -> String {
+        match r {
+            Err(Error::Config { field, .. }) => field,
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn side_parses_and_signs() {
+        assert_eq!("master".parse::<Side>().unwrap().sign(), 1.0);
+        assert_eq!("slave".parse::<Side>().unwrap().sign(), -1.0);
+        assert_eq!(field_of("left".parse::<Side>()), "side");
+        assert_eq!(Side::Slave.to_string(), "slave");
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        for side in [Side::Master, Side::Slave] {
+            let obs = Ieaob::new(
+                PhantomJoint1::default(),
+                side,
+                IeaobSettings::phantom(side, 1e-3),
+            )
+            .unwrap();
+            for &qd in &[0.3, -2e-4, 1.7e-3, 0.0] {
+                let x = Vector6::new(0.1, qd, 4.5e-3, -1.3e-3, 0.9e-3, 0.015);
+                let u = Vector1::new(0.07);
+                let (_, fj) = obs.f_and_jacobian(&x, &u).unwrap();
+                for k in 0..6 {
+                    let hk = 1e-6 * x[k].abs().max(1e-4);
+                    let mut xp = x;
+                    let mut xm = x;
+                    xp[k] += hk;
+                    xm[k] -= hk;
+                    let fp = obs.f_and_jacobian(&xp, &u).unwrap().0;
+                    let fm = obs.f_and_jacobian(&xm, &u).unwrap().0;
+                    for i in 0..6 {
+                        let fd = (fp[i] - fm[i]) / (2.0 * hk);
+                        let scale = fj.row(i).abs().max().max(1.0);
+                        assert!(
+                            (fd - fj[(i, k)]).abs() < 1e-6 * scale,
+                            "F[{i},{k}] = {} vs finite difference {fd} (qd {qd}, {side})",
+                            fj[(i, k)]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn covariance_stays_symmetric_positive_definite() {
+        let mut obs = slave();
+        let mut q = 0.0_f64;
+        for k in 0..3000 {
+            let t = k as f64 * 1e-3;
+            let u = Vector1::new(0.05 * (7.0 * t).sin());
+            let y = Vector1::new(q + 1e-4 * ((k * 7919 % 101) as f64 / 50.0 - 1.0));
+            obs.step(&y, &u).unwrap();
+            q = 0.2 * (3.0 * t).sin();
+            let p = obs.p();
+            assert_eq!(p, &p.transpose());
+            assert!(p.cholesky().is_some(), "P not PD at tick {k}");
+        }
+        assert!(obs.x().iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn inertia_floor_holds_after_a_wild_update() {
+        let mut s = IeaobSettings::phantom(Side::Slave, 1e-3);
+        // A huge prior variance on M and a strong correlation with q: one update sends M̂
+        // far below zero without the projection.
+        s.p0[(2, 2)] = 1.0;
+        s.p0[(0, 0)] = 1.0;
+        s.p0[(0, 2)] = 0.99;
+        s.p0[(2, 0)] = 0.99;
+        let m = PhantomJoint1::new(2e-4).unwrap();
+        let mut obs = Ieaob::new(m, Side::Slave, s).unwrap();
+        obs.step(&Vector1::new(-1.0), &Vector1::new(0.0)).unwrap();
+        assert_eq!(obs.x()[2], 2e-4);
+    }
+
+    #[test]
+    fn nan_measurement_is_skipped_and_nan_torque_refused() {
+        let mut obs = slave();
+        let x0 = *obs.x();
+        obs.step(&Vector1::new(f64::NAN), &Vector1::new(0.01))
+            .unwrap();
+        assert_eq!(obs.skipped(), 1);
+        assert!(obs.x().iter().all(|v| v.is_finite()));
+        // Pure propagation: the position follows the torque, nothing was fused.
+        assert!(obs.x()[1] != x0[1]);
+        let before = obs.clone();
+        let e = obs.step(&Vector1::new(0.0), &Vector1::new(f64::INFINITY));
+        assert!(matches!(e, Err(Error::Input { ref field, .. }) if field == "u"));
+        assert_eq!(obs.x(), before.x());
+        assert_eq!(obs.p(), before.p());
+        assert_eq!(obs.skipped(), 1);
+    }
+
+    #[test]
+    fn settings_are_validated_with_field_names() {
+        let mk = |f: &dyn Fn(&mut IeaobSettings<1, 6>)| {
+            let mut s = IeaobSettings::phantom(Side::Slave, 1e-3);
+            f(&mut s);
+            Ieaob::new(PhantomJoint1::default(), Side::Slave, s).map(|_| ())
+        };
+        assert!(mk(&|_| {}).is_ok());
+        assert_eq!(field_of(mk(&|s| s.dt = 0.0)), "dt");
+        assert_eq!(field_of(mk(&|s| s.x0[4] = f64::NAN)), "x0[4]");
+        assert_eq!(field_of(mk(&|s| s.x0[2] = -1e-3)), "x0[2]");
+        assert_eq!(field_of(mk(&|s| s.q[(5, 5)] = -1e-9)), "q[5]");
+        assert_eq!(
+            field_of(mk(&|s| {
+                s.q[(0, 1)] = 1.0;
+                s.q[(1, 0)] = 1.0;
+            })),
+            "q"
+        );
+        assert_eq!(field_of(mk(&|s| s.q[(0, 1)] = 1.0)), "q[0,1]");
+        assert_eq!(field_of(mk(&|s| s.r[(0, 0)] = 0.0)), "r");
+        assert_eq!(field_of(mk(&|s| s.p0[(1, 1)] = 0.0)), "p0[1]");
+        assert_eq!(
+            field_of(mk(&|s| {
+                s.p0[(0, 1)] = 1.0;
+                s.p0[(1, 0)] = 1.0;
+            })),
+            "p0"
+        );
+        assert_eq!(field_of(mk(&|s| s.eps = -1.0)), "eps");
+        assert_eq!(
+            field_of(mk(&|s| s.jump = Some(JumpSettings {
+                threshold: 0.0,
+                ..JumpSettings::default()
+            }))),
+            "cusum_threshold"
+        );
+        assert_eq!(
+            field_of(mk(&|s| s.jump = Some(JumpSettings {
+                var_t: -1.0,
+                ..JumpSettings::default()
+            }))),
+            "jump_var_t"
+        );
+    }
+
+    #[test]
+    fn detector_fires_on_a_force_step_and_not_before() {
+        // A joint at rest, then a constant external torque of 0.02 N·m from tick 500 on:
+        // an exact simulation of the observer's own model (M = 4e-3 as the slave's x0).
+        let mut obs = slave();
+        let (m, vv) = (4.0e-3, -1.2e-3);
+        let (mut q, mut qd) = (0.0_f64, 0.0_f64);
+        for k in 0..1500 {
+            let te = if k >= 500 { 0.02 } else { 0.0 };
+            // Hold the joint near the origin with a PD; the slave sign: −T_e.
+            let u = -2.0 * q - 0.1 * qd;
+            obs.step(&Vector1::new(q), &Vector1::new(u)).unwrap();
+            for _ in 0..10 {
+                let a = (u - te - 0.8e-3 * (qd / 1e-3).tanh() - vv * qd) / m;
+                q += 1e-4 * qd;
+                qd += 1e-4 * a;
+            }
+            if k == 499 {
+                assert_eq!(obs.detections(), 0);
+            }
+        }
+        assert!(obs.detections() >= 1);
+        assert!((obs.x()[5] - 0.02).abs() < 2e-3, "T̂_e = {}", obs.x()[5]);
+    }
+
+    #[test]
+    fn paper_settings_are_the_printed_ones() {
+        let s = IeaobSettings::phantom_paper(Side::Master, 1e-3);
+        assert_eq!(s.q[(5, 5)], 1e-6);
+        assert_eq!(s.r[(0, 0)], 1e-4);
+        assert_eq!(s.p0[(5, 5)], 1e-4);
+        assert_eq!(s.x0[2], 5e-3);
+        assert!(s.jump.is_none());
+        let s = IeaobSettings::phantom_paper(Side::Slave, 1e-3);
+        assert_eq!(s.x0[2], 4e-3);
+        assert!(Ieaob::new(PhantomJoint1::default(), Side::Slave, s).is_ok());
+    }
+}

@@ -1,0 +1,116 @@
+//! Kalman-filter building blocks shared by the observers: the measurement update in
+//! Joseph form with a factored innovation covariance.
+//!
+//! Everything here works on nalgebra's static matrices and allocates nothing.
+
+use nalgebra::{SMatrix, SVector};
+
+use crate::{Error, Result};
+
+/// Replace `p` by its symmetric part `(P + Pᵀ)/2`, in place.
+pub fn symmetrize<const S: usize>(p: &mut SMatrix<f64, S, S>) {
+    for i in 0..S {
+        for j in (i + 1)..S {
+            let m = 0.5 * (p[(i, j)] + p[(j, i)]);
+            p[(i, j)] = m;
+            p[(j, i)] = m;
+        }
+    }
+}
+
+/// Fuse one measurement into `(x, P)`.
+///
+/// `S = H P Hᵀ + R` is Cholesky-factored (never inverted), `K = P Hᵀ S⁻¹`,
+/// `x ← x + K ν`, `P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ`, then symmetrised (Joseph form:
+/// the covariance stays symmetric positive semi-definite whatever the rounding of `K`).
+///
+/// Returns the normalised innovation squared `νᵀ S⁻¹ ν`. Fails with
+/// [`Error::Numerical`] (leaving `x` and `P` untouched) when `S` is not positive definite
+/// or the result is not finite. Allocates nothing (on failure, the error's message does).
+pub fn joseph_update<const S: usize, const M: usize>(
+    x: &mut SVector<f64, S>,
+    p: &mut SMatrix<f64, S, S>,
+    innovation: &SVector<f64, M>,
+    h: &SMatrix<f64, M, S>,
+    r: &SMatrix<f64, M, M>,
+) -> Result<f64> {
+    let pht = *p * h.transpose();
+    let s = h * pht + r;
+    let chol = s
+        .cholesky()
+        .ok_or_else(|| Error::numerical("innovation covariance is not positive definite"))?;
+    // Kᵀ = S⁻¹ H P (S symmetric), through the two triangular factors.
+    let k = chol.solve(&pht.transpose()).transpose();
+    let z = chol
+        .l_dirty()
+        .solve_lower_triangular(innovation)
+        .ok_or_else(|| Error::numerical("singular Cholesky factor"))?;
+    let nis = z.norm_squared();
+    let ikh = SMatrix::<f64, S, S>::identity() - k * h;
+    let mut p_new = ikh * *p * ikh.transpose() + k * r * k.transpose();
+    symmetrize(&mut p_new);
+    let x_new = *x + k * innovation;
+    if !nis.is_finite()
+        || x_new.iter().any(|v| !v.is_finite())
+        || p_new.iter().any(|v| !v.is_finite())
+    {
+        return Err(Error::numerical(
+            "measurement update produced a non-finite value",
+        ));
+    }
+    *x = x_new;
+    *p = p_new;
+    Ok(nis)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+
+    #[test]
+    fn scalar_update_matches_textbook() {
+        // Prior N(0, 4), measurement 1 with variance 1: posterior mean 0.8, variance 0.8.
+        let mut x = Vector1::new(0.0);
+        let mut p = Matrix1::new(4.0);
+        let nis = joseph_update(
+            &mut x,
+            &mut p,
+            &Vector1::new(1.0),
+            &Matrix1::new(1.0),
+            &Matrix1::new(1.0),
+        )
+        .unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-15);
+        assert!((p[(0, 0)] - 0.8).abs() < 1e-15);
+        assert!((nis - 0.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn partial_observation_keeps_symmetry_and_shrinks_covariance() {
+        let mut x = Vector2::new(1.0, -1.0);
+        let mut p = Matrix2::new(2.0, 0.5, 0.5, 1.0);
+        let p0 = p;
+        let h = nalgebra::SMatrix::<f64, 1, 2>::new(1.0, 0.0);
+        joseph_update(&mut x, &mut p, &Vector1::new(0.3), &h, &Matrix1::new(0.1)).unwrap();
+        assert_eq!(p[(0, 1)], p[(1, 0)]);
+        assert!(p[(0, 0)] < p0[(0, 0)] && p[(1, 1)] < p0[(1, 1)]);
+        assert!(p.cholesky().is_some());
+    }
+
+    #[test]
+    fn indefinite_innovation_covariance_is_an_error_and_leaves_state() {
+        let mut x = Vector1::new(2.0);
+        let mut p = Matrix1::new(1.0);
+        let e = joseph_update(
+            &mut x,
+            &mut p,
+            &Vector1::new(1.0),
+            &Matrix1::new(1.0),
+            &Matrix1::new(-5.0),
+        );
+        assert!(matches!(e, Err(Error::Numerical { .. })));
+        assert_eq!(x[0], 2.0);
+        assert_eq!(p[(0, 0)], 1.0);
+    }
+}

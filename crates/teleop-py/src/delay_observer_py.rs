@@ -1,0 +1,208 @@
+//! `DelayObserver`: the round-trip delay observer (16)–(20) with re-acquisition.
+
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
+use pyo3::prelude::*;
+use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings};
+use teleop_core::estimation::pade::MAX_ORDER;
+
+use crate::errors::{config_err, input_err, read_covariance, IntoPyResult};
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<DelayObserver>()
+}
+
+/// Round-trip delay observer: the Padé model of eqs. (16)-(18) in scaled states, an
+/// extended Kalman filter over [w; tau] with tau a random walk (eqs. 19-20), and a change
+/// detector that re-acquires tau from a bank of fixed-delay models after a jump.
+///
+/// u is the master position sent forward at each tick, y the same signal echoed back by
+/// the slave. See docs/delay_observer.md.
+#[pyclass(module = "teleop_asp._core")]
+pub struct DelayObserver {
+    inner: AnyDelayObserver,
+}
+
+#[allow(clippy::too_many_arguments)]
+#[pymethods]
+impl DelayObserver {
+    #[new]
+    #[pyo3(signature = (
+        order = 2, dt = 1e-3, tau0 = 0.1, tau_min = 0.01, tau_max = 0.5, q = None, r = 1e-6,
+        p0 = None, *, reacquire = true, bank_size = 50, bank_window = 0.02,
+        detect_window = 0.02, detect_threshold = 4.0, holdoff = 0.03
+    ))]
+    fn new(
+        py: Python<'_>,
+        order: i64,
+        dt: f64,
+        tau0: f64,
+        tau_min: f64,
+        tau_max: f64,
+        q: Option<&Bound<'_, PyAny>>,
+        r: f64,
+        p0: Option<&Bound<'_, PyAny>>,
+        reacquire: bool,
+        bank_size: i64,
+        bank_window: f64,
+        detect_window: f64,
+        detect_threshold: f64,
+        holdoff: f64,
+    ) -> PyResult<Self> {
+        let order = usize::try_from(order)
+            .ok()
+            .filter(|o| (1..=MAX_ORDER).contains(o))
+            .ok_or_else(|| {
+                config_err(
+                    py,
+                    "order",
+                    order,
+                    format!("must be an integer in 1..={MAX_ORDER}"),
+                )
+            })?;
+        let bank_size = usize::try_from(bank_size)
+            .map_err(|_| config_err(py, "bank_size", bank_size, "must be >= 3"))?;
+        let mut s = DelayObserverSettings::new(order);
+        s.dt = dt;
+        s.tau0 = tau0;
+        s.tau_min = tau_min;
+        s.tau_max = tau_max;
+        s.r = r;
+        if let Some(q) = q {
+            s.q = read_covariance(q, "q", order + 1, false)?;
+        }
+        if let Some(p0) = p0 {
+            s.p0 = read_covariance(p0, "p0", order + 1, true)?;
+        }
+        s.reacquire = reacquire;
+        s.bank_size = bank_size;
+        s.bank_window = bank_window;
+        s.detect_window = detect_window;
+        s.detect_threshold = detect_threshold;
+        s.holdoff = holdoff;
+        Ok(Self {
+            inner: AnyDelayObserver::new(&s).py_err(py)?,
+        })
+    }
+
+    /// The settings printed in section IV.A (order 2, R_t = 1e-4,
+    /// Q_t = diag(1e-7, 1e-7, 1e-6), P_t0 = diag(1e-6, 1e-6, 1e-4), no re-acquisition;
+    /// the printed initial delay 0 is read as tau_min).
+    #[classmethod]
+    #[pyo3(signature = (dt = 1e-3))]
+    fn paper(_cls: &Bound<'_, pyo3::types::PyType>, py: Python<'_>, dt: f64) -> PyResult<Self> {
+        Ok(Self {
+            inner: AnyDelayObserver::new(&DelayObserverSettings::paper(dt)).py_err(py)?,
+        })
+    }
+
+    /// One tick: fuse the echo y, then propagate with the sent position u. Returns the
+    /// delay estimate in seconds, within [tau_min, tau_max]. A NaN or infinite y skips the
+    /// update (counted in .skipped); a non-finite u raises InputError.
+    fn step(&mut self, py: Python<'_>, u: f64, y: f64) -> PyResult<f64> {
+        self.inner.step(u, y).py_err(py)
+    }
+
+    /// Step over whole arrays u (T,) and y (T,) in one call; returns the estimates (T,).
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        u: numpy::PyArrayLike1<'py, f64, numpy::AllowTypeChange>,
+        y: numpy::PyArrayLike1<'py, f64, numpy::AllowTypeChange>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let u = u.as_array().to_vec();
+        let y = y.as_array().to_vec();
+        if u.len() != y.len() {
+            return Err(input_err(
+                py,
+                "y",
+                format!("must have the length of u ({}), got {}", u.len(), y.len()),
+            ));
+        }
+        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+            return Err(input_err(py, &format!("u[{i}]"), "must be finite"));
+        }
+        let inner = &mut self.inner;
+        let out = py.detach(move || -> teleop_core::Result<Vec<f64>> {
+            let mut out = Vec::with_capacity(u.len());
+            for (&uk, &yk) in u.iter().zip(y.iter()) {
+                out.push(inner.step(uk, yk)?);
+            }
+            Ok(out)
+        });
+        Ok(out.py_err(py)?.into_pyarray(py))
+    }
+
+    /// Delay estimate (s).
+    #[getter]
+    fn tau(&self) -> f64 {
+        self.inner.tau()
+    }
+
+    /// State estimate [w; tau], shape (order + 1,).
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.x_vec().into_pyarray(py)
+    }
+
+    /// Covariance of [w; tau], shape (order + 1, order + 1).
+    #[getter(P)]
+    fn p<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let s = self.inner.settings().order + 1;
+        self.inner.p_row_major().into_pyarray(py).reshape([s, s])
+    }
+
+    /// Measurements skipped (NaN or infinite echoes).
+    #[getter]
+    fn skipped(&self) -> u64 {
+        self.inner.skipped()
+    }
+
+    /// Re-acquisitions made by the change detector.
+    #[getter]
+    fn reacquisitions(&self) -> u64 {
+        self.inner.reacquisitions()
+    }
+
+    /// Averaged normalised innovation squared watched by the change detector.
+    #[getter]
+    fn nis_avg(&self) -> f64 {
+        self.inner.nis_avg()
+    }
+
+    /// Padé order.
+    #[getter]
+    fn order(&self) -> usize {
+        self.inner.settings().order
+    }
+
+    /// Tick (s).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.settings().dt
+    }
+
+    /// Lower bound of the estimate (s).
+    #[getter]
+    fn tau_min(&self) -> f64 {
+        self.inner.settings().tau_min
+    }
+
+    /// Upper bound of the estimate (s).
+    #[getter]
+    fn tau_max(&self) -> f64 {
+        self.inner.settings().tau_max
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.inner.settings();
+        format!(
+            "DelayObserver(order={}, dt={}, tau={:.6}, tau_min={}, tau_max={}, reacquire={})",
+            s.order,
+            s.dt,
+            self.inner.tau(),
+            s.tau_min,
+            s.tau_max,
+            if s.reacquire { "True" } else { "False" }
+        )
+    }
+}

@@ -1,0 +1,191 @@
+//! The one mapping from `teleop_core::Error` to Python exceptions, and the argument
+//! readers that refuse bad input with an `InputError` naming the argument.
+//!
+//! The exception classes are defined in Python (`teleop_asp/errors.py`), since
+//! `ConfigError` subclasses both `TeleopError` and `ValueError`; they are imported on first
+//! use and cached.
+
+use numpy::{AllowTypeChange, PyArrayLike1, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyDict, PyType};
+use teleop_core::Error;
+
+const ERRORS_MODULE: &str = "teleop_asp.errors";
+
+static CONFIG_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static NUMERICAL_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// Nothing to add to the module: the classes live in `teleop_asp.errors`. Kept so that
+/// every family registers the same way.
+pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+    Ok(())
+}
+
+fn build(
+    py: Python<'_>,
+    cell: &'static PyOnceLock<Py<PyType>>,
+    name: &str,
+    msg: String,
+    kwargs: &[(&str, &str)],
+) -> PyErr {
+    let make = || -> PyResult<PyErr> {
+        let cls = cell.import(py, ERRORS_MODULE, name)?;
+        let kw = PyDict::new(py);
+        for (k, v) in kwargs {
+            kw.set_item(k, v)?;
+        }
+        let exc = cls.call((msg.as_str(),), Some(&kw))?;
+        Ok(PyErr::from_value(exc))
+    };
+    // If the exception itself cannot be built, raise why (an ImportError, say).
+    make().unwrap_or_else(|e| e)
+}
+
+/// The Python exception for a core error: `Config` → `ConfigError(msg, field=, value=)`,
+/// `Input` → `InputError(msg, field=)`, `Numerical` → `NumericalError(msg)`.
+pub fn core_err(py: Python<'_>, e: Error) -> PyErr {
+    let msg = e.to_string();
+    match &e {
+        Error::Config { field, value, .. } => build(
+            py,
+            &CONFIG_ERROR,
+            "ConfigError",
+            msg,
+            &[("field", field), ("value", value)],
+        ),
+        Error::Input { field, .. } => {
+            build(py, &INPUT_ERROR, "InputError", msg, &[("field", field)])
+        }
+        Error::Numerical { .. } => build(py, &NUMERICAL_ERROR, "NumericalError", msg, &[]),
+    }
+}
+
+/// An `InputError` for argument `field`.
+pub fn input_err(py: Python<'_>, field: &str, reason: impl Into<String>) -> PyErr {
+    core_err(py, Error::input(field, reason))
+}
+
+/// A `ConfigError` for setting `field` holding `value`.
+pub fn config_err(
+    py: Python<'_>,
+    field: &str,
+    value: impl std::fmt::Display,
+    reason: impl Into<String>,
+) -> PyErr {
+    core_err(py, Error::config(field, value, reason))
+}
+
+/// `teleop_core::Result<T>` → `PyResult<T>`: `core_call().py_err(py)?`.
+pub trait IntoPyResult<T> {
+    /// Map the error with [`core_err`].
+    fn py_err(self, py: Python<'_>) -> PyResult<T>;
+}
+
+impl<T> IntoPyResult<T> for teleop_core::Result<T> {
+    fn py_err(self, py: Python<'_>) -> PyResult<T> {
+        self.map_err(|e| core_err(py, e))
+    }
+}
+
+/// Borrow `obj` as a 1-D float64 array of length `len` (any sequence convertible to
+/// float64 is accepted and copied once). Refuses anything else with an `InputError`
+/// naming `field` and the expected shape. Does not check finiteness.
+pub fn read_array1<'py>(
+    obj: &Bound<'py, PyAny>,
+    field: &str,
+    len: usize,
+) -> PyResult<PyArrayLike1<'py, f64, AllowTypeChange>> {
+    let py = obj.py();
+    let arr = obj
+        .extract::<PyArrayLike1<'py, f64, AllowTypeChange>>()
+        .map_err(|_| {
+            input_err(
+                py,
+                field,
+                format!("expected a 1-D float64 array of shape ({len},)"),
+            )
+        })?;
+    if arr.len() != len {
+        return Err(input_err(
+            py,
+            field,
+            format!(
+                "expected a 1-D float64 array of shape ({len},), got shape {:?}",
+                arr.shape()
+            ),
+        ));
+    }
+    Ok(arr)
+}
+
+/// As [`read_array1`], copied into a `Vec`.
+pub fn read_vec(obj: &Bound<'_, PyAny>, field: &str, len: usize) -> PyResult<Vec<f64>> {
+    Ok(read_array1(obj, field, len)?.as_array().to_vec())
+}
+
+/// As [`read_array1`] with the length fixed at compile time, copied into `[f64; N]`
+/// without touching the heap when `obj` already is a float64 array.
+pub fn read_fixed<const N: usize>(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<[f64; N]> {
+    let arr = read_array1(obj, field, N)?;
+    let mut out = [0.0; N];
+    for (o, v) in out.iter_mut().zip(arr.as_array().iter()) {
+        *o = *v;
+    }
+    Ok(out)
+}
+
+/// As [`read_vec`], also refusing NaN and ±∞ (the error names the index, `"u[2]"`).
+pub fn read_finite_vec(obj: &Bound<'_, PyAny>, field: &str, len: usize) -> PyResult<Vec<f64>> {
+    let v = read_vec(obj, field, len)?;
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(input_err(
+            obj.py(),
+            &format!("{field}[{i}]"),
+            format!("must be finite, got {}", v[i]),
+        ));
+    }
+    Ok(v)
+}
+
+/// A covariance given as a length-`n` diagonal (1-D) or an `n × n` matrix (2-D), as a
+/// `DMatrix`. A diagonal is checked here entry by entry (the error names `"q[3]"`): each
+/// must be finite and `≥ 0`, or `> 0` when `definite`; a full matrix is returned as is for
+/// the core's own symmetry and definiteness checks. Any other shape is an `InputError`
+/// naming `field` and the accepted shapes.
+pub fn read_covariance(
+    obj: &Bound<'_, PyAny>,
+    field: &str,
+    n: usize,
+    definite: bool,
+) -> PyResult<nalgebra::DMatrix<f64>> {
+    use numpy::{PyArrayLikeDyn, PyUntypedArrayMethods};
+    let py = obj.py();
+    let shape_err = |got: String| {
+        input_err(
+            py,
+            field,
+            format!("expected shape ({n},) or ({n}, {n}) of float64, got {got}"),
+        )
+    };
+    let arr = obj
+        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
+        .map_err(|_| shape_err("a value that is not a float array".into()))?;
+    let view = arr.as_array();
+    match *arr.shape() {
+        [len] if len == n => {
+            let d: Vec<f64> = view.iter().copied().collect();
+            if definite {
+                teleop_core::validate::diag_positive(field, &d).py_err(py)?;
+            } else {
+                teleop_core::validate::diag_nonneg(field, &d).py_err(py)?;
+            }
+            Ok(nalgebra::DMatrix::from_diagonal(
+                &nalgebra::DVector::from_vec(d),
+            ))
+        }
+        [r, c] if r == n && c == n => Ok(nalgebra::DMatrix::from_fn(n, n, |i, j| view[[i, j]])),
+        ref s => Err(shape_err(format!("shape {s:?}"))),
+    }
+}

@@ -1,0 +1,308 @@
+//! `Ieaob`: the IEAOB (3), (13), (21)–(23) of the 1-DOF Phantom joint (37).
+
+use nalgebra::{SMatrix, SVector, Vector1};
+use numpy::ndarray::Array2;
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn, PyUntypedArrayMethods,
+};
+use pyo3::prelude::*;
+use pyo3::types::PyType;
+use teleop_core::estimation::ieaob::{IeaobSettings, JumpSettings, PhantomJoint1Ieaob, Side};
+use teleop_core::model::PhantomJoint1;
+
+use crate::errors::{config_err, input_err, read_covariance, read_vec, IntoPyResult};
+
+const S: usize = 6;
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Ieaob>()
+}
+
+/// A float or a one-element array (shape (), (1,) or (1, 1)) as f64; `shapes` names the
+/// accepted shapes in the error.
+fn read_scalar(obj: &Bound<'_, PyAny>, field: &str, shapes: &str) -> PyResult<f64> {
+    if let Ok(v) = obj.extract::<f64>() {
+        return Ok(v);
+    }
+    let py = obj.py();
+    let err = |got: String| {
+        input_err(
+            py,
+            field,
+            format!("expected a float or shape {shapes}, got {got}"),
+        )
+    };
+    let arr = obj
+        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
+        .map_err(|_| err("a value that is not a float array".into()))?;
+    match arr.shape() {
+        [] | [1] | [1, 1] => Ok(arr.as_array().iter().copied().next().unwrap_or(f64::NAN)),
+        s => Err(err(format!("shape {s:?}"))),
+    }
+}
+
+fn to_static(m: &nalgebra::DMatrix<f64>) -> SMatrix<f64, S, S> {
+    SMatrix::from_fn(|i, j| m[(i, j)])
+}
+
+/// A (T,) or (T, 1) array as a Vec of length T.
+fn read_series(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vec<f64>> {
+    let py = obj.py();
+    let err = |got: String| {
+        input_err(
+            py,
+            field,
+            format!("expected shape (T,) or (T, 1) of float64, got {got}"),
+        )
+    };
+    let arr = obj
+        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
+        .map_err(|_| err("a value that is not a float array".into()))?;
+    match arr.shape() {
+        [_] | [_, 1] => Ok(arr.as_array().iter().copied().collect()),
+        s => Err(err(format!("shape {s:?}"))),
+    }
+}
+
+/// The IEAOB of one 1-DOF Phantom joint (eqs. 3, 13, 21-23, 37): an extended Kalman
+/// filter over X = [q, qd, M, v_v, v_c, T_ext] with the measurement y = q + noise.
+///
+/// side is "master" (+T_h) or "slave" (-T_e, also the VIM's virtual slave). x0, q, r,
+/// p0 default to the tuned settings of docs/ieaob.md with that side's x0 of section IV.A;
+/// q is the variance added per tick (Q_c = q / dt), r the variance of one measurement
+/// (rad^2). q and p0 are a length-6 diagonal or a 6x6 matrix. Beyond the paper, a CUSUM
+/// test on the normalised innovation (cusum_drift, cusum_threshold) detects an unexplained
+/// force and re-opens the variances of q, qd and T_ext (jump_var_q, jump_var_qd,
+/// jump_var_t), then rests for refractory ticks; detect=False turns it off. Ieaob.paper()
+/// gives section IV.A as printed.
+#[pyclass(module = "teleop_asp._core")]
+pub struct Ieaob {
+    inner: PhantomJoint1Ieaob,
+}
+
+#[allow(clippy::too_many_arguments)]
+#[pymethods]
+impl Ieaob {
+    #[new]
+    #[pyo3(signature = (
+        side, dt = 1e-3, x0 = None, q = None, r = None, p0 = None, *, eps = 1e-3,
+        m_min = 1e-5, detect = true, cusum_drift = 0.5, cusum_threshold = 10.0,
+        jump_var_q = 1e-6, jump_var_qd = 1e-2, jump_var_t = 1e-4, refractory = 200
+    ))]
+    fn new(
+        py: Python<'_>,
+        side: &str,
+        dt: f64,
+        x0: Option<&Bound<'_, PyAny>>,
+        q: Option<&Bound<'_, PyAny>>,
+        r: Option<&Bound<'_, PyAny>>,
+        p0: Option<&Bound<'_, PyAny>>,
+        eps: f64,
+        m_min: f64,
+        detect: bool,
+        cusum_drift: f64,
+        cusum_threshold: f64,
+        jump_var_q: f64,
+        jump_var_qd: f64,
+        jump_var_t: f64,
+        refractory: i64,
+    ) -> PyResult<Self> {
+        let side: Side = side.parse().py_err(py)?;
+        let mut s = IeaobSettings::phantom(side, dt);
+        if let Some(x0) = x0 {
+            s.x0 = SVector::from_column_slice(&read_vec(x0, "x0", S)?);
+        }
+        if let Some(q) = q {
+            s.q = to_static(&read_covariance(q, "q", S, false)?);
+        }
+        if let Some(r) = r {
+            s.r = SMatrix::<f64, 1, 1>::new(read_scalar(r, "r", "(1, 1)")?);
+        }
+        if let Some(p0) = p0 {
+            s.p0 = to_static(&read_covariance(p0, "p0", S, true)?);
+        }
+        s.eps = eps;
+        let refractory = u32::try_from(refractory).map_err(|_| {
+            config_err(
+                py,
+                "refractory",
+                refractory,
+                "must be an integer in 0..=4294967295",
+            )
+        })?;
+        s.jump = detect.then_some(JumpSettings {
+            drift: cusum_drift,
+            threshold: cusum_threshold,
+            var_q: jump_var_q,
+            var_qd: jump_var_qd,
+            var_t: jump_var_t,
+            refractory,
+        });
+        let model = PhantomJoint1::new(m_min).py_err(py)?;
+        Ok(Self {
+            inner: PhantomJoint1Ieaob::new(model, side, s).py_err(py)?,
+        })
+    }
+
+    /// Section IV.A as printed for side: R = 1e-4, Q = diag(1e-7 x5, 1e-6),
+    /// P0 = diag(1e-6 x5, 1e-4), that side's x0; the force-jump detector off.
+    #[classmethod]
+    #[pyo3(signature = (side, dt = 1e-3))]
+    fn paper(_cls: &Bound<'_, PyType>, py: Python<'_>, side: &str, dt: f64) -> PyResult<Self> {
+        let side: Side = side.parse().py_err(py)?;
+        let s = IeaobSettings::phantom_paper(side, dt);
+        Ok(Self {
+            inner: PhantomJoint1Ieaob::new(PhantomJoint1::default(), side, s).py_err(py)?,
+        })
+    }
+
+    /// One tick: fuse the measured position y of this tick, then propagate over the tick
+    /// with the torque u. Returns the estimate for the next tick, shape (6,). y and u are
+    /// floats or length-1 arrays. A NaN or infinite y skips the update (counted in
+    /// .skipped); a non-finite u raises InputError and leaves the state untouched.
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        y: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let y = read_scalar(y, "y", "(1,)")?;
+        let u = read_scalar(u, "u", "(1,)")?;
+        let x = self
+            .inner
+            .step(&Vector1::new(y), &Vector1::new(u))
+            .py_err(py)?;
+        Ok(PyArray1::from_slice(py, x.as_slice()))
+    }
+
+    /// step over whole arrays y, u of shape (T,) or (T, 1) in one call (the GIL
+    /// released); returns the estimates, shape (T, 6). A non-finite u anywhere raises
+    /// InputError before any tick runs.
+    fn run<'py>(
+        &mut self,
+        py: Python<'py>,
+        y: &Bound<'py, PyAny>,
+        u: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let y = read_series(y, "y")?;
+        let u = read_series(u, "u")?;
+        if u.len() != y.len() {
+            return Err(input_err(
+                py,
+                "u",
+                format!("expected the length of y ({}), got {}", y.len(), u.len()),
+            ));
+        }
+        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+            return Err(input_err(
+                py,
+                "u",
+                format!("must be finite, got u[{i}] = {}", u[i]),
+            ));
+        }
+        let inner = &mut self.inner;
+        let out = py.detach(move || -> teleop_core::Result<Array2<f64>> {
+            let mut out = Array2::<f64>::zeros((y.len(), S));
+            for (k, (&yk, &uk)) in y.iter().zip(u.iter()).enumerate() {
+                let x = inner.step(&Vector1::new(yk), &Vector1::new(uk))?;
+                for (o, v) in out.row_mut(k).iter_mut().zip(x.iter()) {
+                    *o = *v;
+                }
+            }
+            Ok(out)
+        });
+        Ok(out.py_err(py)?.into_pyarray(py))
+    }
+
+    /// State estimate [q, qd, M, v_v, v_c, T_ext], shape (6,).
+    #[getter]
+    fn x<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_slice(py, self.inner.x().as_slice())
+    }
+
+    /// Its covariance, shape (6, 6).
+    #[getter(P)]
+    fn p<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let p = self.inner.p();
+        Array2::from_shape_fn((S, S), |(i, j)| p[(i, j)]).into_pyarray(py)
+    }
+
+    /// Measurements skipped as NaN or infinite.
+    #[getter]
+    fn skipped(&self) -> u64 {
+        self.inner.skipped()
+    }
+
+    /// How many times the force-jump detector fired.
+    #[getter]
+    fn detections(&self) -> u64 {
+        self.inner.detections()
+    }
+
+    /// The detector's CUSUM statistics [g+, g-], shape (2,).
+    #[getter]
+    fn cusum<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let (gp, gn) = self.inner.cusum();
+        PyArray1::from_slice(py, &[gp[0], gn[0]])
+    }
+
+    /// Normalised innovation squared of the last fused measurement (0 before any).
+    #[getter]
+    fn nis(&self) -> f64 {
+        self.inner.nis()
+    }
+
+    /// "master" or "slave".
+    #[getter]
+    fn side(&self) -> &'static str {
+        self.inner.side().as_str()
+    }
+
+    /// Tick (s).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.inner.dt()
+    }
+
+    /// Number of states, 6.
+    #[getter]
+    fn n_states(&self) -> usize {
+        S
+    }
+
+    /// Smoothing velocity of the Coulomb sign tanh(qd / eps), rad/s.
+    #[getter]
+    fn eps(&self) -> f64 {
+        self.inner.eps()
+    }
+
+    /// Floor of the inertia estimate (kg m^2).
+    #[getter]
+    fn m_min(&self) -> f64 {
+        self.inner.model().m_min()
+    }
+
+    /// Whether the force-jump detector runs.
+    #[getter]
+    fn detect(&self) -> bool {
+        self.inner.jump().is_some()
+    }
+
+    fn __repr__(&self) -> String {
+        let x = self.inner.x();
+        format!(
+            "Ieaob(side='{}', dt={}, detect={}, M={:.4e}, v_v={:.4e}, v_c={:.4e}, T_ext={:.4e})",
+            self.inner.side(),
+            self.inner.dt(),
+            if self.inner.jump().is_some() {
+                "True"
+            } else {
+                "False"
+            },
+            x[2],
+            x[3],
+            x[4],
+            x[5]
+        )
+    }
+}

@@ -1,0 +1,123 @@
+"""Type stub of the compiled extension ``teleop_asp._core`` (hand-written, kept exact)."""
+
+from typing import final
+
+import numpy as np
+import numpy.typing as npt
+
+PADE_MAX_ORDER: int
+
+def pade_ss(
+    tau: float, order: int, dt: float | None = None, realization: str = "paper"
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
+    """Padé approximation of e^{-tau s} in state space, eqs. (16)-(18)."""
+
+def pade_ss_dtau(
+    tau: float, order: int, realization: str = "paper"
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], float]:
+    """Exact derivatives (dA, dB, dC, dD) of pade_ss with respect to tau."""
+
+@final
+class DelayObserver:
+    """Round-trip delay observer (eqs. 16-20) with change detection and re-acquisition."""
+
+    def __new__(
+        cls,
+        order: int = 2,
+        dt: float = 1e-3,
+        tau0: float = 0.1,
+        tau_min: float = 0.01,
+        tau_max: float = 0.5,
+        q: npt.ArrayLike | None = None,
+        r: float = 1e-6,
+        p0: npt.ArrayLike | None = None,
+        *,
+        reacquire: bool = True,
+        bank_size: int = 50,
+        bank_window: float = 0.02,
+        detect_window: float = 0.02,
+        detect_threshold: float = 4.0,
+        holdoff: float = 0.03,
+    ) -> DelayObserver: ...
+    @classmethod
+    def paper(cls, dt: float = 1e-3) -> DelayObserver:
+        """The settings printed in section IV.A."""
+    def step(self, u: float, y: float) -> float:
+        """Fuse the echo y, propagate with u; return the delay estimate (s)."""
+    def run(self, u: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Step over whole arrays (T,); return the estimates (T,)."""
+    @property
+    def tau(self) -> float: ...
+    @property
+    def x(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def P(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def skipped(self) -> int: ...
+    @property
+    def reacquisitions(self) -> int: ...
+    @property
+    def nis_avg(self) -> float: ...
+    @property
+    def order(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def tau_min(self) -> float: ...
+    @property
+    def tau_max(self) -> float: ...
+
+@final
+class Ieaob:
+    """The IEAOB (eqs. 3, 13, 21-23) of one 1-DOF Phantom joint (eq. 37)."""
+
+    def __new__(
+        cls,
+        side: str,
+        dt: float = 1e-3,
+        x0: npt.ArrayLike | None = None,
+        q: npt.ArrayLike | None = None,
+        r: npt.ArrayLike | None = None,
+        p0: npt.ArrayLike | None = None,
+        *,
+        eps: float = 1e-3,
+        m_min: float = 1e-5,
+        detect: bool = True,
+        cusum_drift: float = 0.5,
+        cusum_threshold: float = 10.0,
+        jump_var_q: float = 1e-6,
+        jump_var_qd: float = 1e-2,
+        jump_var_t: float = 1e-4,
+        refractory: int = 200,
+    ) -> Ieaob: ...
+    @classmethod
+    def paper(cls, side: str, dt: float = 1e-3) -> Ieaob:
+        """Section IV.A as printed for side, the force-jump detector off."""
+    def step(self, y: npt.ArrayLike, u: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Fuse y of this tick, propagate with u; return the estimate for the next tick (6,)."""
+    def run(self, y: npt.ArrayLike, u: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """step over whole arrays (T,) or (T, 1); return the estimates (T, 6)."""
+    @property
+    def x(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def P(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def skipped(self) -> int: ...
+    @property
+    def detections(self) -> int: ...
+    @property
+    def cusum(self) -> npt.NDArray[np.float64]: ...
+    @property
+    def nis(self) -> float: ...
+    @property
+    def side(self) -> str: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def n_states(self) -> int: ...
+    @property
+    def eps(self) -> float: ...
+    @property
+    def m_min(self) -> float: ...
+    @property
+    def detect(self) -> bool: ...

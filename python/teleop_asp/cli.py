@@ -1,0 +1,48 @@
+"""Command-line entry point ``teleop-asp``."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``teleop-asp``.
+
+    Returns
+    -------
+    argparse.ArgumentParser
+        Parser with one subcommand per action.
+    """
+    parser = argparse.ArgumentParser(
+        prog="teleop-asp",
+        description="Bilateral teleoperation over delayed networks.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("demo", help="run a short demonstration")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``teleop-asp``.
+
+    Parameters
+    ----------
+    argv : sequence of str or None, optional
+        Arguments without the program name; ``None`` reads ``sys.argv``.
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
+    args = build_parser().parse_args(argv)
+    if args.command == "demo":
+        from .demo import demo
+
+        return demo(args)
+    raise AssertionError(f"unhandled command {args.command!r}")  # argparse forbids this
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

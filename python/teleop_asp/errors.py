@@ -1,0 +1,69 @@
+"""Exceptions raised by teleop-asp.
+
+Every error the Rust core reports reaches Python as one of these; all derive from
+:class:`TeleopError`, and the setting/input errors are also :class:`ValueError`.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ConfigError", "InputError", "NumericalError", "TeleopError"]
+
+
+class TeleopError(Exception):
+    """Base class of every error raised by teleop-asp."""
+
+
+class ConfigError(TeleopError, ValueError):
+    """An invalid setting.
+
+    Parameters
+    ----------
+    message : str
+        Human-readable description, naming the field, its value and why it was refused.
+    field : str or None, optional
+        Name of the offending setting, e.g. ``"tau"`` or ``"q[3]"``.
+    value : str or None, optional
+        The offending value, as text.
+
+    Attributes
+    ----------
+    field : str or None
+        Name of the offending setting.
+    value : str or None
+        The offending value, as text.
+    """
+
+    field: str | None
+    value: str | None
+
+    def __init__(self, message: str, *, field: str | None = None, value: str | None = None):
+        super().__init__(message)
+        self.field = field
+        self.value = value
+
+
+class InputError(TeleopError, ValueError):
+    """An invalid per-call input (wrong shape, non-finite value where one is required).
+
+    Parameters
+    ----------
+    message : str
+        Human-readable description, naming the argument and the expected shape.
+    field : str or None, optional
+        Name of the offending argument.
+
+    Attributes
+    ----------
+    field : str or None
+        Name of the offending argument.
+    """
+
+    field: str | None
+
+    def __init__(self, message: str, *, field: str | None = None):
+        super().__init__(message)
+        self.field = field
+
+
+class NumericalError(TeleopError, ArithmeticError):
+    """A numerical failure, e.g. a covariance that is not positive definite."""

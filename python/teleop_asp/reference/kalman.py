@@ -1,0 +1,75 @@
+"""Kalman-filter building blocks shared by the NumPy reference observers.
+
+These are the readable statements of what ``crates/teleop-core/src/estimation/kalman.rs``
+computes; the Rust core and these functions are checked against each other.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+
+def symmetrize(P: FloatArray) -> FloatArray:
+    """Return the symmetric part ``(P + Pᵀ) / 2`` of a square matrix.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, n)
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+    """
+    return np.asarray(0.5 * (P + P.T), dtype=np.float64)
+
+
+def joseph_update(
+    x: FloatArray, P: FloatArray, nu: FloatArray, H: FloatArray, R: FloatArray
+) -> tuple[FloatArray, FloatArray, float]:
+    """Fuse one measurement: Kalman gain from a Cholesky factor, Joseph-form covariance.
+
+    ``S = H P Hᵀ + R`` is factored (never inverted), ``K = P Hᵀ S⁻¹``,
+    ``x⁺ = x + K ν`` and ``P⁺ = (I − K H) P (I − K H)ᵀ + K R Kᵀ``, symmetrised.
+
+    Parameters
+    ----------
+    x : ndarray, shape (s,)
+        Prior state.
+    P : ndarray, shape (s, s)
+        Prior covariance.
+    nu : ndarray, shape (m,)
+        Innovation ``y − h(x)``.
+    H : ndarray, shape (m, s)
+        Measurement Jacobian.
+    R : ndarray, shape (m, m)
+        Measurement covariance.
+
+    Returns
+    -------
+    x : ndarray, shape (s,)
+        Posterior state.
+    P : ndarray, shape (s, s)
+        Posterior covariance.
+    nis : float
+        Normalised innovation squared ``νᵀ S⁻¹ ν``.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        If ``S`` is not positive definite.
+    """
+    S = H @ P @ H.T + R
+    L = np.linalg.cholesky(S)
+    PHt = P @ H.T
+    # K = P Hᵀ S⁻¹, through two triangular solves of S Kᵀ = H P.
+    Kt = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T))
+    K = Kt.T
+    z = np.linalg.solve(L, nu)
+    nis = float(z @ z)
+    x_new = x + K @ nu
+    IKH = np.eye(x.shape[0]) - K @ H
+    P_new = IKH @ P @ IKH.T + K @ R @ K.T
+    return x_new, symmetrize(P_new), nis
