@@ -104,16 +104,7 @@ pub fn spd<R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
     field: &str,
     m: &Matrix<f64, R, C, S>,
 ) -> Result<()> {
-    let (n, nc) = m.shape();
-    if n != nc || n == 0 {
-        return Err(Error::config(
-            field,
-            format!("{n}x{nc} matrix"),
-            "must be a non-empty square matrix",
-        ));
-    }
-    let a = DMatrix::from_fn(n, n, |i, j| m[(i, j)]);
-    spd_dense(field, a)
+    spd_dense(field, square_copy(field, m)?)
 }
 
 /// As [`spd`], for an `n × n` matrix stored row-major in `data` (length `n²`).
@@ -142,6 +133,22 @@ fn spd_dense(field: &str, a: DMatrix<f64>) -> Result<()> {
         ));
     }
     Ok(())
+}
+
+/// A dynamic copy of `m`, refused unless it is square and non-empty.
+fn square_copy<R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
+    field: &str,
+    m: &Matrix<f64, R, C, S>,
+) -> Result<DMatrix<f64>> {
+    let (n, nc) = m.shape();
+    if n != nc || n == 0 {
+        return Err(Error::config(
+            field,
+            format!("{n}x{nc} matrix"),
+            "must be a non-empty square matrix",
+        ));
+    }
+    Ok(DMatrix::from_fn(n, n, |i, j| m[(i, j)]))
 }
 
 /// Every entry finite and the matrix symmetric; returns the largest absolute entry.
@@ -183,15 +190,8 @@ pub fn psd<R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
     field: &str,
     m: &Matrix<f64, R, C, S>,
 ) -> Result<()> {
-    let (n, nc) = m.shape();
-    if n != nc || n == 0 {
-        return Err(Error::config(
-            field,
-            format!("{n}x{nc} matrix"),
-            "must be a non-empty square matrix",
-        ));
-    }
-    let a = DMatrix::from_fn(n, n, |i, j| m[(i, j)]);
+    let a = square_copy(field, m)?;
+    let n = a.nrows();
     let scale = finite_symmetric(field, &a)?;
     let eig_min = a.symmetric_eigenvalues().min();
     if eig_min < -(n as f64) * f64::EPSILON * scale {

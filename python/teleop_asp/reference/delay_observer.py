@@ -368,12 +368,18 @@ class DelayObserver:
             if self.reacquire:
                 e = y - (self._bank_w @ self.C1 + self.D * u)
                 self._bank_J = (1.0 - self._beta) * self._bank_J + self._beta * (e * e)
-            self.x, self.P, nis = delay_update(self.x, self.P, u, y, self.C1, self.D, self.r)
-            self.nis_avg = (1.0 - self._alpha) * self.nis_avg + self._alpha * nis
-            if self._cool > 0:
-                self._cool -= 1
-            elif self.reacquire and self.nis_avg > self.detect_threshold:
-                self._reacquire_now()
+            try:
+                self.x, self.P, nis = delay_update(self.x, self.P, u, y, self.C1, self.D, self.r)
+            except np.linalg.LinAlgError:
+                # As the Rust core: cannot happen with r > 0 and P kept PSD; if it does,
+                # the measurement is dropped like a non-finite one.
+                self.skipped += 1
+            else:
+                self.nis_avg = (1.0 - self._alpha) * self.nis_avg + self._alpha * nis
+                if self._cool > 0:
+                    self._cool -= 1
+                elif self.reacquire and self.nis_avg > self.detect_threshold:
+                    self._reacquire_now()
         else:
             self.skipped += 1
         self.x[n] = min(max(self.x[n], self.tau_min), self.tau_max)

@@ -288,7 +288,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             return Err(Error::config(format!("x0[{k}]"), x0[k], reason));
         }
         check_diagonal("q", &q, false)?;
-        check_psd("q", &q)?;
+        validate::psd("q", &q)?;
         if N == 1 {
             validate::positive("r", r[(0, 0)])?;
         } else {
@@ -603,48 +603,6 @@ fn check_diagonal<const A: usize>(
                 format!("must be finite and {need}"),
             ));
         }
-    }
-    Ok(())
-}
-
-/// Finite, symmetric (as [`validate::spd`]) and positive semi-definite: the smallest
-/// eigenvalue is `≥ −A·ε·max|λ|` (rounding of an exactly singular matrix).
-fn check_psd<const A: usize>(field: &str, m: &SMatrix<f64, A, A>) -> Result<()> {
-    let mut scale = 0.0_f64;
-    for i in 0..A {
-        for j in 0..A {
-            let v = m[(i, j)];
-            if !v.is_finite() {
-                return Err(Error::config(
-                    format!("{field}[{i},{j}]"),
-                    v,
-                    "must be finite",
-                ));
-            }
-            scale = scale.max(v.abs());
-        }
-    }
-    for i in 0..A {
-        for j in (i + 1)..A {
-            if (m[(i, j)] - m[(j, i)]).abs() > validate::SYMMETRY_RTOL * scale {
-                return Err(Error::config(
-                    format!("{field}[{i},{j}]"),
-                    m[(i, j)],
-                    format!("must equal {field}[{j},{i}] = {} (symmetric)", m[(j, i)]),
-                ));
-            }
-        }
-    }
-    // Construction only: a dynamic copy is fine here.
-    let eig = nalgebra::DMatrix::from_fn(A, A, |i, j| m[(i, j)]).symmetric_eigenvalues();
-    let big = eig.iter().fold(0.0_f64, |a, v| a.max(v.abs()));
-    let small = eig.iter().fold(f64::INFINITY, |a, &v| a.min(v));
-    if small < -(A as f64) * f64::EPSILON * big {
-        return Err(Error::config(
-            field,
-            format!("min eigenvalue {small}"),
-            "must be positive semi-definite",
-        ));
     }
     Ok(())
 }
