@@ -287,15 +287,15 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             let k = Self::THETA + i;
             return Err(Error::config(format!("x0[{k}]"), x0[k], reason));
         }
-        check_diagonal("q", &q, false)?;
+        validate::diag_nonneg("q", q.diagonal().as_slice())?;
         validate::psd("q", &q)?;
         if N == 1 {
             validate::positive("r", r[(0, 0)])?;
         } else {
-            check_diagonal("r", &r, true)?;
+            validate::diag_positive("r", r.diagonal().as_slice())?;
         }
         validate::spd("r", &r)?;
-        check_diagonal("p0", &p0, true)?;
+        validate::diag_positive("p0", p0.diagonal().as_slice())?;
         validate::spd("p0", &p0)?;
         validate::positive("eps", eps)?;
         if let Some(j) = &jump {
@@ -584,27 +584,6 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     pub fn model(&self) -> &R {
         &self.model
     }
-}
-
-/// Diagonal entries finite and `≥ 0` (`> 0` if `definite`); the error names `field[i]`.
-fn check_diagonal<const A: usize>(
-    field: &str,
-    m: &SMatrix<f64, A, A>,
-    definite: bool,
-) -> Result<()> {
-    for i in 0..A {
-        let v = m[(i, i)];
-        let ok = v.is_finite() && if definite { v > 0.0 } else { v >= 0.0 };
-        if !ok {
-            let need = if definite { "> 0" } else { ">= 0" };
-            return Err(Error::config(
-                format!("{field}[{i}]"),
-                v,
-                format!("must be finite and {need}"),
-            ));
-        }
-    }
-    Ok(())
 }
 
 #[cfg(test)]
