@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import pytest
 
-from teleop_asp import ConfigError, InputError
+from teleop_asp import ConfigError
 from teleop_asp.reference.baselines import cdob
 from teleop_asp.reference.controllers import Gains, friction
 
@@ -254,15 +254,15 @@ def test_missing_readings_and_bad_packets() -> None:
     q = s.outputs().q_hat
     s.step(math.nan, None)
     assert s.outputs().q_hat == q
-    before, tick = s.joint.torque, s.tick()
-    with pytest.raises(InputError):
-        s.step(0.0, _fwd(99, 0.0, 0.0, math.nan))
-    assert (s.tick(), s.joint.torque) == (tick, before)
+    tick = s.tick()
+    # An implausible packet is dropped as if lost and counted; the tick runs.
+    s.step(0.0, _fwd(99, 0.0, 0.0, math.nan))
+    assert (s.tick(), s.rejected) == (tick + 1, 1)
     assert s.held is not None and s.held.seq == 19
     tick = m.tick()
-    with pytest.raises(InputError):
-        m.step(0.0, _fb(99, math.inf, 0.0, 0.0))
-    assert m.tick() == tick
+    m.step(0.0, _fb(99, math.inf, 0.0, 0.0))
+    assert (m.tick(), m.rejected) == (tick + 1, 1)
+    assert m.held is not None and m.held.seq == 19
 
 
 # --- a short closed loop ----------------------------------------------------------------

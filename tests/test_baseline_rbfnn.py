@@ -10,7 +10,7 @@ from dataclasses import replace
 
 import pytest
 
-from teleop_asp import ConfigError, InputError
+from teleop_asp import ConfigError
 from teleop_asp.reference.baselines import rbfnn as a3
 
 DT = 1e-3
@@ -271,21 +271,17 @@ def test_a_missing_reading_holds_the_estimates() -> None:
     assert (pf.q, pf.qd) == (0.0, 0.0)
 
 
-def test_bad_packets_are_refused_without_changing_state() -> None:
+def test_bad_packets_are_dropped_as_if_lost() -> None:
     s = a3.RbfnnSlave(a3.RbfnnSettings.paper(), a3.Common())
-    with pytest.raises(InputError):
-        s.step(0.0, fwd(0, math.nan))
-    with pytest.raises(InputError):
-        s.step(0.0, a3.ForwardPacket(seq=0, sent=math.inf, q=0.0, qd=0.0))
-    assert s.tick == 0
+    s.step(0.0, fwd(0, math.nan))
+    s.step(0.0, a3.ForwardPacket(seq=0, sent=math.inf, q=0.0, qd=0.0))
+    assert (s.tick, s.rejected) == (2, 2)
     assert s.held is None
     m = a3.RbfnnMaster(a3.RbfnnSettings.paper(), a3.Common())
-    with pytest.raises(InputError):
-        m.step(0.0, fb(0, math.nan))
+    m.step(0.0, fb(0, math.nan))
     bad_echo = replace(fb(0, 0.0), echo=a3.Echo(seq=0, sent=0.0, q=math.nan))
-    with pytest.raises(InputError):
-        m.step(0.0, bad_echo)
-    assert m.tick == 0
+    m.step(0.0, bad_echo)
+    assert (m.tick, m.rejected) == (2, 2)
     assert m.held is None
 
 

@@ -26,7 +26,8 @@ DURATION = 2.0
 
 
 def _run(d: dict[str, Any]) -> tuple[dict[str, np.ndarray], dict[str, float], str | None]:
-    return _core.simulate(d)
+    arrays, counters, fault, _events = _core.simulate(d)
+    return arrays, counters, fault
 
 
 def _same_bits(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> bool:

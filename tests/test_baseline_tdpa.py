@@ -10,7 +10,7 @@ from collections import deque
 
 import pytest
 
-from teleop_asp import ConfigError, InputError
+from teleop_asp import ConfigError
 from teleop_asp.reference.baselines import tdpa, wave
 
 DT = 1e-3
@@ -90,9 +90,8 @@ def test_the_master_renders_the_scaled_force_and_holds_the_freshest() -> None:
     assert p.aux == (0.0, 0.0, 0.0, 0.0)
     m.step(0.0, _fb(2, 0.5))
     assert m.out.t_e_recv == 0.05
-    with pytest.raises(InputError):
-        m.step(0.0, _fb(9, math.inf))
-    assert m.tick == 3
+    m.step(0.0, _fb(9, math.inf))  # dropped as if lost, counted
+    assert (m.tick, m.rejected) == (4, 1)
 
 
 def test_the_slave_tracks_the_master_sample() -> None:

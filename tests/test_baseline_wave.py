@@ -12,7 +12,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from teleop_asp import ConfigError, InputError
+from teleop_asp import ConfigError
 from teleop_asp.reference.baselines import wave
 
 DT = 1e-3
@@ -187,10 +187,9 @@ def test_the_master_holds_the_freshest_packet_and_refuses_bad_ones() -> None:
     m.step(0.0, _fb(3, -0.1))
     assert m.held is not None and m.held.seq == 5
     assert m.receiver.out == 0.1
-    with pytest.raises(InputError):
-        bad = wave.FeedbackPacket(9, 9 * DT, 0.0, 0.0, 0.0, 0.0, 0.0, aux=(0, 0, math.nan, 0))
-        m.step(0.0, bad)
-    assert m.tick == 3
+    bad = wave.FeedbackPacket(9, 9 * DT, 0.0, 0.0, 0.0, 0.0, 0.0, aux=(0, 0, math.nan, 0))
+    m.step(0.0, bad)  # dropped as if lost, counted
+    assert (m.tick, m.rejected) == (4, 1)
     t, p = m.step(math.nan, _fb(10, 100.0))
     assert t == 0.5
     assert math.isfinite(p.q) and math.isfinite(p.qd)

@@ -8,12 +8,17 @@ observers' ``x0[2:5]`` or the Phantom defaults, the devices' torque limits). A s
 (300–800 ticks) of the Rust pair in closed loop: quantised encoder readings of a smooth
 motion, a few NaN readings (sometimes the very first), the slave's reading pressed beyond
 a wall for a stretch (so that the environment-torque estimates are non-zero), and packets
-carried with random per-packet delays (so they arrive late, out of order or stale). The
-twins get exactly the inputs the Rust controllers get (the Rust packets converted to the
-twin's dataclasses, ``aux`` and the echo included); after every tick the torque, every
-field of the packet sent and every entry of ``outputs()`` must agree to ``rtol = 1e-9``,
-``atol = 1e-12`` (an entry NaN on one side must be NaN on the other; the entries a twin
-does not fill are NaN in Rust).
+carried with random per-packet delays (so they arrive late, out of order or stale). In
+some runs a link corrupts packets now and then (a payload value made ±1e12, 2e6 or −5:
+beyond ``PACKET_MAX``, or ``IMPULSE_MAX``, the packet is dropped and counted, else taken as
+it is; the binding refuses NaN and ±∞ at construction) and the encoder reads a value
+beyond ``PACKET_MAX`` (a missing reading). The twins get exactly the inputs the Rust
+controllers get (the Rust packets converted to the twin's dataclasses, ``aux``, the echo
+and ``link_up`` included); after every tick the torque, every field of the packet sent and
+every entry of ``outputs()`` must agree to ``rtol = 1e-9``, ``atol = 1e-12`` (an entry NaN
+on one side must be NaN on the other; the entries a twin does not fill, ``safe`` among
+them, are NaN in Rust), and the packets dropped (``counters()["packets_rejected"]``,
+the twin's ``rejected``) exactly.
 """
 
 from __future__ import annotations
@@ -82,7 +87,9 @@ def common_of(s: Scenario, module: ModuleType) -> Any:
 
 
 def to_twin_forward(p: teleop_asp.ForwardPacket, module: ModuleType) -> Any:
-    return module.ForwardPacket(seq=p.seq, sent=p.sent, q=p.q, qd=p.qd, aux=tuple(p.aux))
+    return module.ForwardPacket(
+        seq=p.seq, sent=p.sent, q=p.q, qd=p.qd, aux=tuple(p.aux), link_up=p.link_up
+    )
 
 
 def to_twin_feedback(p: teleop_asp.FeedbackPacket, module: ModuleType) -> Any:
@@ -101,11 +108,54 @@ def to_twin_feedback(p: teleop_asp.FeedbackPacket, module: ModuleType) -> Any:
         impulse=p.impulse,
         echo=echo,
         aux=tuple(p.aux),
+        link_up=p.link_up,
+    )
+
+
+# What a corrupting link makes of a value (finite: the binding refuses NaN and ±∞).
+CORRUPTIONS = (1e12, -1e12, 2e6, -5.0)
+
+
+def corrupted(p: Any, rng: random.Random) -> Any:
+    """The binding's packet ``p`` with one payload value damaged (header intact)."""
+    v = rng.choice(CORRUPTIONS)
+    forward = isinstance(p, teleop_asp.ForwardPacket)
+    names = ["q", "qd", "aux"] if forward else ["q", "qd", "t_e", "torque", "impulse", "aux"]
+    if not forward and p.echo_seq is not None:
+        names.append("echo_q")
+    name = rng.choice(names)
+    aux = list(p.aux)
+    if name == "aux":
+        aux[rng.randrange(4)] = v
+    if forward:
+        f = {"q": p.q, "qd": p.qd, name: v}
+        return teleop_asp.ForwardPacket(p.seq, p.sent, f["q"], f["qd"], aux=aux)
+    f = {k: getattr(p, k) for k in ("q", "qd", "t_e", "torque", "impulse", "echo_q")}
+    f[name] = v
+    return teleop_asp.FeedbackPacket(
+        p.seq,
+        p.sent,
+        f["q"],
+        f["qd"],
+        f["t_e"],
+        f["torque"],
+        f["impulse"],
+        p.echo_seq,
+        p.echo_sent,
+        f["echo_q"],
+        aux=aux,
     )
 
 
 def forward_fields(p: Any) -> dict[str, Any]:
-    return {"seq": p.seq, "sent": p.sent, "q": p.q, "qd": p.qd, "aux": tuple(p.aux)}
+    return {
+        "seq": p.seq,
+        "sent": p.sent,
+        "q": p.q,
+        "qd": p.qd,
+        "aux": tuple(p.aux),
+        "link_up": p.link_up,
+    }
 
 
 def feedback_fields(p: Any) -> dict[str, Any]:
@@ -125,6 +175,7 @@ def feedback_fields(p: Any) -> dict[str, Any]:
         "echo_sent": echo[1],
         "echo_q": echo[2],
         "aux": tuple(p.aux),
+        "link_up": p.link_up,
     }
 
 
@@ -146,6 +197,7 @@ class Diff:
 
     def check(self, what: str, rust: Any, twin: Any) -> None:
         if rust is None or twin is None or isinstance(rust, int) or isinstance(twin, int):
+            # (bool is an int: link_up is compared exactly too)
             assert rust == twin, f"{what}: rust {rust!r} != twin {twin!r}"
             return
         r, t = float(rust), float(twin)
@@ -189,6 +241,7 @@ class Run:
     delay_fwd: tuple[int, int]  # ticks, inclusive bounds
     delay_fb: tuple[int, int]
     nan_first: bool
+    corrupt: bool = False
 
 
 def quantise(x: float) -> float:
@@ -241,6 +294,9 @@ def run_pair(controller: str, variant: int, run: Run) -> tuple[Diff, float]:
     if run.nan_first:
         nan_m.add(0)
         nan_s.add(0)
+    # Readings beyond PACKET_MAX: as missing as a NaN one.
+    huge_m = set(rng.sample(range(run.ticks), 3)) if run.corrupt else set()
+    huge_s = set(rng.sample(range(run.ticks), 3)) if run.corrupt else set()
     fwd: list[tuple[int, int, teleop_asp.ForwardPacket]] = []  # (arrival, order, packet)
     fb: list[tuple[int, int, teleop_asp.FeedbackPacket]] = []
     diff = Diff()
@@ -251,12 +307,17 @@ def run_pair(controller: str, variant: int, run: Run) -> tuple[Diff, float]:
         x_s = amp * math.sin(2 * math.pi * freq * (t - lag)) + 0.05
         if x_s > wall:  # pressed into a stiff wall: the reading barely goes past it
             x_s = wall + 0.05 * (x_s - wall)
-        y_m = math.nan if k in nan_m else quantise(x_m)
-        y_s = math.nan if k in nan_s else quantise(x_s)
+        y_m = math.nan if k in nan_m else 1e7 if k in huge_m else quantise(x_m)
+        y_s = math.nan if k in nan_s else -1e7 if k in huge_s else quantise(x_s)
 
         # One packet per tick and direction: the earliest due (so late ones come stale).
         p_fb = _pop_due(fb, k)
         p_fwd = _pop_due(fwd, k)
+        if run.corrupt:
+            if p_fb is not None and rng.random() < 0.05:
+                p_fb = corrupted(p_fb, rng)
+            if p_fwd is not None and rng.random() < 0.05:
+                p_fwd = corrupted(p_fwd, rng)
 
         p_fb_twin = None if p_fb is None else to_twin_feedback(p_fb, twin.module)
         stepped = _both(rm, tm, y_m, p_fb, p_fb_twin)
@@ -266,6 +327,7 @@ def run_pair(controller: str, variant: int, run: Run) -> tuple[Diff, float]:
         diff.check(f"tick {k} master torque", tq_rm, tq_tm)
         diff.fields(f"tick {k} forward", forward_fields(out_rm), forward_fields(out_tm))
         diff.outputs(f"tick {k} master outputs", rm.outputs(), twin_outputs(tm))
+        diff.check(f"tick {k} master rejected", rm.counters()["packets_rejected"], tm.rejected)
 
         p_fwd_twin = None if p_fwd is None else to_twin_forward(p_fwd, twin.module)
         stepped = _both(rs, ts, y_s, p_fwd, p_fwd_twin)
@@ -275,6 +337,7 @@ def run_pair(controller: str, variant: int, run: Run) -> tuple[Diff, float]:
         diff.check(f"tick {k} slave torque", tq_rs, tq_ts)
         diff.fields(f"tick {k} feedback", feedback_fields(out_rs), feedback_fields(out_ts))
         diff.outputs(f"tick {k} slave outputs", rs.outputs(), twin_outputs(ts))
+        diff.check(f"tick {k} slave rejected", rs.counters()["packets_rejected"], ts.rejected)
         t_e_max = max(t_e_max, abs(out_rs.t_e))
 
         fwd.append((k + rng.randint(*run.delay_fwd), k, out_rm))
@@ -310,6 +373,7 @@ runs = st.builds(
     delay_fwd=st.tuples(st.integers(1, 20), st.integers(0, 60)).map(lambda d: (d[0], d[0] + d[1])),
     delay_fb=st.tuples(st.integers(1, 20), st.integers(0, 60)).map(lambda d: (d[0], d[0] + d[1])),
     nan_first=st.booleans(),
+    corrupt=st.booleans(),
 )
 
 

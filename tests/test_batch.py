@@ -29,7 +29,7 @@ def test_monte_carlo_scores_every_seed_in_order() -> None:
 
 def test_columns_bound_what_comes_back() -> None:
     d = scenarios.paper_tuned().replace(duration=0.2).to_dict()
-    [(arrays, counters, fault)] = _core.simulate_many([d], 1, columns=["t", "q_s"])
+    [(arrays, counters, fault, _events)] = _core.simulate_many([d], 1, columns=["t", "q_s"])
     assert sorted(arrays) == ["q_s", "t"]
     assert fault is None and counters["ticks"] == 200
     with pytest.raises(InputError) as e:

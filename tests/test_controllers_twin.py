@@ -4,16 +4,26 @@
 Hypothesis draws a scenario variant (the default or ``paper_tuned`` observers; controller
 ``"a1"`` with the sliding term's ``sgn``, a boundary layer, or none; ``"direct"``; the
 learning gate and the contact ``Q_T`` on or off; the delay observer's re-acquisition on or
-off) and a short run (50–300 ticks) of the pair in closed loop: true joints driven by the
-Rust torques, an operator impedance pulling the master along a smooth random intent, a
-wall the slave runs into (its ``T̂_e`` above the VIM's threshold, so the environment fit
-runs), encoder noise and NaN readings, and a channel with random per-packet delays, loss
-and duplicates (so packets arrive at random ticks, out of order, stale or repeated, and
-carry the echoes of packets the master really sent). The twins get exactly the inputs
-the Rust controllers get, and every output (torque, every field of the packet sent, every
-entry of ``outputs()``, the observer state ``.x``) must agree after every tick to
-``rtol = 1e-9`` (of the largest magnitude the quantity has had in the run) and
-``atol = 1e-12``.
+off; half the time the default ``safety``, else a short ``t_max`` of 5–40 ms with a ramp
+and a damping, and now and then a tight ``q_range``, a small ``chi2``, ``gate_floor`` and
+``reacquire`` and ``frozen_ticks``, so that the measurement guard refuses, freezes and
+re-acquires readings and the link watchdog enters and leaves the safe state) and a short
+run (50–300 ticks) of the pair in closed loop: true joints driven by the Rust torques, an
+operator impedance pulling the master along a smooth random intent, a wall the slave runs
+into (its ``T̂_e`` above the VIM's threshold, so the environment fit runs), encoder noise
+and NaN readings (sometimes a side blind for 50 ticks: a sensor fault), and a channel with
+random per-packet delays, loss and duplicates (so packets arrive at random ticks, out of
+order, stale or repeated, and carry the echoes of packets the master really sent),
+sometimes an outage of 30 or 60 ticks in both directions (the safe state, its reason
+passed to the peer with ``link_up = False``), and sometimes corrupted packets (a payload
+value ±1e12, 2e6 or a position ±5 rad, dropped and counted; in ``aux``, which A1 does not
+read, taken; the binding refuses NaN and ±∞ at construction, so those are checked on the
+twin alone). The twins get exactly the inputs the Rust controllers get, and every output
+(torque, every field of the packet sent, every entry of ``outputs()``, the observer state
+``.x``) must agree after every tick to ``rtol = 1e-9`` (of the largest magnitude the
+quantity has had in the run) and ``atol = 1e-12``; the safe state (``outputs()["safe"]``),
+``link_up`` and ``counters()`` (packets dropped, the guard's verdicts, safe-state entries
+and ticks, recoveries, health faults) exactly.
 
 Two places where that would test rounding rather than the code are handled, each with
 its measured reason (see :func:`_valid` and :func:`_tau_explained`): an observer whose
@@ -55,20 +65,23 @@ Core = Any  # the compiled classes carry no stubs
 
 def forward_to_core(p: ref.ForwardPacket) -> Core:
     """A twin :class:`ref.ForwardPacket` as a ``_core.ForwardPacket``."""
-    return _core.ForwardPacket(p.seq, p.sent, p.q, p.qd)
+    return _core.ForwardPacket(p.seq, p.sent, p.q, p.qd, aux=list(p.aux), link_up=p.link_up)
 
 
 def forward_from_core(p: Core) -> ref.ForwardPacket:
     """A ``_core.ForwardPacket`` as a twin :class:`ref.ForwardPacket`."""
-    return ref.ForwardPacket(seq=p.seq, sent=p.sent, q=p.q, qd=p.qd)
+    return ref.ForwardPacket(
+        seq=p.seq, sent=p.sent, q=p.q, qd=p.qd, aux=tuple(p.aux), link_up=p.link_up
+    )
 
 
 def feedback_to_core(p: ref.FeedbackPacket) -> Core:
     """A twin :class:`ref.FeedbackPacket` as a ``_core.FeedbackPacket``."""
     args = (p.seq, p.sent, p.q, p.qd, p.t_e, p.torque, p.impulse)
+    aux, up = list(p.aux), p.link_up
     if p.echo is None:
-        return _core.FeedbackPacket(*args)
-    return _core.FeedbackPacket(*args, p.echo.seq, p.echo.sent, p.echo.q)
+        return _core.FeedbackPacket(*args, aux=aux, link_up=up)
+    return _core.FeedbackPacket(*args, p.echo.seq, p.echo.sent, p.echo.q, aux=aux, link_up=up)
 
 
 def feedback_from_core(p: Core) -> ref.FeedbackPacket:
@@ -83,6 +96,8 @@ def feedback_from_core(p: Core) -> ref.FeedbackPacket:
         torque=p.torque,
         impulse=p.impulse,
         echo=echo,
+        aux=tuple(p.aux),
+        link_up=p.link_up,
     )
 
 
@@ -138,6 +153,9 @@ def _compare(
     w.see("torque", ta, tb, k)
     oa, ob = rust.outputs(), twin.outputs()
     assert set(oa) == set(ob)
+    # The safe state and what the fault handling counted are decisions: exact.
+    assert oa["safe"] == ob["safe"], (k, oa["safe"], ob["safe"])
+    assert rust.counters() == twin.counters(), (k, rust.counters(), twin.counters())
     for key in oa:
         w.see(key, oa[key], ob[key], k, extra.get(key, 0.0))
     for i, (a, b) in enumerate(zip(np.asarray(rust.x), twin.x, strict=True)):
@@ -146,13 +164,15 @@ def _compare(
 
 
 def _compare_forward(pa: Core, pb: ref.ForwardPacket, w: Worst, k: int) -> None:
-    assert (pa.seq, pa.sent) == (pb.seq, pb.sent), k
+    assert (pa.seq, pa.sent, pa.link_up) == (pb.seq, pb.sent, pb.link_up), k
+    assert tuple(pa.aux) == pb.aux, k
     w.see("packet.q", pa.q, pb.q, k)
     w.see("packet.qd", pa.qd, pb.qd, k)
 
 
 def _compare_feedback(pa: Core, pb: ref.FeedbackPacket, w: Worst, k: int) -> None:
-    assert (pa.seq, pa.sent) == (pb.seq, pb.sent), k
+    assert (pa.seq, pa.sent, pa.link_up) == (pb.seq, pb.sent, pb.link_up), k
+    assert tuple(pa.aux) == pb.aux, k
     for name in ("q", "qd", "t_e", "torque", "impulse"):
         w.see(f"packet.{name}", getattr(pa, name), getattr(pb, name), k)
     if pb.echo is None:
@@ -228,6 +248,9 @@ class Run:
     loss: float
     noise: float
     nan_rate: float
+    corrupt: float = 0.0
+    outage: tuple[int, int] = (0, 0)  # (first tick, ticks) during which no packet arrives
+    blind: tuple[str, int, int] = ("master", 0, 0)  # (side, first tick, ticks) of NaN readings
 
 
 runs = st.builds(
@@ -242,7 +265,47 @@ runs = st.builds(
     loss=st.sampled_from([0.0, 0.3, 0.8]),
     noise=st.sampled_from([0.0, 1e-5, 1e-4]),
     nan_rate=st.sampled_from([0.0, 0.02, 0.1]),
+    corrupt=st.sampled_from([0.0, 0.0, 0.05, 0.2]),
+    outage=st.tuples(st.integers(5, 150), st.sampled_from([0, 0, 30, 60])),
+    blind=st.tuples(
+        st.sampled_from(["master", "slave"]), st.integers(5, 150), st.sampled_from([0, 0, 0, 50])
+    ),
 )
+
+# What a corrupting link makes of a value: the simulated channel's ±1e12 (NaN and ±∞ the
+# binding refuses at a packet's construction), 2e6 beyond PACKET_MAX, and for a position
+# ±5 rad (plausible, but beyond q_range). All are dropped but in `aux`, which A1 neither
+# checks nor reads. (A plausible but wrong impulse, torque or T̂_e would be taken: it
+# throws the VIM's observer into the diverged regime that `_valid` stops comparing at.)
+CORRUPTIONS = {
+    "position": (1e12, -1e12, 5.0, -5.0),
+    "impulse": (1e12, -1e12),
+    "other": (1e12, -1e12, 2e6, -2e6),
+}
+
+
+def _corrupt(p: Any, rng: np.random.Generator) -> Any:
+    """A copy of the ``_core`` packet ``p`` with one payload value damaged (as the
+    simulated channel's ``corrupt``: the header, sequence number and send time, intact)."""
+    if isinstance(p, _core.ForwardPacket):
+        t: Any = forward_from_core(p)
+        names = ["q", "qd", "aux"]
+    else:
+        t = feedback_from_core(p)
+        names = ["q", "qd", "t_e", "torque", "impulse", "aux"] + (["echo"] * (t.echo is not None))
+    name = names[int(rng.integers(len(names)))]
+    kind = "position" if name in ("q", "echo") else "impulse" if name == "impulse" else "other"
+    values = CORRUPTIONS[kind]
+    v = float(values[int(rng.integers(len(values)))])
+    if name == "aux":
+        aux = list(t.aux)
+        aux[int(rng.integers(4))] = v
+        t = replace(t, aux=tuple(aux))
+    elif name == "echo":
+        t = replace(t, echo=replace(t.echo, q=v))
+    else:
+        t = replace(t, **{name: v})
+    return forward_to_core(t) if isinstance(t, ref.ForwardPacket) else feedback_to_core(t)
 
 
 def _intent(rng: np.random.Generator, n: int, amplitude: float) -> np.ndarray:
@@ -269,10 +332,11 @@ def _scenario(
     bank: int,
     tuned: bool = False,
     contact_q_t: float | None = None,
+    safety: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The default scenario, or ``paper_tuned`` (its tuned observers and delay observer),
     with the controller, sliding term, learning gate and contact ``Q_T`` (all three
-    observers) and the delay observer's re-acquisition set."""
+    observers), the delay observer's re-acquisition and the ``safety`` entries set."""
     d = (scenarios.paper_tuned() if tuned else Scenario()).to_dict()
     d["controller"] = controller
     d["smc"]["enabled"] = smc
@@ -282,7 +346,30 @@ def _scenario(
     for side in ("ieaob_m", "ieaob_s", "ieaob_v"):
         d[side]["learn_gate"] = gate
         d[side]["contact_q_t"] = contact_q_t
+    d["safety"].update(safety or {})
     return d
+
+
+@st.composite
+def safeties(draw: st.DrawFn) -> dict[str, Any]:
+    """Half the time the defaults (which a run of 300 ticks hardly triggers); else a short
+    ``t_max`` (5–40 ticks: the watchdog enters and leaves the safe state within the run,
+    and each side tells the other with ``link_up``), a ramp, a damping, and now and then a
+    tight ``q_range``, a small ``chi2``/``gate_floor``/``reacquire`` and ``frozen_ticks``
+    (the guard refuses, re-acquires and freezes readings, and a sensor fault follows)."""
+    if draw(st.booleans()):
+        return {}
+    tight = draw(st.booleans())  # a guard that refuses readings of an encoder with noise
+    return {
+        "t_max": draw(st.floats(5e-3, 40e-3)),
+        "damping": draw(st.sampled_from([0.0, 0.01, 0.05])),
+        "ramp": draw(st.sampled_from([0.0, 3e-3, 0.02, 0.1])),
+        "q_range": draw(st.sampled_from([math.pi, math.pi, 0.15])),
+        "chi2": draw(st.sampled_from([1.0, 4.0])) if tight else 25.0,
+        "gate_floor": draw(st.sampled_from([0.0, 1e-4, 1e-3])) if tight else 0.05,
+        "reacquire": draw(st.sampled_from([20, 5, 1])),
+        "frozen_ticks": draw(st.sampled_from([0, 0, 2, 5])),
+    }
 
 
 @st.composite
@@ -297,6 +384,7 @@ def variants(draw: st.DrawFn) -> dict[str, Any]:
         bank=draw(st.integers(3, 20)),
         tuned=draw(st.booleans()),
         contact_q_t=draw(st.none() | st.sampled_from([1e-10, 1e-8, 1e-6])),
+        safety=draw(safeties()),
     )
 
 
@@ -372,6 +460,8 @@ class Outcome:
     twin_master: ref.Master
     twin_slave: ref.Slave
     ticks: int
+    safe: set[tuple[str, float]] = field(default_factory=set)
+    link_down: set[str] = field(default_factory=set)
 
 
 def drive(d: dict[str, Any], run: Run) -> Outcome:
@@ -391,15 +481,28 @@ def drive(d: dict[str, Any], run: Run) -> Outcome:
     rm, tm = _core.Master(d), ref.Master(d)
     rs, ts = _core.Slave(d), ref.Slave(d)
     wm, ws = Worst(), Worst()
+    out = Outcome(wm, ws, tm, ts, 0)
 
     def wall(q: float, qd: float) -> float:
         return -max(run.k_e * (q - run.wall) + run.b_e * qd, 0.0) if q > run.wall else 0.0
 
     assert rm.outputs() == tm.outputs() and rs.outputs() == ts.outputs()  # all zero
 
+    def within(window: tuple[int, int]) -> bool:
+        return window[0] <= k < window[0] + window[1]
+
     for k in range(run.n):
         ym, ys = _encoder(rng, master.q, run), _encoder(rng, slave.q, run)
+        if within(run.blind[1:]):
+            ym, ys = (math.nan, ys) if run.blind[0] == "master" else (ym, math.nan)
         pf, pm = fb.receive(k), fwd.receive(k)
+        if within(run.outage):
+            pf = pm = None
+        if run.corrupt > 0.0:
+            if pf is not None and rng.random() < run.corrupt:
+                pf = _corrupt(pf, rng)
+            if pm is not None and rng.random() < run.corrupt:
+                pm = _corrupt(pm, rng)
         ta, pa = rm.step(ym, pf)
         tb, pb = tm.step(ym, None if pf is None else feedback_from_core(pf))
         extra = _tau_explained(rm, tm, wm)
@@ -414,12 +517,15 @@ def drive(d: dict[str, Any], run: Run) -> Outcome:
         # The converters round-trip.
         assert feedback_from_core(feedback_to_core(qb)) == qb
         assert forward_from_core(forward_to_core(pb)) == pb
+        out.safe |= {("master", tm.outputs()["safe"]), ("slave", ts.outputs()["safe"])}
+        out.link_down |= {side for side, p in (("master", pb), ("slave", qb)) if not p.link_up}
         if not _valid(tm, ts):
             break
         r = float(intent[k])
         master.advance(ta, lambda q, qd, r=r: 0.5 * (r - q) - 0.02 * qd)
         slave.advance(sa, wall)
-    return Outcome(wm, ws, tm, ts, tm.tick)
+    out.ticks = tm.tick
+    return out
 
 
 # --- Rust against NumPy ------------------------------------------------------------------
@@ -435,6 +541,17 @@ def test_master_and_slave_agree_tick_by_tick(d: dict[str, Any], run: Run) -> Non
         event("an observer left its valid regime: compared up to there")
     if out.twin_master.vim.env.fitted:
         event("the wall was fitted")
+    for side, code in sorted(out.safe):
+        if code:
+            event(f"{side} safe state, reason {code:g}")
+    for side in sorted(out.link_down):
+        event(f"{side} sent link_up = False")
+    for side, c in (("master", out.twin_master.counters()), ("slave", out.twin_slave.counters())):
+        for name in ("packets_rejected", "gated", "reacquired", "frozen", "out_of_range"):
+            if c[name]:
+                event(f"{side} {name}")
+        if c["recoveries"] > c["reacquired"] or c["health_faults"]:
+            event(f"{side} observer recovered")
 
 
 @given(runs)
@@ -668,21 +785,176 @@ def test_learn_gate_holds_the_parameters() -> None:
     assert a.skipped == b.skipped > 0
 
 
-def test_packets_with_non_finite_values_are_refused() -> None:
+def _pair_step(
+    rust: Core, twin: ref.Master | ref.Slave, y: float, packet: Any
+) -> tuple[float, float]:
+    """Step both with the same reading and ``_core`` packet; compare outputs, counters,
+    states and the packets sent exactly (the same inputs from the same state)."""
+    tp = None
+    if packet is not None:
+        tp = (
+            forward_from_core(packet)
+            if isinstance(packet, _core.ForwardPacket)
+            else feedback_from_core(packet)
+        )
+    ta, pa = rust.step(y, packet)
+    tb, pb = twin.step(y, tp)  # type: ignore[arg-type]
+    w = Worst()
+    _compare(rust, twin, ta, tb, w, twin.tick)
+    if isinstance(pb, ref.ForwardPacket):
+        _compare_forward(pa, pb, w, twin.tick)
+    else:
+        _compare_feedback(pa, pb, w, twin.tick)
+    return ta, tb
+
+
+def test_implausible_packets_are_dropped_and_counted() -> None:
+    # A packet holding a value beyond PACKET_MAX, or a position (its echo's too) beyond
+    # q_range, is dropped as if lost and counted; the tick runs on what was held.
     d = Scenario().to_dict()
-    m = ref.Master(d)
-    with pytest.raises(InputError) as e:
-        m.step(0.0, ref.FeedbackPacket(0, 0.0, math.nan, 0.0, 0.0, 0.0, 0.0))
-    assert e.value.field == "packet"
-    with pytest.raises(InputError):
-        m.step(0.0, ref.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ref.Echo(0, 0.0, math.inf)))
-    s = ref.Slave(d)
-    with pytest.raises(InputError) as e:
-        s.step(0.0, ref.ForwardPacket(0, 0.0, 0.0, math.inf))
-    assert e.value.field == "packet"
-    # The Rust packets refuse them at construction.
+    rm, tm = _core.Master(d), ref.Master(d)
+    good = _core.FeedbackPacket(0, 0.0, 1e-3, 0.0, 0.02, 0.01, 0.0, 0, 0.0, 0.0)
+    _pair_step(rm, tm, 0.0, good)
+    assert tm.held is not None and tm.held.seq == 0
+    bad = [
+        _core.FeedbackPacket(1, 1e-3, 1e12, 0.0, 0.0, 0.0, 0.0),
+        _core.FeedbackPacket(2, 2e-3, 0.0, -2e6, 0.0, 0.0, 0.0),
+        _core.FeedbackPacket(3, 3e-3, 0.0, 0.0, 1e12, 0.0, 0.0),
+        _core.FeedbackPacket(4, 4e-3, 0.0, 0.0, 0.0, 1e12, 0.0),
+        _core.FeedbackPacket(5, 5e-3, 4.0, 0.0, 0.0, 0.0, 0.0),
+        _core.FeedbackPacket(6, 6e-3, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, 1e12),
+        _core.FeedbackPacket(7, 7e-3, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0, -4.0),
+        _core.FeedbackPacket(8, 8e-3, 0.0, 0.0, 0.0, 0.0, 2e9),  # beyond IMPULSE_MAX
+    ]
+    for n, p in enumerate(bad, start=1):
+        _pair_step(rm, tm, 0.0, p)
+        assert rm.counters()["packets_rejected"] == tm.counters()["packets_rejected"] == n
+        assert tm.held is not None and tm.held.seq == 0
+        assert tm.outputs()["t_e_recv"] == 0.02
+    # A1 neither checks nor reads aux: that one is taken.
+    big = _core.FeedbackPacket(9, 9e-3, 0.0, 0.0, 0.0, 0.0, 0.0, aux=[1e12, 0.0, -1e12, 0.0])
+    _pair_step(rm, tm, 0.0, big)
+    assert tm.held is not None and tm.held.seq == 9 and tm.rejected == len(bad)
+
+    rs, ts = _core.Slave(d), ref.Slave(d)
+    _pair_step(rs, ts, 0.0, _core.ForwardPacket(0, 0.0, 1e-3, 0.0))
+    for n, fwd in enumerate(
+        [
+            _core.ForwardPacket(1, 1e-3, 1e12, 0.0),
+            _core.ForwardPacket(2, 2e-3, 0.0, 2e6),
+            _core.ForwardPacket(3, 3e-3, -4.0, 0.0),
+        ],
+        start=1,
+    ):
+        _pair_step(rs, ts, 0.0, fwd)
+        assert rs.counters()["packets_rejected"] == ts.counters()["packets_rejected"] == n
+        assert ts.held is not None and ts.held.seq == 0
+    _pair_step(rs, ts, 0.0, _core.ForwardPacket(4, 4e-3, 0.0, 0.0, aux=[1e12, 0.0, 0.0, 0.0]))
+    assert ts.held is not None and ts.held.seq == 4
+
+    # NaN and ±∞ the binding refuses at construction; the twins drop and count them.
     with pytest.raises(InputError):
         _core.ForwardPacket(0, 0.0, math.nan, 0.0)
+    with pytest.raises(InputError):
+        _core.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf)
+    m, s = ref.Master(d), ref.Slave(d)
+    for tp in (
+        ref.FeedbackPacket(0, 0.0, math.nan, 0.0, 0.0, 0.0, 0.0),
+        ref.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf),
+        ref.FeedbackPacket(0, math.nan, 0.0, 0.0, 0.0, 0.0, 0.0),
+        ref.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, ref.Echo(0, 0.0, math.inf)),
+    ):
+        m.step(0.0, tp)
+    for fp in (
+        ref.ForwardPacket(0, 0.0, 0.0, math.inf),
+        ref.ForwardPacket(0, 0.0, math.nan, 0.0),
+        ref.ForwardPacket(0, -math.inf, 0.0, 0.0),
+    ):
+        s.step(0.0, fp)
+    assert (m.rejected, m.held, m.tick) == (4, None, 4)
+    assert (s.rejected, s.held, s.tick) == (3, None, 3)
+    assert ref.ForwardPacket(0, 0.0, 0.0, 0.0, aux=(math.nan, 0.0, 0.0, 0.0)).valid(False)
+    assert not ref.ForwardPacket(0, 0.0, 0.0, 0.0, aux=(math.nan, 0.0, 0.0, 0.0)).valid(True)
+
+
+def test_the_watchdog_and_the_guard_as_rust_tests_them() -> None:
+    # safety.rs's unit tests, on the twin.
+    g = ref.Guard(ref.SafetySettings(frozen_ticks=3, reacquire=3, gate_floor=1e-3))
+    verdicts = [
+        g.screen(math.nan, 0.0, 1e-8),
+        g.screen(4.0, 0.0, 1e-8),
+        g.screen(1e-4, 0.0, 1e-8),
+        g.screen(9e-4, 0.0, 1e-8),
+        g.screen(4.99e-3, 0.0, 1e-6),
+        g.screen(5.01e-3, 0.0, 1e-6),
+        g.screen(4e-3, 0.0, 1e-8),
+        g.screen(8e-3, 0.0, 1e-8),
+    ]
+    assert verdicts == [
+        ref.NON_FINITE, ref.OUT_OF_RANGE, ref.FUSE, ref.FUSE, ref.FUSE, ref.GATED, ref.GATED,
+        ref.REACQUIRE,
+    ]  # fmt: skip
+    assert g.unfused_run == 0
+    assert [g.screen(8e-3, 8e-3, 1e-8) for _ in range(3)] == [ref.FUSE, ref.FUSE, ref.FROZEN]
+    assert g.unfused_run == 1
+    assert g.counts == {
+        "non_finite": 1, "out_of_range": 1, "frozen": 1, "gated": 2, "reacquired": 1
+    }  # fmt: skip
+    w = ref.Watchdog(ref.SafetySettings(t_max=0.005, ramp=0.003), 1e-3)
+    modes = []
+    for k in range(12):
+        w.heard(k == 0 or k >= 9)
+        modes.append(w.decide(k, True, 0))
+    assert all(m.kind == "normal" for m in modes[:6])
+    assert modes[6] == modes[8] == ref.Mode("safe", ref.SILENCE)
+    assert (modes[9].kind, modes[9].alpha, modes[11].alpha) == ("blend", 0.25, 0.75)
+    assert (w.entries, w.safe_ticks, w.last_entry) == (1, 3, (6, ref.SILENCE))
+    assert w.decide(12, False, 0) == ref.Mode("safe", ref.PEER_SILENT)
+    assert w.decide(13, True, 100) == ref.Mode("safe", ref.SENSOR)
+    # Rust's round: half away from zero.
+    assert [ref._round_u32(x) for x in (0.5, 1.5, 2.5, 2.4999, 0.0)] == [1, 2, 3, 2, 0]
+
+
+def test_the_observer_checks_its_health_recovers_and_reacquires() -> None:
+    # ieaob.rs's check_health / recover / reacquire on the twin (the binding's Ieaob has
+    # none of them; the closed loop compares their counts with the Rust controllers').
+    o = ref_ieaob.Ieaob("slave", detect=True)
+    for k in range(5):
+        o.update(1e-4 * k)
+        o.propagate(0.01)
+    assert o.check_health() is None and o.recoveries == 0
+    P, p0 = o.P, ref_ieaob.default_settings("slave")["p0"]
+    o.reacquire(0.02)
+    Q = o.P
+    nu2 = 0.02 * 0.02
+    assert Q[0, 0] == p0[0] + nu2 and Q[1, 1] == p0[1] + nu2 / (1e-3 * 1e-3)
+    assert np.count_nonzero(Q[:2, :]) == np.count_nonzero(Q[:, :2]) == 2
+    np.testing.assert_array_equal(Q[2:, 2:], P[2:, 2:])
+    assert o.recoveries == 1
+    # A non-finite entry is reset to x0's, P to P0, the CUSUM cleared.
+    o._x[1] = math.nan
+    o._g[:] = 3.0
+    assert o.check_health() == "non_finite"
+    assert o.x[1] == 0.0 and np.array_equal(o.P, np.diag(p0)) and np.all(o.cusum == 0.0)
+    faults = []
+    for damage in ("unbounded", "asymmetric", "indefinite"):
+        P = o.P
+        if damage == "unbounded":
+            P[5, 5] = 1.01e8 * p0[5]
+        elif damage == "asymmetric":
+            P[0, 1] = 1e-3 * P[0, 0]
+        else:
+            P[0, 1] = P[1, 0] = 2.0 * math.sqrt(P[0, 0] * P[1, 1])
+        o._P = P
+        faults.append(o.check_health())
+    assert faults == ["unbounded", "asymmetric", "indefinite"]
+    assert o.recoveries == 5 and np.array_equal(o.P, np.diag(p0))
+    # A failed update is not committed (Rust's joseph_update refuses a non-finite result).
+    o._P[0, 0] = math.inf
+    before = o.x
+    with pytest.raises(NumericalError):
+        o.update(0.0)
+    np.testing.assert_array_equal(o.x, before)
 
 
 @pytest.mark.parametrize(
@@ -699,6 +971,11 @@ def test_packets_with_non_finite_values_are_refused() -> None:
         (("delay_observer", "tau0"), 1.0, "delay_observer.tau0"),
         (("smc", "k_s"), -1.0, "smc.k_s"),
         (("master_device", "torque_limit"), 0.0, "torque_limit"),
+        (("safety", "t_max"), 0.0, "safety.t_max"),
+        (("safety", "ramp"), -1.0, "safety.ramp"),
+        (("safety", "q_range"), math.inf, "safety.q_range"),
+        (("safety", "reacquire"), 0, "safety.reacquire"),
+        (("safety", "frozen_ticks"), -1, "safety.frozen_ticks"),
     ],
 )
 def test_both_masters_refuse_the_same_settings(

@@ -120,14 +120,14 @@ def test_printed_settings_are_reported_as_they_are() -> None:
 def test_rust_presets_are_the_python_scenarios() -> None:
     for name, make in (("paper", scenarios.paper), ("paper_tuned", scenarios.paper_tuned)):
         s = make(5).replace(duration=2.0)
-        a, _, _ = _core.simulate(s.to_dict())
-        b, _, _ = _core._simulate_preset(name, 5, 2.0)
+        a, *_ = _core.simulate(s.to_dict())
+        b, *_ = _core._simulate_preset(name, 5, 2.0)
         assert a.keys() == b.keys()
         for k in a:
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)
     d = scenarios.paper_tuned(5).replace(duration=2.0, controller="direct")
-    a, _, _ = _core.simulate(d.to_dict())
-    b, _, _ = _core._simulate_preset("direct", 5, 2.0)
+    a, *_ = _core.simulate(d.to_dict())
+    b, *_ = _core._simulate_preset("direct", 5, 2.0)
     np.testing.assert_array_equal(a["t_m"], b["t_m"])
 
 

@@ -132,18 +132,31 @@ class Ieaob:
 class _HasToDict(Protocol):
     def to_dict(self) -> dict[str, Any]: ...
 
+# (arrays, counters, fault message or None, events as (tick, side, what))
+_RunTuple = tuple[
+    dict[str, npt.NDArray[np.float64]], dict[str, float], str | None, list[tuple[int, str, str]]
+]
+
 def simulate(
     config: Mapping[str, Any] | _HasToDict,
-) -> tuple[dict[str, npt.NDArray[np.float64]], dict[str, float], str | None]:
-    """Run one scenario (Scenario.to_dict()) in the core: (arrays, counters, fault)."""
+) -> _RunTuple:
+    """Run one scenario (Scenario.to_dict()) in the core: (arrays, counters, fault, events)."""
 
 @final
 class ForwardPacket:
     """A master -> slave packet."""
 
     def __new__(
-        cls, seq: int, sent: float, q: float, qd: float, aux: Sequence[float] | None = None
+        cls,
+        seq: int,
+        sent: float,
+        q: float,
+        qd: float,
+        aux: Sequence[float] | None = None,
+        link_up: bool = True,
     ) -> ForwardPacket: ...
+    @property
+    def link_up(self) -> bool: ...
     @property
     def aux(self) -> tuple[float, float, float, float]: ...
     def __eq__(self, value: object, /) -> bool: ...
@@ -173,7 +186,10 @@ class FeedbackPacket:
         echo_sent: float | None = None,
         echo_q: float | None = None,
         aux: Sequence[float] | None = None,
+        link_up: bool = True,
     ) -> FeedbackPacket: ...
+    @property
+    def link_up(self) -> bool: ...
     @property
     def aux(self) -> tuple[float, float, float, float]: ...
     def __eq__(self, value: object, /) -> bool: ...
@@ -207,6 +223,7 @@ class Master:
         self, y: float, packet: FeedbackPacket | None = None
     ) -> tuple[float, ForwardPacket]: ...
     def outputs(self) -> dict[str, float]: ...
+    def counters(self) -> dict[str, int]: ...
     @property
     def x(self) -> npt.NDArray[np.float64] | None: ...
     @property
@@ -221,6 +238,7 @@ class Slave:
         self, y: float, packet: ForwardPacket | None = None
     ) -> tuple[float, FeedbackPacket]: ...
     def outputs(self) -> dict[str, float]: ...
+    def counters(self) -> dict[str, int]: ...
     @property
     def x(self) -> npt.NDArray[np.float64] | None: ...
     @property
@@ -230,10 +248,16 @@ def simulate_many(
     configs: Sequence[Mapping[str, Any] | _HasToDict],
     threads: int | None = None,
     columns: Sequence[str] | None = None,
-) -> list[tuple[dict[str, npt.NDArray[np.float64]], dict[str, float], str | None]]:
-    """Run many scenarios on threads, the GIL released: one (arrays, counters, fault) each."""
+) -> list[_RunTuple]:
+    """Run many scenarios on threads, the GIL released: one (arrays, counters, fault, events)
+    each."""
 
 def _simulate_preset(
     name: str, seed: int, duration: float
-) -> tuple[dict[str, npt.NDArray[np.float64]], dict[str, float], str | None]:
+) -> _RunTuple:
     """Run a preset of the core ("paper", "paper_tuned", "direct") for duration s."""
+
+def soak(
+    scenario: Mapping[str, Any] | _HasToDict, ticks: int, every: int = 10000
+) -> dict[str, Any]:
+    """Run ticks ticks keeping checks, extremes and a sample every `every` ticks: a dict."""

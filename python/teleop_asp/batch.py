@@ -26,7 +26,17 @@ def _threads(threads: int | None) -> int:
         return os.cpu_count() or 1
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise InputError(f"threads must be an integer >= 1, got {threads!r}", field="threads")
-    return threads
+    # the core never starts more threads than runs; beyond its usize a count would overflow
+    return min(threads, _MAX_THREADS)
+
+
+_MAX_THREADS = 2**32
+
+
+def _scenario(s: object, field: str) -> Scenario:
+    if not isinstance(s, Scenario):
+        raise InputError(f"{field} must be a Scenario, not {type(s).__name__}", field=field)
+    return s
 
 
 def runs(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Run]:
@@ -45,11 +55,11 @@ def runs(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Run]
         In the order of ``scenarios``.
     """
     for s in scenarios:
-        s.validate()
+        _scenario(s, "scenarios").validate()
     out = simulate_many([s.to_dict() for s in scenarios], _threads(threads))
     return [
-        Run(s, arrays, counters, fault=fault)
-        for s, (arrays, counters, fault) in zip(scenarios, out, strict=True)
+        Run(s, arrays, counters, fault=fault, events=events)
+        for s, (arrays, counters, fault, events) in zip(scenarios, out, strict=True)
     ]
 
 
@@ -85,6 +95,7 @@ def monte_carlo(
     list of dict
         One :meth:`~teleop_asp.Run.metrics` per seed, in order, each with its ``"seed"``.
     """
+    _scenario(scenario, "scenario")
     n_threads = _threads(threads)
     size = 4 * n_threads if chunk is None else chunk
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .batch import monte_carlo
+from .batch import _scenario, monte_carlo
 from .errors import InputError
 from .scenario import CONTROLLERS, Scenario
 
@@ -184,6 +184,7 @@ def compare(
     -------
     Comparison
     """
+    _scenario(scenario, "scenario")
     cs = _check_controllers(controllers)
     seed_list = list(seeds)
     result = Comparison(scenario)
@@ -230,7 +231,11 @@ def stiffness_sweep(
         "stiffest": {controller: float or None}}``.
     """
     cs = _check_controllers(controllers)
-    ks = [float(k) for k in stiffnesses]
+    _scenario(scenario, "scenario")
+    try:
+        ks = [float(k) for k in stiffnesses]
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"stiffnesses must be numbers: {exc}", field="stiffnesses") from exc
     if any(b <= a for a, b in itertools.pairwise(ks)) or not ks:
         raise InputError("stiffnesses must be non-empty and increasing", field="stiffnesses")
     seed_list = list(seeds)
@@ -284,9 +289,19 @@ def delay_sweep(
     list of dict
         One sweep per range, each with its ``"delay"``.
     """
+    _scenario(scenario, "scenario")
     seed_list = list(seeds)
+    ranges = []
+    for d in delays:
+        try:
+            lo, hi = d
+        except (TypeError, ValueError) as exc:
+            raise InputError(
+                f"each delay range must be (low, high), got {d!r}", field="delays"
+            ) from exc
+        ranges.append((lo, hi))
     out = []
-    for lo, hi in delays:
+    for lo, hi in ranges:
         s = scenario.replace(
             **{
                 "forward.delay.kind": "uniform", "forward.delay.low": lo,

@@ -8,6 +8,7 @@ Undefined scores (no tick to average over) are NaN, never a warning.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -23,6 +24,7 @@ __all__ = [
     "MAX_EXCURSION",
     "NAN_BY_DESIGN",
     "OSC_WINDOW",
+    "READINGS",
     "all_finite",
     "chattering",
     "compute",
@@ -51,6 +53,9 @@ NAN_BY_DESIGN: frozenset[str] = frozenset(
         "q_m_recv", "qd_m_recv", "t_e_recv", "xc_hat",
     }
 )  # fmt: skip
+#: The sensor readings: inputs to the controllers, not their outputs, so an injected
+#: sensor fault (NaN, ``+inf``; ``docs/faults.md``) in them is no instability.
+READINGS: frozenset[str] = frozenset({"q_m_meas", "q_s_meas"})
 #: What only A1 computes (its observers, delay estimate, VIM and sliding term): NaN
 #: throughout in a run of a comparison controller (``docs/baselines/``), not a fault.
 A1_ONLY: frozenset[str] = frozenset(
@@ -59,7 +64,7 @@ A1_ONLY: frozenset[str] = frozenset(
         "m_hat_s", "vv_hat_s", "vc_hat_s", "m_sd_s", "vv_sd_s", "vc_sd_s", "qdd_hat_s",
         "m_hat_v", "vv_hat_v", "vc_hat_v", "m_sd_v", "vv_sd_v", "vc_sd_v", "qdd_hat_v",
         "qd_hat_v", "q_v", "qd_v", "ke_hat", "xc_hat", "be_hat", "t_ve", "t_ve_delayed",
-        "tau_hat", "sigma", "t_sliding",
+        "tau_hat", "sigma", "t_sliding", "safe_m", "safe_s",
     }
 )  # fmt: skip
 #: Controllers that compute the arrays of :data:`A1_ONLY`.
@@ -453,7 +458,10 @@ def windowed_gram(F: npt.ArrayLike, dt: float, window: float, hop: float) -> Flo
     Fa = _f64(F)
     if Fa.ndim != 2:
         raise InputError(f"F must be 2-D (T, p), got shape {Fa.shape}", field="F")
-    w, h = round(window / dt), round(hop / dt)
+    # At most T + 1 ticks: a window (or hop) longer than the run is as good as any longer
+    # one, and window / dt may overflow to inf (round(inf) raises). NaN: refused below.
+    cap = Fa.shape[0] + 1.0
+    w, h = (round(min(x / dt, cap)) if x / dt == x / dt else 0 for x in (window, hop))
     if w < 1:
         raise InputError(f"window {window!r} s is shorter than one tick", field="pe_window")
     if h < 1:
@@ -620,8 +628,15 @@ def compute(
         "pe_tol": pe_tol,
     }
     for name, v in settings.items():
-        if not (math.isfinite(v) and v > 0.0):
-            raise InputError(f"{name} must be finite and > 0, got {v!r}", field=name)
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise InputError(f"{name} must be a number, got {v!r}", field=name)
+        try:
+            fv = float(v)
+        except OverflowError:  # an int beyond the doubles, 10**400 say
+            fv = math.inf
+        if not (math.isfinite(fv) and fv > 0.0):
+            got = repr(v) if math.isfinite(fv) or not isinstance(v, int) else "an int beyond 1e308"
+            raise InputError(f"{name} must be finite and > 0, got {got}", field=name)
 
     def get(name: str) -> FloatArray:
         try:
@@ -677,7 +692,8 @@ def _compute(
     may_be_nan = NAN_BY_DESIGN
     if scenario.controller not in A1_CONTROLLERS:
         may_be_nan = NAN_BY_DESIGN | A1_ONLY
-    out["finite"] = all_finite(arrays, may_be_nan)
+    outputs = {k: v for k, v in arrays.items() if k not in READINGS}
+    out["finite"] = all_finite(outputs, may_be_nan)
     out["stable"] = bool(
         out["finite"] and out["excursion"] < MAX_EXCURSION and out["osc_rms"] < osc_threshold
     )

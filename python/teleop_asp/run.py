@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import zipfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -89,12 +89,15 @@ ARRAYS: dict[str, str] = {
     "xc_hat": "VIM identified wall position, NaN while none is identified (rad)",
     "be_hat": "VIM identified wall damping (N·m·s/rad)",
     "contact": "1.0 when the true slave is beyond the wall, else 0.0",
+    "safe_m": "master safe state: 0 normal, 1 silence, 2 slave hears nothing, 3 sensor lost, "
+    "4 system fault state; NaN for a controller without a watchdog",
+    "safe_s": "slave safe state, coded as safe_m",
 }
 
 # Keys of a saved run that are not arrays; names of arrays must not clash with them, nor
 # with the parameters of numpy.savez_compressed.
 _META = ("__scenario__", "__counters__", "__version__")
-_OPTIONAL_META = ("__fault__",)  # absent from files of before it existed
+_OPTIONAL_META = ("__fault__", "__events__")  # absent from files of before they existed
 _RESERVED = frozenset(("file", "allow_pickle"))
 
 
@@ -115,8 +118,11 @@ class Run:
     counters : mapping of str to number
         Event counts and totals of the run (detections, losses, ...), kept as given.
     fault : str or None, optional
-        Why the controllers stopped before the end (a broken link, a numerical failure),
-        as the simulation reported it; ``None`` for a run that went to the end.
+        Why the controllers stopped before the end (a numerical failure their recoveries
+        could not mend), as the simulation reported it; ``None`` for a run that went to
+        the end.
+    events : sequence of (tick, side, what), optional
+        What happened during the run, in order (see :attr:`events`).
 
     Raises
     ------
@@ -134,6 +140,7 @@ class Run:
         counters: Mapping[str, float] | None = None,
         *,
         fault: str | None = None,
+        events: Iterable[tuple[int, str, str]] = (),
     ) -> None:
         if not isinstance(scenario, Scenario):
             raise InputError(
@@ -153,7 +160,7 @@ class Run:
                 raise InputError(f"array name {name!r} is reserved", field=name)
             try:
                 a = np.asarray(x, dtype=np.float64)
-            except (TypeError, ValueError) as exc:
+            except (TypeError, ValueError, OverflowError) as exc:  # 10**400 overflows
                 raise InputError(f"array {name!r} is not numeric: {exc}", field=name) from exc
             if a.ndim != 1:
                 raise InputError(f"array {name!r} must be 1-D, got shape {a.shape}", field=name)
@@ -174,6 +181,19 @@ class Run:
         if fault is not None and not isinstance(fault, str):
             raise InputError(f"fault must be a str or None, not {fault!r}", field="fault")
         self._fault = fault
+        evs: list[dict[str, Any]] = []
+        for e in events:
+            try:
+                tick, side, what = e
+                evs.append(
+                    {"tick": int(tick), "t": int(tick) * scenario.dt, "side": str(side),
+                     "what": str(what)}
+                )
+            except (TypeError, ValueError) as exc:
+                raise InputError(
+                    f"an event must be (tick, side, what), not {e!r}", field="events"
+                ) from exc
+        self._events = evs
 
     # --- access -------------------------------------------------------------------------
 
@@ -191,6 +211,14 @@ class Run:
     def fault(self) -> str | None:
         """Why the controllers stopped early, or ``None`` if the run went to the end."""
         return self._fault
+
+    @property
+    def events(self) -> list[dict[str, Any]]:
+        """What happened, in order: dicts of ``tick``, ``t`` (s), ``side``
+        (``"master"``, ``"slave"``, ``"system"``) and ``what`` (``"safe:silence"``,
+        ``"safe:peer_silent"``, ``"safe:sensor"``, ``"resume"``, ``"fault"``;
+        ``docs/faults.md``)."""
+        return self._events
 
     @property
     def names(self) -> list[str]:
@@ -342,6 +370,9 @@ class Run:
         payload["__scenario__"] = np.array(self._scenario.to_toml())
         payload["__counters__"] = np.array(json.dumps(self._counters))
         payload["__fault__"] = np.array(json.dumps(self._fault))
+        payload["__events__"] = np.array(
+            json.dumps([[e["tick"], e["side"], e["what"]] for e in self._events])
+        )
         payload["__version__"] = np.array(__version__)
         with p.open("wb") as f:
             np.savez_compressed(f, **payload)
@@ -414,7 +445,18 @@ def load(path: str | Path) -> Run:
             raise refuse(f"its fault is not JSON: {exc}") from exc
         if fault is not None and not isinstance(fault, str):
             raise refuse("its fault is neither a string nor null")
-    return Run(scenario, arrays, counters, fault=fault)
+    events: Any = []
+    if "__events__" in meta:
+        try:
+            events = json.loads(str(meta["__events__"][()]))
+        except json.JSONDecodeError as exc:
+            raise refuse(f"its events are not JSON: {exc}") from exc
+        if not isinstance(events, list):
+            raise refuse("its events are not a JSON list")
+    try:
+        return Run(scenario, arrays, counters, fault=fault, events=events)
+    except InputError as exc:  # a 2-D array, say: named as the file, as documented
+        raise refuse(str(exc)) from exc
 
 
 class Teleop:
@@ -429,6 +471,8 @@ class Teleop:
     ------
     ConfigError
         If the scenario does not validate.
+    InputError
+        If ``scenario`` is not a :class:`Scenario` (as :class:`Run`).
 
     Examples
     --------
@@ -439,7 +483,9 @@ class Teleop:
 
     def __init__(self, scenario: Scenario) -> None:
         if not isinstance(scenario, Scenario):
-            raise TypeError(f"scenario must be a Scenario, not {type(scenario).__name__}")
+            raise InputError(
+                f"scenario must be a Scenario, not {type(scenario).__name__}", field="scenario"
+            )
         scenario.validate()
         self._scenario = copy.deepcopy(scenario)
 
@@ -475,11 +521,12 @@ class Teleop:
                 "(pip install -e . or maturin develop)"
             )
         scenario = copy.deepcopy(self._scenario)
-        # (arrays, counters) or (arrays, counters, fault message or None)
+        # (arrays, counters, fault message or None, events)
         result = simulate(scenario.to_dict())
         arrays, counters = result[0], result[1]
         fault = result[2] if len(result) > 2 else None
-        return Run(scenario, arrays, counters, fault=fault)
+        events = result[3] if len(result) > 3 else ()
+        return Run(scenario, arrays, counters, fault=fault, events=events)
 
     def __repr__(self) -> str:
         s = self._scenario

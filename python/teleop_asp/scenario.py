@@ -71,6 +71,8 @@ INTENT_KINDS = ("waypoints", "sine", "trace")
 DELAY_KINDS = ("uniform", "constant", "piecewise", "random_walk", "trace")
 LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
 CONTROLLERS = ("a1", "direct", "a2", "a3", "wave", "tdpa")
+#: The sensor faults a :class:`Device` can inject (``Device.fault``).
+SENSOR_FAULTS = ("none", "nan", "inf", "frozen", "offset")
 #: Number of states of the IEAOB of a 1-DOF joint, ``X = [q, q̇, M, v_v, v_c, T_ext]``.
 IEAOB_STATES = 6
 #: Largest Padé order of the delay observer (``teleop_asp._core.PADE_MAX_ORDER``).
@@ -85,6 +87,8 @@ MAX_SUBSTEPS = 1000
 U32_MAX = 2**32 - 1
 #: Most ticks in one run.
 MAX_TICKS = 10**10
+#: Most models in the delay observer's re-acquisition bank (as the NumPy twin).
+MAX_BANK_SIZE = 10_000
 
 
 # --- the parts --------------------------------------------------------------------------
@@ -115,6 +119,14 @@ class Device:
         Saturation of the motor torque ``|T| <= torque_limit`` (N·m, > 0; ``inf``: none).
     q0, qd0 : float
         Initial position (rad) and velocity (rad/s).
+    fault : {"none", "nan", "inf", "frozen", "offset"}
+        A sensor fault injected into the encoder readings the controller sees during
+        ``[fault_start, fault_end)``: NaN, ``+inf``, the last good reading repeated, or the
+        reading plus ``fault_offset`` (``docs/faults.md``).
+    fault_start, fault_end : float
+        The fault's window (s, finite, ``fault_start < fault_end`` unless ``"none"``).
+    fault_offset : float
+        The offset of an ``"offset"`` fault (rad, finite).
     """
 
     m: float = 5e-3
@@ -127,8 +139,18 @@ class Device:
     torque_limit: float = 0.5
     q0: float = 0.0
     qd0: float = 0.0
+    fault: str = "none"
+    fault_start: float = 0.0
+    fault_end: float = 0.0
+    fault_offset: float = 0.0
 
     def _check(self, at: str) -> None:
+        _one_of(_join(at, "fault"), self.fault, SENSOR_FAULTS)
+        _finite(_join(at, "fault_start"), self.fault_start)
+        _finite(_join(at, "fault_end"), self.fault_end)
+        _finite(_join(at, "fault_offset"), self.fault_offset)
+        if self.fault != "none" and not self.fault_end > self.fault_start:
+            raise _refuse(_join(at, "fault_end"), self.fault_end, "must be > fault_start")
         _positive(_join(at, "m"), self.m)
         _finite(_join(at, "v_v"), self.v_v)
         _nonneg(_join(at, "v_c"), self.v_c)
@@ -347,16 +369,30 @@ class Channel:
         Loss of packets.
     duplicate : float
         Probability that a packet is delivered twice (``[0, 1]``).
+    outages : list of [start, end]
+        Windows (s, finite, ``start < end``) during which every packet sent is lost.
+    corrupt : float
+        Probability that a packet that gets through arrives with a payload value NaN,
+        infinite or far out of range (``[0, 1]``); the receiver drops and counts it.
     """
 
     delay: Delay = field(default_factory=Delay)
     loss: Loss = field(default_factory=Loss)
     duplicate: float = 0.0
+    outages: list[list[float]] = field(default_factory=list)
+    corrupt: float = 0.0
 
     def _check(self, at: str) -> None:
         self.delay._check(_join(at, "delay"))
         self.loss._check(_join(at, "loss"))
         _probability(_join(at, "duplicate"), self.duplicate)
+        for i, w in enumerate(self.outages):
+            where = f"{_join(at, 'outages')}[{i}]"
+            _length(where, w, 2, "[start, end]")
+            _all_finite(where, w)
+            if not w[0] < w[1]:
+                raise _refuse(where, w, "must have start < end")
+        _probability(_join(at, "corrupt"), self.corrupt)
 
 
 @dataclass
@@ -533,7 +569,8 @@ class DelayObserverCfg:
     reacquire : bool
         Whether a detected jump of the delay triggers re-acquisition by a bank of models.
     bank_size : int
-        Models in the re-acquisition bank (>= 3).
+        Models in the re-acquisition bank (3..=10000, as the NumPy twin; the core allocates
+        the bank up front, so a huge bank would exhaust memory).
     bank_window : float
         Window over which the bank scores its models (s, >= dt).
     detect_window : float
@@ -609,7 +646,7 @@ class DelayObserverCfg:
         _positive(_join(at, "r"), self.r)
         _length(_join(at, "p0"), self.p0, n, "order + 1")
         _all_positive(_join(at, "p0"), self.p0)
-        _int_at_least(_join(at, "bank_size"), self.bank_size, 3)
+        _int_in(_join(at, "bank_size"), self.bank_size, 3, MAX_BANK_SIZE)
         _positive(_join(at, "bank_window"), self.bank_window)
         _positive(_join(at, "detect_window"), self.detect_window)
         _positive(_join(at, "detect_threshold"), self.detect_threshold)
@@ -903,6 +940,58 @@ class TdpaCfg:
         self.observer._check(_join(at, "observer"))
 
 
+@dataclass
+class Safety:
+    """A1's measurement guard and link watchdog (``docs/faults.md``), shared by the master
+    and the slave.
+
+    Parameters
+    ----------
+    t_max : float
+        Silence (no fresh packet) after which a side enters its safe state (s, > 0;
+        ``inf``: never).
+    damping : float
+        The master's damping in the safe state (N·m·s/rad, >= 0).
+    ramp : float
+        Time to blend from the safe torque back to the law's on resuming (s, >= 0).
+    q_range : float
+        Largest plausible ``|position|`` of a reading or a packet (rad, > 0).
+    chi2 : float
+        χ² gate on a reading's normalised innovation (> 0; ``inf``: off).
+    gate_floor : float
+        Smallest innovation the gate refuses (rad, >= 0): a reading is gated when it is
+        both improbable (``chi2``) and this far from the prediction. The tuned observers
+        lag fast transients by up to 17 mrad on readings that are right
+        (``docs/faults.md``).
+    reacquire : int
+        Consecutive gated readings after which the observer re-acquires (>= 1).
+    frozen_ticks : int
+        Identical readings after which a repeated one is not fused (>= 0; 0: off, right
+        for an encoder without noise, which reads the same count for seconds at rest).
+    """
+
+    t_max: float = 0.25
+    damping: float = 0.01
+    ramp: float = 0.1
+    q_range: float = math.pi
+    chi2: float = 25.0
+    gate_floor: float = 0.05
+    reacquire: int = 20
+    frozen_ticks: int = 0
+
+    def _check(self, at: str) -> None:
+        if not self.t_max > 0.0:
+            raise _refuse(_join(at, "t_max"), self.t_max, "must be > 0 (inf allowed)")
+        _nonneg(_join(at, "damping"), self.damping)
+        _nonneg(_join(at, "ramp"), self.ramp)
+        _positive(_join(at, "q_range"), self.q_range)
+        if not self.chi2 > 0.0:
+            raise _refuse(_join(at, "chi2"), self.chi2, "must be > 0 (inf allowed)")
+        _nonneg(_join(at, "gate_floor"), self.gate_floor)
+        _int_in(_join(at, "reacquire"), self.reacquire, 1, 2**32 - 1)
+        _int_in(_join(at, "frozen_ticks"), self.frozen_ticks, 0, 2**32 - 1)
+
+
 # --- the scenario -----------------------------------------------------------------------
 
 
@@ -952,6 +1041,8 @@ class Scenario:
         The wave-variable baseline; used when ``controller = "wave"``.
     tdpa : TdpaCfg
         The time-domain passivity baseline; used when ``controller = "tdpa"``.
+    safety : Safety
+        A1's measurement guard and link watchdog (its safe states).
 
     Examples
     --------
@@ -982,6 +1073,7 @@ class Scenario:
     a3: RbfnnCfg = field(default_factory=RbfnnCfg)
     wave: WaveCfg = field(default_factory=WaveCfg)
     tdpa: TdpaCfg = field(default_factory=TdpaCfg)
+    safety: Safety = field(default_factory=Safety)
 
     @property
     def n_ticks(self) -> int:
@@ -1004,7 +1096,9 @@ class Scenario:
         _one_of("controller", self.controller, CONTROLLERS)
         _positive("duration", self.duration)
         _positive("dt", self.dt)
-        if not 1 <= self.n_ticks <= MAX_TICKS:
+        # duration / dt overflows to inf for a huge duration over a tiny dt: refused, not
+        # an OverflowError from round(inf)
+        if not (math.isfinite(self.duration / self.dt) and 1 <= self.n_ticks <= MAX_TICKS):
             raise _refuse("duration", self.duration, "must hold between 1 and 1e10 ticks")
         _int_in("seed", self.seed, 0, SEED_MAX)
         self.master_device._check("master_device")
@@ -1024,6 +1118,7 @@ class Scenario:
         self.a3._check("a3")
         self.wave._check("wave")
         self.tdpa._check("tdpa")
+        self.safety._check("safety")
         # settings that depend on the tick
         for part, gain in (("wave", self.wave.drift_gain), ("tdpa", self.tdpa.drift_gain)):
             if gain * self.dt > 1.0:
@@ -1139,9 +1234,13 @@ class Scenario:
         Raises
         ------
         ConfigError
-            As :meth:`from_toml`.
+            As :meth:`from_toml`, and for a file that is not UTF-8 text.
         """
-        return cls.from_toml(Path(path).read_text(encoding="utf-8"))
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"not a valid TOML scenario: {path} is not UTF-8: {exc}") from exc
+        return cls.from_toml(text)
 
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with some settings changed.
@@ -1180,6 +1279,8 @@ def _join(at: str, name: str) -> str:
 
 
 def _text(value: object) -> str:
+    if isinstance(value, int) and value.bit_length() > 4000:  # str() refuses > 4300 digits
+        return f"<an integer of {value.bit_length()} bits>"
     return repr(value) if isinstance(value, float) else str(value)
 
 
@@ -1321,7 +1422,10 @@ def _coerce(
         raise _refuse(at, value, f"must be a table of {tp.__name__} settings")
     if tp is float:
         if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
-            return float(value)
+            try:
+                return float(value)
+            except OverflowError:  # an int beyond the doubles, 10**400 say
+                raise _refuse(at, value, "must be a number within the doubles") from None
         raise _refuse(at, value, "must be a number")
     if tp is int:
         if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)):
@@ -1380,7 +1484,9 @@ def _set_path(root: Scenario, key: str, value: Any) -> None:
                 )
             obj = getattr(obj, name)
         elif index is None:
-            setattr(obj, name, _coerce(tp, copy.deepcopy(value), key))
+            # checked first, copied after: a value that cannot be copied (a generator, say)
+            # is refused as of the wrong type, not a TypeError of deepcopy
+            setattr(obj, name, copy.deepcopy(_coerce(tp, value, key)))
         else:
             items = getattr(obj, name)
             i = int(index)
@@ -1398,7 +1504,7 @@ def _set_path(root: Scenario, key: str, value: Any) -> None:
                 )
             # a list of floats, or of lists of floats (``a3.centres``)
             item = typing.get_args(tp)[0] if typing.get_origin(tp) is list else float
-            items[i] = _coerce(item, copy.deepcopy(value), key)
+            items[i] = copy.deepcopy(_coerce(item, value, key))
 
 
 # --- TOML -------------------------------------------------------------------------------
@@ -1412,9 +1518,11 @@ def _parse_toml(text: str) -> dict[str, Any]:
             toml = importlib.import_module("tomli")  # the same parser, as a package
         except ModuleNotFoundError as exc:
             raise ImportError("reading TOML on Python 3.10 needs `pip install tomli`") from exc
+    if not isinstance(text, str):
+        raise ConfigError(f"not a valid TOML scenario: a str is needed, not {type(text).__name__}")
     try:
         d = toml.loads(text)
-    except toml.TOMLDecodeError as exc:
+    except ValueError as exc:  # TOMLDecodeError, or an integer of over 4300 digits
         raise ConfigError(f"not a valid TOML scenario: {exc}") from exc
     assert isinstance(d, dict)
     return d

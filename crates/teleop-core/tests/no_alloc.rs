@@ -86,6 +86,7 @@ fn fb(k: u64, t_e: f64) -> FeedbackPacket {
             q: 0.1 * (k.saturating_sub(100) as f64 * 1e-3).sin(),
         }),
         aux: [0.0; 4],
+        link_up: true,
     }
 }
 
@@ -117,6 +118,7 @@ fn slave_tick_does_not_allocate() {
             q: 0.1 * (k as f64 * 1e-3).sin(),
             qd: 0.1 * (k as f64 * 1e-3).cos(),
             aux: [0.0; 4],
+            link_up: true,
         });
         s.step(0.1 * (k as f64 * 1e-3 - 0.05).sin(), p.as_ref())
             .unwrap();
@@ -229,6 +231,8 @@ fn per_tick_calls_do_not_allocate() {
                 loss_bad: 0.5,
             },
             duplicate: 0.2,
+            outages: Vec::new(),
+            corrupt: 0.0,
         };
         let mut forward: Channel<Packet> =
             Channel::new(&settings, dt, Rng::new(1, rng::STREAM_FORWARD), "forward").unwrap();

@@ -12,6 +12,7 @@ use teleop_core::control::baselines::rbfnn::{RbfnnSettings, INPUTS, UNITS};
 use teleop_core::control::baselines::tdpa::TdpaSettings;
 use teleop_core::control::baselines::wave::{ObserverSettings, WaveSettings};
 use teleop_core::control::master::MasterSettings;
+use teleop_core::control::safety::SafetySettings;
 use teleop_core::control::slave::SlaveSettings;
 use teleop_core::control::smc::SmcSettings;
 use teleop_core::control::vim::VimSettings;
@@ -23,7 +24,7 @@ use teleop_core::estimation::ieaob::{
 use teleop_core::model::PhantomJoint1;
 use teleop_core::sim::channel::{ChannelSettings, DelayProcess, LossModel};
 use teleop_core::sim::device::DeviceSettings;
-use teleop_core::sim::system::SystemSettings;
+use teleop_core::sim::system::{SensorFault, SensorFaultKind, SystemSettings};
 use teleop_core::sim::world::{Intent, Operator, Wall};
 
 use crate::errors::{config_err, IntoPyResult};
@@ -114,6 +115,15 @@ impl<'py> Table<'py> {
             }
         }
         Ok(())
+    }
+
+    /// The list of float lists at `key` (empty when the key is absent).
+    pub fn list_of_lists_or(&self, key: &str) -> PyResult<Vec<Vec<f64>>> {
+        let Some(v) = self.d.get_item(key)? else {
+            return Ok(Vec::new());
+        };
+        v.extract::<Vec<Vec<f64>>>()
+            .map_err(|_| self.bad(key, &v, "must be a list of [start, end] pairs of numbers"))
     }
 
     /// The float at `key`, or `default` when the key is absent.
@@ -316,10 +326,26 @@ fn channel(t: &Table<'_>) -> PyResult<ChannelSettings> {
         },
         _ => return Err(l.unknown_kind("kind", &kind, "'none', 'bernoulli', 'gilbert_elliott'")),
     };
+    let mut outages = Vec::new();
+    for (i, w) in t.list_of_lists_or("outages")?.into_iter().enumerate() {
+        match w.as_slice() {
+            [a, b] => outages.push((*a, *b)),
+            _ => {
+                return Err(config_err(
+                    t.d.py(),
+                    &format!("{}[{i}]", t.field("outages")),
+                    format!("{w:?}"),
+                    "must be [start, end]",
+                ))
+            }
+        }
+    }
     Ok(ChannelSettings {
         delay,
         loss,
         duplicate: t.f64("duplicate")?,
+        outages,
+        corrupt: t.f64_or("corrupt", 0.0)?,
     })
 }
 
@@ -608,6 +634,67 @@ fn baseline_kind(root: &Table<'_>, controller: &str) -> PyResult<Option<Baseline
     Ok(Some(kind))
 }
 
+/// The safety settings (the `safety` table; the defaults when it is absent).
+fn safety(root: &Table<'_>) -> PyResult<SafetySettings> {
+    let d = SafetySettings::default();
+    let Some(t) = root.opt_table("safety")? else {
+        return Ok(d);
+    };
+    t.only_keys(&[
+        "t_max",
+        "damping",
+        "ramp",
+        "q_range",
+        "chi2",
+        "gate_floor",
+        "reacquire",
+        "frozen_ticks",
+    ])?;
+    let u32_or = |key: &str, default: u32| -> PyResult<u32> {
+        if t.d.contains(key)? {
+            t.u32(key)
+        } else {
+            Ok(default)
+        }
+    };
+    let s = SafetySettings {
+        t_max: t.f64_or("t_max", d.t_max)?,
+        damping: t.f64_or("damping", d.damping)?,
+        ramp: t.f64_or("ramp", d.ramp)?,
+        q_range: t.f64_or("q_range", d.q_range)?,
+        chi2: t.f64_or("chi2", d.chi2)?,
+        gate_floor: t.f64_or("gate_floor", d.gate_floor)?,
+        reacquire: u32_or("reacquire", d.reacquire)?,
+        frozen_ticks: u32_or("frozen_ticks", d.frozen_ticks)?,
+    };
+    s.validate("safety").py_err(root.d.py())?;
+    Ok(s)
+}
+
+/// The sensor fault of a device table (`fault`, `fault_start`, `fault_end`,
+/// `fault_offset`; none when `fault` is absent or `"none"`).
+fn sensor_faults(t: &Table<'_>) -> PyResult<Vec<SensorFault>> {
+    if !t.d.contains("fault")? {
+        return Ok(Vec::new());
+    }
+    let kind = t.str("fault")?;
+    let kind = match kind.as_str() {
+        "none" => return Ok(Vec::new()),
+        "nan" => SensorFaultKind::Nan,
+        "inf" => SensorFaultKind::Infinite,
+        "frozen" => SensorFaultKind::Frozen,
+        "offset" => SensorFaultKind::Offset(t.f64("fault_offset")?),
+        _ => {
+            return Err(t.unknown_kind("fault", &kind, "'none', 'nan', 'inf', 'frozen', 'offset'"))
+        }
+    };
+    Ok(vec![SensorFault {
+        start: t.f64("fault_start")?,
+        end: t.f64("fault_end")?,
+        kind,
+    }])
+}
+
 /// The master's settings from a scenario.
 pub fn master(root: &Table<'_>) -> PyResult<MasterSettings> {
     let dt = root.f64("dt")?;
@@ -639,6 +726,7 @@ pub fn master(root: &Table<'_>) -> PyResult<MasterSettings> {
         asp,
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit: dev.f64("torque_limit")?,
+        safety: safety(root)?,
     })
 }
 
@@ -650,6 +738,7 @@ pub fn slave(root: &Table<'_>) -> PyResult<SlaveSettings> {
         ieaob: observer(&root.table("ieaob_s")?, Side::Slave, dt)?,
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit: root.table("slave_device")?.f64("torque_limit")?,
+        safety: safety(root)?,
     })
 }
 
@@ -678,6 +767,8 @@ pub fn system(root: &Table<'_>) -> PyResult<SystemSettings> {
         master: master(root)?,
         slave: slave(root)?,
         baseline: None,
+        master_sensor: sensor_faults(&root.table("master_device")?)?,
+        slave_sensor: sensor_faults(&root.table("slave_device")?)?,
     };
     Ok(match baseline_kind(root, &root.str("controller")?)? {
         Some(kind) => teleop_core::sim::scenarios::with_baseline(s, kind),

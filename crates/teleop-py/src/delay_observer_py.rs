@@ -1,14 +1,57 @@
 //! `DelayObserver`: the round-trip delay observer (16)–(20) with re-acquisition.
 
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
+use numpy::{
+    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn, PyArrayMethods,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
-use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings};
+use teleop_core::estimation::delay_observer::{
+    AnyDelayObserver, DelayObserverSettings, MAX_BANK_SIZE,
+};
 use teleop_core::estimation::pade::MAX_ORDER;
 
-use crate::errors::{config_err, input_err, read_covariance, IntoPyResult};
+use crate::errors::{config_err, input_err, read_covariance, readers, IntoPyResult};
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<DelayObserver>()
+}
+
+readers! {
+    fn order_setting(read_setting_in) -> usize = "order",
+        &format!("must be an integer in 1..={MAX_ORDER}");
+    fn dt_setting(read_setting) -> f64 = "dt";
+    fn tau0_setting(read_setting) -> f64 = "tau0";
+    fn tau_min_setting(read_setting) -> f64 = "tau_min";
+    fn tau_max_setting(read_setting) -> f64 = "tau_max";
+    fn r_setting(read_setting) -> f64 = "r";
+    fn bank_size_setting(read_setting_in) -> usize = "bank_size",
+        &format!("must be an integer in 3..={MAX_BANK_SIZE}");
+    fn bank_window_setting(read_setting) -> f64 = "bank_window";
+    fn detect_window_setting(read_setting) -> f64 = "detect_window";
+    fn detect_threshold_setting(read_setting) -> f64 = "detect_threshold";
+    fn holdoff_setting(read_setting) -> f64 = "holdoff";
+    fn u_arg(read_arg) -> f64 = "u";
+    fn y_arg(read_arg) -> f64 = "y";
+}
+
+/// A 1-D float64 series (any sequence convertible to one); anything else (a 2-D array, a
+/// str array, a list of str) is an InputError naming `field`.
+fn read_series(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vec<f64>> {
+    let py = obj.py();
+    let err = |got: String| {
+        input_err(
+            py,
+            field,
+            format!("expected shape (T,) of float64, got {got}"),
+        )
+    };
+    let arr = obj
+        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
+        .map_err(|_| err("a value that is not a float array".into()))?;
+    match arr.shape() {
+        [_] => Ok(arr.as_array().iter().copied().collect()),
+        s => Err(err(format!("shape {s:?}"))),
+    }
 }
 
 /// Round-trip delay observer: the Padé model of eqs. (16)-(18) in scaled states, an
@@ -33,34 +76,30 @@ impl DelayObserver {
     ))]
     fn new(
         py: Python<'_>,
-        order: i64,
-        dt: f64,
-        tau0: f64,
-        tau_min: f64,
-        tau_max: f64,
+        #[pyo3(from_py_with = order_setting)] order: usize,
+        #[pyo3(from_py_with = dt_setting)] dt: f64,
+        #[pyo3(from_py_with = tau0_setting)] tau0: f64,
+        #[pyo3(from_py_with = tau_min_setting)] tau_min: f64,
+        #[pyo3(from_py_with = tau_max_setting)] tau_max: f64,
         q: Option<&Bound<'_, PyAny>>,
-        r: f64,
+        #[pyo3(from_py_with = r_setting)] r: f64,
         p0: Option<&Bound<'_, PyAny>>,
         reacquire: bool,
-        bank_size: i64,
-        bank_window: f64,
-        detect_window: f64,
-        detect_threshold: f64,
-        holdoff: f64,
+        #[pyo3(from_py_with = bank_size_setting)] bank_size: usize,
+        #[pyo3(from_py_with = bank_window_setting)] bank_window: f64,
+        #[pyo3(from_py_with = detect_window_setting)] detect_window: f64,
+        #[pyo3(from_py_with = detect_threshold_setting)] detect_threshold: f64,
+        #[pyo3(from_py_with = holdoff_setting)] holdoff: f64,
     ) -> PyResult<Self> {
-        let order = usize::try_from(order)
-            .ok()
-            .filter(|o| (1..=MAX_ORDER).contains(o))
-            .ok_or_else(|| {
-                config_err(
-                    py,
-                    "order",
-                    order,
-                    format!("must be an integer in 1..={MAX_ORDER}"),
-                )
-            })?;
-        let bank_size = usize::try_from(bank_size)
-            .map_err(|_| config_err(py, "bank_size", bank_size, "must be >= 3"))?;
+        if !(1..=MAX_ORDER).contains(&order) {
+            return Err(config_err(
+                py,
+                "order",
+                order,
+                format!("must be an integer in 1..={MAX_ORDER}"),
+            ));
+        }
+        // bank_size beyond MAX_BANK_SIZE: refused by the settings' validation.
         let mut s = DelayObserverSettings::new(order);
         s.dt = dt;
         s.tau0 = tau0;
@@ -89,7 +128,11 @@ impl DelayObserver {
     /// the printed initial delay 0 is read as tau_min).
     #[classmethod]
     #[pyo3(signature = (dt = 1e-3))]
-    fn paper(_cls: &Bound<'_, pyo3::types::PyType>, py: Python<'_>, dt: f64) -> PyResult<Self> {
+    fn paper(
+        _cls: &Bound<'_, pyo3::types::PyType>,
+        py: Python<'_>,
+        #[pyo3(from_py_with = dt_setting)] dt: f64,
+    ) -> PyResult<Self> {
         Ok(Self {
             inner: AnyDelayObserver::new(&DelayObserverSettings::paper(dt)).py_err(py)?,
         })
@@ -98,19 +141,25 @@ impl DelayObserver {
     /// One tick: fuse the echo y, then propagate with the sent position u. Returns the
     /// delay estimate in seconds, within [tau_min, tau_max]. A NaN or infinite y skips the
     /// update (counted in .skipped); a non-finite u raises InputError.
-    fn step(&mut self, py: Python<'_>, u: f64, y: f64) -> PyResult<f64> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        #[pyo3(from_py_with = u_arg)] u: f64,
+        #[pyo3(from_py_with = y_arg)] y: f64,
+    ) -> PyResult<f64> {
         self.inner.step(u, y).py_err(py)
     }
 
     /// Step over whole arrays u (T,) and y (T,) in one call; returns the estimates (T,).
+    /// Anything that is not a 1-D float array (a 2-D one, strings) raises InputError.
     fn run<'py>(
         &mut self,
         py: Python<'py>,
-        u: numpy::PyArrayLike1<'py, f64, numpy::AllowTypeChange>,
-        y: numpy::PyArrayLike1<'py, f64, numpy::AllowTypeChange>,
+        u: &Bound<'py, PyAny>,
+        y: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let u = u.as_array().to_vec();
-        let y = y.as_array().to_vec();
+        let u = read_series(u, "u")?;
+        let y = read_series(y, "y")?;
         if u.len() != y.len() {
             return Err(input_err(
                 py,

@@ -189,3 +189,110 @@ pub fn read_covariance(
         ref s => Err(shape_err(format!("shape {s:?}"))),
     }
 }
+
+// --- numbers ----------------------------------------------------------------------------
+//
+// pyo3 converts a Python int that does not fit (an int beyond the doubles for `f64`, a
+// negative or too large int for an unsigned type) with a bare `OverflowError`. The readers
+// below convert exactly as pyo3 does, but refuse such a value with a `ConfigError` (a
+// setting) or an `InputError` (a call argument) naming it. Any other conversion error (a
+// `TypeError` for a value of the wrong Python type) is kept, as documented.
+
+/// A number pyo3 converts, and what its range is in words (for the error).
+pub trait Number: Sized {
+    /// Why an out-of-range value is refused, e.g. `"must be an integer in 0..=4294967295"`.
+    const RANGE: &'static str;
+    /// `obj` as pyo3 converts it.
+    fn convert(obj: &Bound<'_, PyAny>) -> PyResult<Self>;
+}
+
+macro_rules! number {
+    ($($ty:ty => $range:expr;)*) => {
+        $(impl Number for $ty {
+            const RANGE: &'static str = $range;
+            fn convert(obj: &Bound<'_, PyAny>) -> PyResult<Self> {
+                obj.extract::<$ty>()
+            }
+        })*
+    };
+}
+
+number! {
+    f64 => "must be a float; an int beyond the range of the doubles (|x| > 1.8e308) is not";
+    u64 => "must be an integer in 0..=18446744073709551615";
+    u32 => "must be an integer in 0..=4294967295";
+    usize => "must be a non-negative integer that fits in usize";
+    i64 => "must be an integer in -9223372036854775808..=9223372036854775807";
+    Vec<f64> => "must be a sequence of floats; an int beyond the range of the doubles is not";
+}
+
+/// `obj` as text for a `ConfigError`'s value: its `repr()`, cut short past 40 characters
+/// (`10**400` is `"1000000000000000000000...(401 characters)"`), or `"?"` (an int of more
+/// than 4300 digits has none).
+fn shown(obj: &Bound<'_, PyAny>) -> String {
+    const LONG: usize = 40;
+    let Ok(r) = obj.repr() else {
+        return "?".to_string();
+    };
+    let r = r.to_string();
+    let n = r.chars().count();
+    if n <= LONG {
+        r
+    } else {
+        let head: String = r.chars().take(LONG / 2).collect();
+        format!("{head}...({n} characters)")
+    }
+}
+
+fn convert_or<T: Number>(obj: &Bound<'_, PyAny>, refuse: impl FnOnce() -> PyErr) -> PyResult<T> {
+    T::convert(obj).map_err(|e| {
+        if e.is_instance_of::<pyo3::exceptions::PyOverflowError>(obj.py()) {
+            refuse()
+        } else {
+            e
+        }
+    })
+}
+
+/// Setting `field` as a `T`; out of `T`'s range, a `ConfigError` naming it that says
+/// `reason`.
+pub fn read_setting_in<T: Number>(
+    obj: &Bound<'_, PyAny>,
+    field: &str,
+    reason: &str,
+) -> PyResult<T> {
+    convert_or(obj, || config_err(obj.py(), field, shown(obj), reason))
+}
+
+/// Setting `field` as a `T`; out of `T`'s range, a `ConfigError` naming it.
+pub fn read_setting<T: Number>(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<T> {
+    read_setting_in(obj, field, T::RANGE)
+}
+
+/// Call argument `field` as a `T`; out of `T`'s range, an `InputError` naming it that
+/// says `reason`.
+pub fn read_arg_in<T: Number>(obj: &Bound<'_, PyAny>, field: &str, reason: &str) -> PyResult<T> {
+    convert_or(obj, || input_err(obj.py(), field, reason))
+}
+
+/// Call argument `field` as a `T`; out of `T`'s range, an `InputError` naming it.
+pub fn read_arg<T: Number>(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<T> {
+    read_arg_in(obj, field, T::RANGE)
+}
+
+/// Extractors for `#[pyo3(from_py_with = name)]`, one per argument (pyo3 hands an
+/// extractor only the object): each line
+/// `fn name(read_setting) -> f64 = "dt";` defines `fn name(obj) -> PyResult<f64>` reading
+/// field `"dt"` with [`read_setting`] (or [`read_arg`], ...); a trailing
+/// `, "must be ..."` passes a reason to the `_in` variant. The signature's defaults stay
+/// as they are.
+macro_rules! readers {
+    ($(fn $name:ident($read:ident) -> $ty:ty = $field:literal $(, $reason:expr)?;)*) => {
+        $(
+            fn $name(obj: &pyo3::Bound<'_, pyo3::PyAny>) -> pyo3::PyResult<$ty> {
+                $crate::errors::$read::<$ty>(obj, $field $(, $reason)?)
+            }
+        )*
+    };
+}
+pub(crate) use readers;

@@ -10,9 +10,27 @@ use pyo3::types::PyType;
 use teleop_core::estimation::ieaob::{IeaobSettings, JumpSettings, PhantomJoint1Ieaob, Side};
 use teleop_core::model::PhantomJoint1;
 
-use crate::errors::{config_err, input_err, read_covariance, read_vec, IntoPyResult};
+use crate::errors::{input_err, read_covariance, read_setting, read_vec, readers, IntoPyResult};
 
 const S: usize = 6;
+
+readers! {
+    fn dt_setting(read_setting) -> f64 = "dt";
+    fn eps_setting(read_setting) -> f64 = "eps";
+    fn m_min_setting(read_setting) -> f64 = "m_min";
+    fn cusum_drift_setting(read_setting) -> f64 = "cusum_drift";
+    fn cusum_threshold_setting(read_setting) -> f64 = "cusum_threshold";
+    fn jump_var_q_setting(read_setting) -> f64 = "jump_var_q";
+    fn jump_var_qd_setting(read_setting) -> f64 = "jump_var_qd";
+    fn jump_var_t_setting(read_setting) -> f64 = "jump_var_t";
+    // A negative refractory, or one beyond u32, is a ConfigError.
+    fn refractory_setting(read_setting) -> u32 = "refractory";
+}
+
+/// An optional float setting (None: not set).
+fn opt_setting(obj: Option<&Bound<'_, PyAny>>, field: &str) -> PyResult<Option<f64>> {
+    obj.map(|o| read_setting(o, field)).transpose()
+}
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Ieaob>()
@@ -95,23 +113,25 @@ impl Ieaob {
     fn new(
         py: Python<'_>,
         side: &str,
-        dt: f64,
+        #[pyo3(from_py_with = dt_setting)] dt: f64,
         x0: Option<&Bound<'_, PyAny>>,
         q: Option<&Bound<'_, PyAny>>,
         r: Option<&Bound<'_, PyAny>>,
         p0: Option<&Bound<'_, PyAny>>,
-        eps: f64,
-        m_min: f64,
+        #[pyo3(from_py_with = eps_setting)] eps: f64,
+        #[pyo3(from_py_with = m_min_setting)] m_min: f64,
         detect: bool,
-        cusum_drift: f64,
-        cusum_threshold: f64,
-        jump_var_q: f64,
-        jump_var_qd: f64,
-        jump_var_t: f64,
-        refractory: i64,
-        learn_gate: Option<f64>,
-        contact_q_t: Option<f64>,
+        #[pyo3(from_py_with = cusum_drift_setting)] cusum_drift: f64,
+        #[pyo3(from_py_with = cusum_threshold_setting)] cusum_threshold: f64,
+        #[pyo3(from_py_with = jump_var_q_setting)] jump_var_q: f64,
+        #[pyo3(from_py_with = jump_var_qd_setting)] jump_var_qd: f64,
+        #[pyo3(from_py_with = jump_var_t_setting)] jump_var_t: f64,
+        #[pyo3(from_py_with = refractory_setting)] refractory: u32,
+        learn_gate: Option<&Bound<'_, PyAny>>,
+        contact_q_t: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
+        let learn_gate = opt_setting(learn_gate, "learn_gate")?;
+        let contact_q_t = opt_setting(contact_q_t, "contact_q_t")?;
         let side: Side = side.parse().py_err(py)?;
         let mut s = IeaobSettings::phantom(side, dt);
         if let Some(x0) = x0 {
@@ -127,14 +147,6 @@ impl Ieaob {
             s.p0 = to_static(&read_covariance(p0, "p0", S, true)?);
         }
         s.eps = eps;
-        let refractory = u32::try_from(refractory).map_err(|_| {
-            config_err(
-                py,
-                "refractory",
-                refractory,
-                "must be an integer in 0..=4294967295",
-            )
-        })?;
         s.jump = detect.then_some(JumpSettings {
             drift: cusum_drift,
             threshold: cusum_threshold,
@@ -168,7 +180,12 @@ impl Ieaob {
     /// P0 = diag(1e-6 x5, 1e-4), that side's x0; the force-jump detector off.
     #[classmethod]
     #[pyo3(signature = (side, dt = 1e-3))]
-    fn paper(_cls: &Bound<'_, PyType>, py: Python<'_>, side: &str, dt: f64) -> PyResult<Self> {
+    fn paper(
+        _cls: &Bound<'_, PyType>,
+        py: Python<'_>,
+        side: &str,
+        #[pyo3(from_py_with = dt_setting)] dt: f64,
+    ) -> PyResult<Self> {
         let side: Side = side.parse().py_err(py)?;
         let s = IeaobSettings::phantom_paper(side, dt);
         Ok(Self {

@@ -11,6 +11,7 @@ mod delay_observer_py;
 pub mod errors;
 mod ieaob_py;
 mod pade_py;
+mod soak_py;
 mod system_py;
 
 /// The extension module `teleop_asp._core`.
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     delay_observer_py::register(m)?;
     ieaob_py::register(m)?;
     system_py::register(m)?;
+    soak_py::register(m)?;
     Ok(())
 }

@@ -6,7 +6,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
 use teleop_core::estimation::pade::{self, ContinuousSs, Realization, MAX_ORDER};
 
-use crate::errors::{config_err, IntoPyResult};
+use crate::errors::{read_setting, readers, IntoPyResult};
 
 type SsTuple<'py> = (
     Bound<'py, PyArray2<f64>>,
@@ -22,16 +22,17 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
-/// `order` as a `usize`; a negative one is a ConfigError like any out-of-range order.
-fn order_arg(py: Python<'_>, order: i64) -> PyResult<usize> {
-    usize::try_from(order).map_err(|_| {
-        config_err(
-            py,
-            "order",
-            order,
-            format!("must be an integer in 1..={MAX_ORDER}"),
-        )
-    })
+readers! {
+    fn tau_setting(read_setting) -> f64 = "tau";
+    // A negative order, or one beyond usize, is a ConfigError like any out-of-range order
+    // (pade::pade_ss refuses the rest).
+    fn order_setting(read_setting_in) -> usize = "order",
+        &format!("must be an integer in 1..={MAX_ORDER}");
+}
+
+/// `dt` (None: continuous time) as a setting.
+fn dt_setting(dt: Option<&Bound<'_, PyAny>>) -> PyResult<Option<f64>> {
+    dt.map(|d| read_setting(d, "dt")).transpose()
 }
 
 fn realization_arg(py: Python<'_>, realization: &str) -> PyResult<Realization> {
@@ -54,18 +55,19 @@ fn to_tuple<'py>(py: Python<'py>, ss: &ContinuousSs) -> SsTuple<'py> {
 ///
 /// Returns (A, B, C, D): A (n, n), B (n,), C (n,) float64 arrays and D a float; with dt,
 /// the zero-order-hold discretisation (Ad, Bd, C, D). realization is "paper" (eq. 18) or
-/// "scaled" (states in the units of u). Raises ConfigError for an invalid tau, order, dt
-/// or realization.
+/// "scaled" (states in the units of u). Raises ConfigError for an invalid tau (one so
+/// small that the matrices would not be finite included), order, dt (one so large that
+/// A dt would not be finite included) or realization.
 #[pyfunction]
 #[pyo3(signature = (tau, order, dt = None, realization = "paper"))]
 fn pade_ss<'py>(
     py: Python<'py>,
-    tau: f64,
-    order: i64,
-    dt: Option<f64>,
+    #[pyo3(from_py_with = tau_setting)] tau: f64,
+    #[pyo3(from_py_with = order_setting)] order: usize,
+    dt: Option<&Bound<'py, PyAny>>,
     realization: &str,
 ) -> PyResult<SsTuple<'py>> {
-    let order = order_arg(py, order)?;
+    let dt = dt_setting(dt)?;
     let r = realization_arg(py, realization)?;
     let ss = pade::pade_ss(tau, order, r).py_err(py)?;
     match dt {
@@ -79,16 +81,16 @@ fn pade_ss<'py>(
 
 /// Exact derivatives (dA/dtau, dB/dtau, dC/dtau, dD/dtau = 0.0) of pade_ss.
 ///
-/// Shapes as pade_ss. Raises ConfigError for an invalid tau, order or realization.
+/// Shapes as pade_ss. Raises ConfigError for an invalid tau (one so small that the
+/// derivatives would not be finite included), order or realization.
 #[pyfunction]
 #[pyo3(signature = (tau, order, realization = "paper"))]
 fn pade_ss_dtau<'py>(
     py: Python<'py>,
-    tau: f64,
-    order: i64,
+    #[pyo3(from_py_with = tau_setting)] tau: f64,
+    #[pyo3(from_py_with = order_setting)] order: usize,
     realization: &str,
 ) -> PyResult<SsTuple<'py>> {
-    let order = order_arg(py, order)?;
     let r = realization_arg(py, realization)?;
     let d = pade::pade_ss_dtau(tau, order, r).py_err(py)?;
     Ok(to_tuple(py, &d))

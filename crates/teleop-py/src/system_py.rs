@@ -9,11 +9,12 @@ use teleop_core::control::master::MasterOutputs;
 use teleop_core::control::packet::{
     Echo, FeedbackPacket as CoreFeedback, ForwardPacket as CoreForward, AUX,
 };
+use teleop_core::control::safety::{Guard, Watchdog};
 use teleop_core::control::slave::SlaveOutputs;
-use teleop_core::sim::system::simulate as core_simulate;
+use teleop_core::sim::system::{simulate as core_simulate, Event};
 
 use crate::config::{self, Table};
-use crate::errors::{input_err, IntoPyResult};
+use crate::errors::{input_err, read_arg, readers, IntoPyResult};
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
@@ -28,10 +29,12 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 
 /// Run one scenario (the dict of Scenario.to_dict()) in the core, the GIL released.
 ///
-/// Returns (arrays, counters, fault): a dict of float64 arrays of shape (T,), one per
-/// logged signal; a dict of event counters; and None, or the message of the fault that
-/// stopped the controllers (the arrays are NaN from that tick on; counters["fault_tick"]
-/// holds it). Invalid settings raise ConfigError naming the field.
+/// Returns (arrays, counters, fault, events): a dict of float64 arrays of shape (T,), one
+/// per logged signal; a dict of event counters; None, or the message of the fault that
+/// stopped the controllers (the system holds the devices from that tick, the controllers'
+/// arrays are NaN; counters["fault_tick"] holds it); and the list of (tick, side, what)
+/// events (safe-state entries and exits, the fault; docs/faults.md). Invalid settings
+/// raise ConfigError naming the field.
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, config: &Bound<'py, PyAny>) -> PyResult<RunTuple<'py>> {
     let settings = config::system(&Table::root(config)?)?;
@@ -40,18 +43,24 @@ fn simulate<'py>(py: Python<'py>, config: &Bound<'py, PyAny>) -> PyResult<RunTup
 }
 
 /// Run many scenarios in the core on `threads` threads (default: the machine's cores), the
-/// GIL released, the work split one run at a time. Returns one (arrays, counters, fault)
-/// per scenario, in order; `columns` keeps only the arrays named (to bound memory over
+/// GIL released, the work split one run at a time. Returns one (arrays, counters, fault,
+/// events) per scenario, in order; `columns` keeps only the arrays named (to bound memory over
 /// large batches; an unknown name is an InputError).
 #[pyfunction]
 #[pyo3(signature = (configs, threads=None, columns=None))]
 fn simulate_many<'py>(
     py: Python<'py>,
     configs: Vec<Bound<'py, PyAny>>,
-    threads: Option<usize>,
+    threads: Option<&Bound<'py, PyAny>>,
     columns: Option<Vec<String>>,
 ) -> PyResult<Vec<RunTuple<'py>>> {
     use teleop_core::sim::system::{simulate_many as core_many, TickRecord};
+    // A negative or huge count is an InputError; a wrong type stays a TypeError.
+    let threads = threads
+        .map(|t| {
+            crate::errors::read_arg_in::<usize>(t, "threads", "must be a non-negative integer")
+        })
+        .transpose()?;
     let settings = configs
         .iter()
         .map(|c| config::system(&Table::root(c)?))
@@ -79,7 +88,7 @@ fn simulate_many<'py>(
                     .filter(|(n, _)| cols.iter().any(|c| c == **n))
                     .map(|(n, c)| (*n, c))
                     .unzip();
-                return log_parts_to_py(py, &names, columns, log.counters, log.fault);
+                return log_parts_to_py(py, &names, columns, log.counters, log.fault, &log.events);
             }
             log_to_py(py, log)
         })
@@ -92,6 +101,7 @@ fn log_parts_to_py<'py>(
     columns: Vec<Vec<f64>>,
     counters: Vec<(&'static str, f64)>,
     fault: Option<(u64, teleop_core::Error)>,
+    events: &[Event],
 ) -> PyResult<RunTuple<'py>> {
     let arrays = PyDict::new(py);
     for (name, col) in names.iter().zip(columns) {
@@ -101,7 +111,9 @@ fn log_parts_to_py<'py>(
     for (name, v) in counters {
         c.set_item(name, v)?;
     }
-    Ok((arrays, c, fault.map(|(_, e)| e.to_string())))
+    let ev: Vec<(u64, &'static str, &'static str)> =
+        events.iter().map(|e| (e.tick, e.side, e.what)).collect();
+    Ok((arrays, c, fault.map(|(_, e)| e.to_string()), ev))
 }
 
 /// Run one of the core's own presets ("paper", "paper_tuned", "direct" = paper_tuned with
@@ -134,14 +146,40 @@ fn _simulate_preset<'py>(
     log_to_py(py, log)
 }
 
-type RunTuple<'py> = (Bound<'py, PyDict>, Bound<'py, PyDict>, Option<String>);
+type RunTuple<'py> = (
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Option<String>,
+    Vec<(u64, &'static str, &'static str)>,
+);
 
 fn log_to_py(py: Python<'_>, log: teleop_core::sim::system::RunLog) -> PyResult<RunTuple<'_>> {
-    log_parts_to_py(py, log.names, log.columns, log.counters, log.fault)
+    let events = log.events;
+    log_parts_to_py(py, log.names, log.columns, log.counters, log.fault, &events)
 }
 
-fn read_aux(py: Python<'_>, aux: Option<Vec<f64>>) -> PyResult<[f64; AUX]> {
-    let Some(v) = aux else {
+readers! {
+    fn seq_arg(read_arg) -> u64 = "seq";
+    fn sent_arg(read_arg) -> f64 = "sent";
+    fn q_arg(read_arg) -> f64 = "q";
+    fn qd_arg(read_arg) -> f64 = "qd";
+    fn t_e_arg(read_arg) -> f64 = "t_e";
+    fn torque_arg(read_arg) -> f64 = "torque";
+    fn impulse_arg(read_arg) -> f64 = "impulse";
+    // Master.step, Slave.step: the encoder reading.
+    fn y_arg(read_arg) -> f64 = "y";
+}
+
+/// An optional argument (None: not given) read with [`read_arg`].
+fn opt_arg<T: crate::errors::Number>(
+    obj: Option<&Bound<'_, PyAny>>,
+    field: &str,
+) -> PyResult<Option<T>> {
+    obj.map(|o| read_arg(o, field)).transpose()
+}
+
+fn read_aux(py: Python<'_>, aux: Option<&Bound<'_, PyAny>>) -> PyResult<[f64; AUX]> {
+    let Some(v) = opt_arg::<Vec<f64>>(aux, "aux")? else {
         return Ok([0.0; AUX]);
     };
     let arr: [f64; AUX] = v
@@ -156,7 +194,7 @@ fn read_aux(py: Python<'_>, aux: Option<Vec<f64>>) -> PyResult<[f64; AUX]> {
 
 /// A master -> slave packet: seq (master tick), sent (s, master clock), q and qd (the
 /// master's position and velocity estimates), aux (4 controller-specific floats, zero for
-/// A1).
+/// A1), link_up (the master has heard the slave within T_max; docs/faults.md).
 #[pyclass(module = "teleop_asp._core", frozen, eq)]
 #[derive(Clone, Copy, PartialEq)]
 pub struct ForwardPacket(CoreForward);
@@ -164,14 +202,15 @@ pub struct ForwardPacket(CoreForward);
 #[pymethods]
 impl ForwardPacket {
     #[new]
-    #[pyo3(signature = (seq, sent, q, qd, aux=None))]
+    #[pyo3(signature = (seq, sent, q, qd, aux=None, link_up=true))]
     fn new(
         py: Python<'_>,
-        seq: u64,
-        sent: f64,
-        q: f64,
-        qd: f64,
-        aux: Option<Vec<f64>>,
+        #[pyo3(from_py_with = seq_arg)] seq: u64,
+        #[pyo3(from_py_with = sent_arg)] sent: f64,
+        #[pyo3(from_py_with = q_arg)] q: f64,
+        #[pyo3(from_py_with = qd_arg)] qd: f64,
+        aux: Option<&Bound<'_, PyAny>>,
+        link_up: bool,
     ) -> PyResult<Self> {
         for (name, v) in [("sent", sent), ("q", q), ("qd", qd)] {
             if !v.is_finite() {
@@ -185,6 +224,7 @@ impl ForwardPacket {
             q,
             qd,
             aux,
+            link_up,
         }))
     }
 
@@ -212,11 +252,21 @@ impl ForwardPacket {
         self.0.qd
     }
 
+    #[getter]
+    fn link_up(&self) -> bool {
+        self.0.link_up
+    }
+
     fn __repr__(&self) -> String {
         let p = self.0;
         format!(
-            "ForwardPacket(seq={}, sent={:?}, q={:?}, qd={:?}, aux={:?})",
-            p.seq, p.sent, p.q, p.qd, p.aux
+            "ForwardPacket(seq={}, sent={:?}, q={:?}, qd={:?}, aux={:?}, link_up={})",
+            p.seq,
+            p.sent,
+            p.q,
+            p.qd,
+            p.aux,
+            if p.link_up { "True" } else { "False" }
         )
     }
 }
@@ -225,7 +275,8 @@ impl ForwardPacket {
 /// estimates), t_e (its environment-torque estimate), torque (its control torque), impulse
 /// (its torque integrated over the ticks before this one, N m s), and
 /// the echo of the freshest master packet it held (echo_seq, echo_sent, echo_q; all None
-/// before the first), and aux (4 controller-specific floats, zero for A1).
+/// before the first), aux (4 controller-specific floats, zero for A1), and link_up (the
+/// slave has heard the master within T_max; docs/faults.md).
 #[pyclass(module = "teleop_asp._core", frozen, eq)]
 #[derive(Clone, Copy, PartialEq)]
 pub struct FeedbackPacket(CoreFeedback);
@@ -233,22 +284,26 @@ pub struct FeedbackPacket(CoreFeedback);
 #[pymethods]
 impl FeedbackPacket {
     #[new]
-    #[pyo3(signature = (seq, sent, q, qd, t_e, torque, impulse, echo_seq=None, echo_sent=None, echo_q=None, aux=None))]
+    #[pyo3(signature = (seq, sent, q, qd, t_e, torque, impulse, echo_seq=None, echo_sent=None, echo_q=None, aux=None, link_up=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        seq: u64,
-        sent: f64,
-        q: f64,
-        qd: f64,
-        t_e: f64,
-        torque: f64,
-        impulse: f64,
-        echo_seq: Option<u64>,
-        echo_sent: Option<f64>,
-        echo_q: Option<f64>,
-        aux: Option<Vec<f64>>,
+        #[pyo3(from_py_with = seq_arg)] seq: u64,
+        #[pyo3(from_py_with = sent_arg)] sent: f64,
+        #[pyo3(from_py_with = q_arg)] q: f64,
+        #[pyo3(from_py_with = qd_arg)] qd: f64,
+        #[pyo3(from_py_with = t_e_arg)] t_e: f64,
+        #[pyo3(from_py_with = torque_arg)] torque: f64,
+        #[pyo3(from_py_with = impulse_arg)] impulse: f64,
+        echo_seq: Option<&Bound<'_, PyAny>>,
+        echo_sent: Option<&Bound<'_, PyAny>>,
+        echo_q: Option<&Bound<'_, PyAny>>,
+        aux: Option<&Bound<'_, PyAny>>,
+        link_up: bool,
     ) -> PyResult<Self> {
+        let echo_seq: Option<u64> = opt_arg(echo_seq, "echo_seq")?;
+        let echo_sent: Option<f64> = opt_arg(echo_sent, "echo_sent")?;
+        let echo_q: Option<f64> = opt_arg(echo_q, "echo_q")?;
         for (name, v) in [
             ("sent", sent),
             ("q", q),
@@ -287,6 +342,7 @@ impl FeedbackPacket {
             impulse,
             echo,
             aux: read_aux(py, aux)?,
+            link_up,
         }))
     }
 
@@ -337,12 +393,16 @@ impl FeedbackPacket {
     fn echo_q(&self) -> Option<f64> {
         self.0.echo.map(|e| e.q)
     }
+    #[getter]
+    fn link_up(&self) -> bool {
+        self.0.link_up
+    }
 
     fn __repr__(&self) -> String {
         let p = self.0;
         format!(
             "FeedbackPacket(seq={}, sent={:?}, q={:?}, qd={:?}, t_e={:?}, torque={:?}, \
-             impulse={:?}, echo_seq={:?}, echo_sent={:?}, echo_q={:?}, aux={:?})",
+             impulse={:?}, echo_seq={:?}, echo_sent={:?}, echo_q={:?}, aux={:?}, link_up={})",
             p.seq,
             p.sent,
             p.q,
@@ -353,7 +413,8 @@ impl FeedbackPacket {
             p.echo.map(|e| e.seq),
             p.echo.map(|e| e.sent),
             p.echo.map(|e| e.q),
-            p.aux
+            p.aux,
+            if p.link_up { "True" } else { "False" }
         )
     }
 }
@@ -377,6 +438,7 @@ fn master_outputs<'py>(py: Python<'py>, o: &MasterOutputs) -> PyResult<Bound<'py
         ("t_sliding", o.t_sliding),
         ("sigma", o.sigma),
         ("torque", o.torque),
+        ("safe", o.safe),
         ("q_v", v.q_v),
         ("qd_v", v.qd_v),
         ("m_hat_v", v.m_hat),
@@ -406,6 +468,7 @@ fn slave_outputs<'py>(py: Python<'py>, o: &SlaveOutputs) -> PyResult<Bound<'py, 
         ("q_ref", o.q_ref),
         ("qd_ref", o.qd_ref),
         ("torque", o.torque),
+        ("safe", o.safe),
     ] {
         d.set_item(k, x)?;
     }
@@ -437,7 +500,7 @@ impl Master {
     fn step(
         &mut self,
         py: Python<'_>,
-        y: f64,
+        #[pyo3(from_py_with = y_arg)] y: f64,
         packet: Option<Bound<'_, FeedbackPacket>>,
     ) -> PyResult<(f64, ForwardPacket)> {
         let packet = packet.map(|p| p.get().0);
@@ -462,6 +525,32 @@ impl Master {
     fn tick(&self) -> u64 {
         self.0.tick()
     }
+
+    /// What the controller's fault handling counted (docs/faults.md): packets_rejected,
+    /// and for A1 non_finite, out_of_range, frozen, gated, reacquired, safe_entries,
+    /// safe_ticks, recoveries, health_faults.
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("packets_rejected", self.0.rejected())?;
+        if let Some(m) = self.0.a1() {
+            fill_safety(&d, m.guard(), m.watchdog())?;
+            d.set_item("recoveries", m.observer().recoveries())?;
+            d.set_item("health_faults", m.health_faults())?;
+        }
+        Ok(d)
+    }
+}
+
+fn fill_safety(d: &Bound<'_, PyDict>, g: &Guard, w: &Watchdog) -> PyResult<()> {
+    let c = g.counts();
+    d.set_item("non_finite", c.non_finite)?;
+    d.set_item("out_of_range", c.out_of_range)?;
+    d.set_item("frozen", c.frozen)?;
+    d.set_item("gated", c.gated)?;
+    d.set_item("reacquired", c.reacquired)?;
+    d.set_item("safe_entries", w.entries())?;
+    d.set_item("safe_ticks", w.safe_ticks())?;
+    Ok(())
 }
 
 /// The slave controller of a scenario: IEAOB_s and the PD law (24b), or a comparison
@@ -486,7 +575,7 @@ impl Slave {
     fn step(
         &mut self,
         py: Python<'_>,
-        y: f64,
+        #[pyo3(from_py_with = y_arg)] y: f64,
         packet: Option<Bound<'_, ForwardPacket>>,
     ) -> PyResult<(f64, FeedbackPacket)> {
         let packet = packet.map(|p| p.get().0);
@@ -510,5 +599,17 @@ impl Slave {
     #[getter]
     fn tick(&self) -> u64 {
         self.0.tick()
+    }
+
+    /// What the controller's fault handling counted (as Master.counters()).
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("packets_rejected", self.0.rejected())?;
+        if let Some(s) = self.0.a1() {
+            fill_safety(&d, s.guard(), s.watchdog())?;
+            d.set_item("recoveries", s.observer().recoveries())?;
+            d.set_item("health_faults", s.health_faults())?;
+        }
+        Ok(d)
     }
 }

@@ -12,10 +12,19 @@ agree to rounding (``tests/test_controllers_twin.py``):
   ``T_sliding = −K_l σ − K_s sw(σ)``, ``sw`` the sign or ``sat(σ/φ)``;
 * :class:`EnvironmentRls` and :class:`Vim` (``vim.rs``): IEAOB_v on the slave's time base,
   a unilateral spring–damper fitted by recursive least squares, and a virtual slave;
+* the packets of ``packet.rs`` (:class:`ForwardPacket`, :class:`FeedbackPacket`,
+  :class:`Echo`, with ``link_up``), their plausibility (``valid``: :data:`PACKET_MAX`,
+  :data:`IMPULSE_MAX`), :func:`hold_freshest` and :func:`screen` (an implausible packet is
+  dropped as if lost, and counted);
+* :class:`SafetySettings`, :class:`Guard` and :class:`Watchdog` (``safety.rs``): the
+  measurement guard in front of each observer (non-finite, out-of-range, frozen and
+  χ²-gated readings, re-acquisition) and the link watchdog (:class:`Mode`: normal, the
+  safe state with its reason, the blend back), with :func:`fuse_guarded` and
+  :func:`propagate_recovering` (``master.rs``);
 * :class:`Master` and :class:`Slave` (``master.rs``, ``slave.rs``), built from the scenario
   dict of :meth:`teleop_asp.scenario.Scenario.to_dict` as ``crates/teleop-py/src/config.rs``
-  reads it, exchanging the packets of ``packet.rs`` (:class:`ForwardPacket`,
-  :class:`FeedbackPacket`, :class:`Echo`).
+  reads it (the ``safety`` table included), with their safe states (the master's damping,
+  the slave's hold) and ``counters()``.
 
 Rust's ``f64::max`` returns the other operand when one is NaN, Python's ``max`` does not;
 :func:`_fmax` is the former, used where the Rust code calls ``max``.
@@ -25,8 +34,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, fields, replace
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -39,9 +48,12 @@ from .ieaob import Ieaob
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
+    "IMPULSE_MAX",
     "K_IDENTIFIED",
     "MASTER_OUTPUTS",
     "M_MIN",
+    "PACKET_MAX",
+    "SAFE_CODES",
     "SLAVE_OUTPUTS",
     "DelayLine",
     "Echo",
@@ -49,15 +61,23 @@ __all__ = [
     "FeedbackPacket",
     "ForwardPacket",
     "Gains",
+    "Guard",
     "Master",
+    "Mode",
+    "SafetySettings",
     "Slave",
     "SlidingMode",
     "SmcSettings",
     "Vim",
     "VimSettings",
+    "Watchdog",
     "clamp_torque",
     "friction",
+    "fuse_guarded",
+    "hold_freshest",
     "param_sd",
+    "propagate_recovering",
+    "screen",
     "smith_feedback",
 ]
 
@@ -88,6 +108,17 @@ def _prefixed(prefix: str, e: ConfigError | InputError) -> ConfigError | InputEr
 
 # --- packets (packet.rs) ----------------------------------------------------------------
 
+PACKET_MAX = 1e6
+"""Largest magnitude of any value a plausible packet carries (``packet::PACKET_MAX``)."""
+
+IMPULSE_MAX = 1e9
+"""Largest magnitude of a plausible torque impulse, N·m·s (``packet::IMPULSE_MAX``)."""
+
+
+def _plausible(v: float) -> bool:
+    """``v`` is finite and within :data:`PACKET_MAX` (a NaN is not)."""
+    return abs(v) <= PACKET_MAX
+
 
 @dataclass(frozen=True)
 class ForwardPacket:
@@ -106,6 +137,9 @@ class ForwardPacket:
     aux : tuple of 4 float, optional
         Controller-specific values (``packet::AUX``); zero for A1, used by the comparison
         controllers of :mod:`teleop_asp.reference.baselines`.
+    link_up : bool, optional
+        The sender has heard its peer within ``t_max`` (A1's link watchdog); ``False``
+        sends the receiver to its safe state too. Always ``True`` from the baselines.
     """
 
     seq: int
@@ -113,6 +147,13 @@ class ForwardPacket:
     q: float
     qd: float
     aux: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    link_up: bool = True
+
+    def valid(self, aux: bool) -> bool:
+        """Whether the payload is plausible (``ForwardPacket::check``): ``q``, ``qd`` (and,
+        with ``aux``, every ``aux`` value) within :data:`PACKET_MAX`, ``sent`` finite."""
+        aux_ok = not aux or all(_plausible(a) for a in self.aux)
+        return _plausible(self.q) and _plausible(self.qd) and math.isfinite(self.sent) and aux_ok
 
 
 @dataclass(frozen=True)
@@ -156,6 +197,8 @@ class FeedbackPacket:
         The freshest master sample the slave held, ``None`` before the first arrived.
     aux : tuple of 4 float, optional
         Controller-specific values; zero for A1.
+    link_up : bool, optional
+        The sender has heard its peer within ``t_max`` (see :class:`ForwardPacket`).
     """
 
     seq: int
@@ -167,6 +210,48 @@ class FeedbackPacket:
     impulse: float
     echo: Echo | None = None
     aux: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    link_up: bool = True
+
+    def valid(self, aux: bool) -> bool:
+        """Whether the payload is plausible (``FeedbackPacket::check``): ``q``, ``qd``,
+        ``t_e``, ``torque``, the echo's ``q`` (and, with ``aux``, every ``aux`` value)
+        within :data:`PACKET_MAX`, ``impulse`` within :data:`IMPULSE_MAX`, ``sent`` and
+        the echo's ``sent`` finite."""
+        e = self.echo
+        echo_ok = e is None or (_plausible(e.q) and math.isfinite(e.sent))
+        aux_ok = not aux or all(_plausible(a) for a in self.aux)
+        return (
+            _plausible(self.q)
+            and _plausible(self.qd)
+            and _plausible(self.t_e)
+            and _plausible(self.torque)
+            and abs(self.impulse) <= IMPULSE_MAX
+            and math.isfinite(self.sent)
+            and echo_ok
+            and aux_ok
+        )
+
+
+Packet = TypeVar("Packet", ForwardPacket, FeedbackPacket)
+
+
+def hold_freshest(held: Packet | None, p: Packet) -> tuple[Packet | None, bool]:
+    """``packet::hold_freshest``: ``(p, True)`` if ``p`` is fresher (a higher sequence
+    number) than ``held``, else ``(held, False)``."""
+    if held is None or p.seq > held.seq:
+        return p, True
+    return held, False
+
+
+def screen(packet: Packet | None, aux: bool) -> tuple[Packet | None, int]:
+    """``packet::screen``: ``(packet, 0)`` if it is plausible (:meth:`ForwardPacket.valid`,
+    :meth:`FeedbackPacket.valid`), ``(None, 1)`` for an implausible one (dropped as if
+    lost, counted), ``(None, 0)`` without a packet."""
+    if packet is None:
+        return None, 0
+    if packet.valid(aux):
+        return packet, 0
+    return None, 1
 
 
 # --- control/mod.rs ---------------------------------------------------------------------
@@ -392,6 +477,10 @@ class SlidingMode:
             sw = 0.0
         return -self.settings.k_l * s - self.settings.k_s * sw
 
+    def reset(self) -> None:
+        """Restart from ``σ = 0`` (on leaving the safe state)."""
+        self.sigma = 0.0
+
 
 # --- vim.rs -----------------------------------------------------------------------------
 
@@ -547,7 +636,9 @@ class Vim:
         """Take in a newly received slave packet: catch IEAOB_v up to its tick with the mean
         slave torque over the gap (from the impulses) and fuse its position, holding its
         parameters while the slave reports contact (``|T̂_e|`` above the threshold), then
-        fit the environment if it is. Older or repeated packets are ignored."""
+        fit the environment if it is. Older or repeated packets are ignored. A numerical
+        failure of the catch-up (which is then cut short) or of the update is recovered
+        from (:meth:`Ieaob.recover`); IEAOB_v's health is checked after."""
         if self._last is not None:
             s, impulse_then = self._last
             if packet.seq <= s:
@@ -568,11 +659,20 @@ class Vim:
         left = n
         while left > 0:
             span = min(left, CATCHUP_SPAN)
-            self.ieaob.propagate(u, ticks=span)
+            try:
+                self.ieaob.propagate(u, ticks=span)
+            except (InputError, NumericalError):
+                # A numerical failure across the gap: recover and start again from here.
+                self.ieaob.recover()
+                break
             left -= span
         # The slave reports contact: its wall is no random walk, hold the parameters.
         contact = abs(packet.t_e) > self.settings.contact_threshold
-        self.ieaob.update_holding(packet.q, contact)
+        try:
+            self.ieaob.update_holding(packet.q, contact)
+        except NumericalError:
+            self.ieaob.recover()
+        self.ieaob.check_health()
         self._last = (packet.seq, packet.impulse)
         self.last_torque = packet.torque
         if contact and packet.t_e > 0.0:
@@ -634,19 +734,305 @@ class Vim:
         return dict(self._out)
 
 
+# --- safety.rs --------------------------------------------------------------------------
+
+_U32_MAX = 2**32 - 1
+
+
+@dataclass(frozen=True)
+class SafetySettings:
+    """Settings of the measurement guard and the link watchdog (``SafetySettings``), shared
+    by A1's master and slave (``docs/faults.md``).
+
+    Parameters
+    ----------
+    t_max : float
+        Silence (no fresh packet) after which a side enters its safe state, s (> 0; ``inf``
+        turns the watchdog off).
+    damping : float
+        The master's damping in the safe state, N·m·s/rad (>= 0).
+    ramp : float
+        Time to blend back from the safe torque to the law's, s (>= 0).
+    q_range : float
+        Largest plausible ``|position|`` of a reading or a packet, rad (> 0).
+    chi2 : float
+        χ² gate on a reading's normalised innovation (> 0; ``inf`` turns it off).
+    gate_floor : float
+        Smallest ``|ν|`` the gate refuses, rad (>= 0).
+    reacquire : int
+        Consecutive gated readings after which the observer re-acquires (>= 1).
+    frozen_ticks : int
+        Identical readings after which a repeated one is frozen (0: off).
+    """
+
+    t_max: float = 0.25
+    damping: float = 0.01
+    ramp: float = 0.1
+    q_range: float = math.pi
+    chi2: float = 25.0
+    gate_floor: float = 0.05
+    reacquire: int = 20
+    frozen_ticks: int = 0
+
+    def validate(self, prefix: str) -> None:
+        """Raise :class:`ConfigError` naming ``"{prefix}.t_max"`` and so on."""
+        if not self.t_max > 0.0:
+            raise _checks._refuse(f"{prefix}.t_max", self.t_max, "must be > 0")
+        _checks.nonnegative(f"{prefix}.damping", self.damping)
+        _checks.nonnegative(f"{prefix}.ramp", self.ramp)
+        _checks.positive(f"{prefix}.q_range", self.q_range)
+        if not self.chi2 > 0.0:
+            raise _checks._refuse(f"{prefix}.chi2", self.chi2, "must be > 0")
+        _checks.nonnegative(f"{prefix}.gate_floor", self.gate_floor)
+        if self.reacquire == 0:
+            raise _checks._refuse(f"{prefix}.reacquire", 0, "must be >= 1")
+
+    @classmethod
+    def of(cls, scenario: Mapping[str, Any]) -> SafetySettings:
+        """The ``safety`` table of a scenario dict as ``config.rs`` reads it (the defaults
+        for an absent table or key), validated."""
+        t = scenario.get("safety")
+        d = cls()
+        if t is None:
+            return d
+        unknown = set(t) - {f.name for f in fields(cls)}
+        if unknown:
+            key = sorted(unknown)[0]
+            raise ConfigError(
+                f"invalid setting safety.{key}: unknown key", field=f"safety.{key}", value=key
+            )
+        kw: dict[str, Any] = {}
+        for f in fields(cls):
+            v = t.get(f.name)
+            if v is None:
+                continue
+            if f.name in ("reacquire", "frozen_ticks"):
+                kw[f.name] = _checks.integer_in(f"safety.{f.name}", v, 0, _U32_MAX)
+            else:
+                kw[f.name] = float(v)
+        s = replace(d, **kw)
+        s.validate("safety")
+        return s
+
+
+# The guard's verdicts (``Screened``).
+FUSE = "fuse"
+REACQUIRE = "reacquire"
+NON_FINITE = "non_finite"
+OUT_OF_RANGE = "out_of_range"
+FROZEN = "frozen"
+GATED = "gated"
+
+
+def _same_bits(a: float, b: float) -> bool:
+    """``a.to_bits() == b.to_bits()`` for ``a`` finite: equal and of the same sign."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+class Guard:
+    """The measurement guard (``Guard``): whether a reading may be fused.
+
+    Parameters
+    ----------
+    settings : SafetySettings
+    """
+
+    def __init__(self, settings: SafetySettings) -> None:
+        self.q_range = settings.q_range
+        self.chi2 = settings.chi2
+        self.gate_floor = settings.gate_floor
+        self.reacquire = settings.reacquire
+        self.frozen_ticks = settings.frozen_ticks
+        self.last = math.nan
+        self.same = 0
+        self.gated_run = 0
+        self.unfused_run = 0
+        """Consecutive readings not fused."""
+        self.counts: dict[str, int] = dict.fromkeys(
+            ("non_finite", "out_of_range", "frozen", "gated", "reacquired"), 0
+        )
+        """What the guard decided so far (``GuardCounts``)."""
+
+    def screen(self, y: float, q_prior: float, var: float) -> str:
+        """Judge reading ``y`` against the prior position ``q_prior`` with variance ``var``
+        (``P_qq + R``), count the verdict and return it (:data:`FUSE`, :data:`REACQUIRE`,
+        :data:`NON_FINITE`, :data:`OUT_OF_RANGE`, :data:`FROZEN` or :data:`GATED`)."""
+        if not math.isfinite(y):
+            self.counts["non_finite"] += 1
+            verdict = NON_FINITE
+        elif abs(y) > self.q_range:
+            self.counts["out_of_range"] += 1
+            verdict = OUT_OF_RANGE
+        else:
+            self.same = self.same + 1 if _same_bits(y, self.last) else 0
+            self.last = y
+            nu = y - q_prior
+            if self.frozen_ticks > 0 and self.same >= self.frozen_ticks:
+                self.counts["frozen"] += 1
+                verdict = FROZEN
+            elif abs(nu) > self.gate_floor and (nu * nu > self.chi2 * var or math.isnan(var)):
+                self.gated_run += 1
+                if self.gated_run >= self.reacquire:
+                    self.gated_run = 0
+                    self.counts["reacquired"] += 1
+                    verdict = REACQUIRE
+                else:
+                    self.counts["gated"] += 1
+                    verdict = GATED
+            else:
+                self.gated_run = 0
+                verdict = FUSE
+        self.unfused_run = 0 if verdict in (FUSE, REACQUIRE) else self.unfused_run + 1
+        return verdict
+
+
+# The reasons of the safe state (``SafeReason``) and their codes.
+SILENCE = "silence"
+PEER_SILENT = "peer_silent"
+SENSOR = "sensor"
+SAFE_CODES = {SILENCE: 1.0, PEER_SILENT: 2.0, SENSOR: 3.0}
+"""``SafeReason::code``: 1 silence, 2 peer silent, 3 sensor (0 is "not safe")."""
+
+
+@dataclass(frozen=True)
+class Mode:
+    """What the watchdog decided for a tick's torque (``Mode``): ``kind`` ``"normal"``,
+    ``"safe"`` (with its ``reason``) or ``"blend"`` (``alpha·law + (1 − alpha)·safe``)."""
+
+    kind: str
+    reason: str | None = None
+    alpha: float = 1.0
+
+
+_NORMAL = Mode("normal")
+
+
+def _round_u32(x: float) -> int:
+    """``x.round().min(u32::MAX as f64) as u32`` for ``x >= 0`` (half away from zero)."""
+    if x >= float(_U32_MAX):
+        return _U32_MAX
+    r = math.floor(x)
+    return int(r + 1 if x - r >= 0.5 else r)
+
+
+class Watchdog:
+    """The link watchdog and the safe-state bookkeeping of one side (``Watchdog``).
+
+    Parameters
+    ----------
+    settings : SafetySettings
+    dt : float
+        Tick, s.
+    """
+
+    def __init__(self, settings: SafetySettings, dt: float) -> None:
+        # The 1e-9 absorbs the rounding of t_max/dt (0.25 s at 1 ms is 250 ticks).
+        self.t_max_ticks = settings.t_max / dt + 1e-9
+        self.ramp_ticks = _round_u32(settings.ramp / dt)
+        self.silence = 0
+        self.state: str | None = None
+        """The reason of the safe state the side is in, ``None`` when it is not."""
+        self.ramp = 0
+        self.entries = 0
+        self.safe_ticks = 0
+        self.last_entry: tuple[int, str] | None = None
+
+    def heard(self, fresh: bool) -> None:
+        """A fresh packet arrived this tick, or not. Call once per tick first."""
+        self.silence = 0 if fresh else self.silence + 1
+
+    def link_up(self) -> bool:
+        """Whether this side hears its peer (what its packets' ``link_up`` says)."""
+        return float(self.silence) <= self.t_max_ticks
+
+    def decide(self, tick: int, peer_link_up: bool, unfused_run: int) -> Mode:
+        """This tick's mode from the peer's ``link_up`` and the run of readings not
+        fused."""
+        if not self.link_up():
+            cause: str | None = SILENCE
+        elif not peer_link_up:
+            cause = PEER_SILENT
+        elif float(unfused_run) > self.t_max_ticks:
+            cause = SENSOR
+        else:
+            cause = None
+        if self.state is None and cause is not None:
+            self.entries += 1
+            self.last_entry = (tick, cause)
+            self.state = cause
+        elif self.state is not None and cause is not None:
+            self.state = cause
+        elif self.state is not None:
+            self.state = None
+            self.ramp = self.ramp_ticks
+        if self.state is not None:
+            self.safe_ticks += 1
+            return Mode("safe", self.state)
+        if self.ramp > 0:
+            a = 1.0 - float(self.ramp) / float(self.ramp_ticks + 1)
+            self.ramp -= 1
+            return Mode("blend", alpha=a)
+        return _NORMAL
+
+    def code(self) -> float:
+        """The ``safe`` output: 0 normal, else the reason's code."""
+        return 0.0 if self.state is None else SAFE_CODES[self.state]
+
+
+def fuse_guarded(ieaob: Ieaob, guard: Guard, y: float) -> FloatArray:
+    """Screen ``y`` with ``guard`` and fuse it into ``ieaob`` if it passes, re-acquiring
+    first if the guard says so (``master::fuse_guarded``); a numerical failure of the
+    update is recovered from and the reading dropped. Returns the posterior."""
+    q_prior = float(ieaob._x[0])
+    var = float(ieaob._P[0, 0] + ieaob._R[0, 0])
+    verdict = guard.screen(y, q_prior, var)
+    if verdict == REACQUIRE:
+        ieaob.reacquire(y - q_prior)
+    fused = verdict in (FUSE, REACQUIRE)
+    try:
+        ieaob.update(y if fused else math.nan)
+    except NumericalError:
+        ieaob.recover()
+    return ieaob.x
+
+
+def propagate_recovering(ieaob: Ieaob, torque: float) -> None:
+    """Propagate ``ieaob`` with ``torque``; on a failure recover and try once more
+    (``master::propagate_recovering``)."""
+    try:
+        ieaob.propagate(torque)
+    except (InputError, NumericalError):
+        ieaob.recover()
+        ieaob.propagate(torque)
+
+
+def _counters(
+    rejected: int, guard: Guard, watchdog: Watchdog, ieaob: Ieaob, health_faults: int
+) -> dict[str, int]:
+    """What ``teleop_asp._core.Master.counters()`` / ``Slave.counters()`` return for A1."""
+    return {
+        "packets_rejected": rejected,
+        **guard.counts,
+        "safe_entries": watchdog.entries,
+        "safe_ticks": watchdog.safe_ticks,
+        "recoveries": ieaob.recoveries,
+        "health_faults": health_faults,
+    }
+
+
 # --- master.rs, slave.rs ----------------------------------------------------------------
 
 MASTER_OUTPUTS = (
     "q_hat", "qd_hat", "t_h_hat", "m_hat", "vv_hat", "vc_hat", "qdd_hat", "tau_hat",
     "t_e_recv", "t_ve", "t_ve_delayed", "t_fb", "t_sliding", "sigma", "torque", "q_v",
     "qd_v", "m_hat_v", "vv_hat_v", "vc_hat_v", "qd_hat_v", "qdd_hat_v", "ke_hat", "xc_hat",
-    "be_hat",
+    "be_hat", "safe",
 )  # fmt: skip
 """The keys of :meth:`Master.outputs`, as ``teleop_asp._core.Master.outputs()``."""
 
 SLAVE_OUTPUTS = (
     "q_hat", "qd_hat", "t_e_hat", "m_hat", "vv_hat", "vc_hat", "qdd_hat", "q_ref", "qd_ref",
-    "torque",
+    "torque", "safe",
 )  # fmt: skip
 """The keys of :meth:`Slave.outputs`, as ``teleop_asp._core.Slave.outputs()``."""
 
@@ -719,7 +1105,8 @@ class Master:
     ``teleop_asp._core.Master`` is: controller ``"a1"`` runs the Smith predictor and, if
     ``smc.enabled``, the sliding term; ``"direct"`` neither. Observers ``ieaob_m`` and
     ``ieaob_v`` (``x0`` None: the side's printed default; optional ``learn_gate``),
-    ``delay_observer``, ``vim``, ``gains``, the torque limit of ``master_device``.
+    ``delay_observer``, ``vim``, ``gains``, the torque limit of ``master_device``, and the
+    measurement guard and link watchdog of ``safety`` (the defaults if it is absent).
 
     Parameters
     ----------
@@ -730,7 +1117,8 @@ class Master:
     ------
     ConfigError
         Naming the first invalid setting as the Rust core does (``"gains.k_f"``,
-        ``"ieaob_m.q[5]"``, ``"delay_observer.tau0"``, ``"vim.forgetting"``, ...).
+        ``"ieaob_m.q[5]"``, ``"delay_observer.tau0"``, ``"vim.forgetting"``,
+        ``"safety.t_max"``, ...).
     """
 
     def __init__(self, scenario: Mapping[str, Any]) -> None:
@@ -749,6 +1137,7 @@ class Master:
             if self.asp and smc_t["enabled"]
             else None
         )
+        self.safety = SafetySettings.of(scenario)
         self.gains = _gains(scenario["gains"])
         self.torque_limit = _torque_limit(scenario["master_device"]["torque_limit"])
         self.dt = dt
@@ -773,6 +1162,13 @@ class Master:
         self.held: FeedbackPacket | None = None
         self.torque = 0.0
         self.tick = 0
+        self.guard = Guard(self.safety)
+        self.watchdog = Watchdog(self.safety, dt)
+        self.rejected = 0
+        """Packets dropped as implausible."""
+        self.health_faults = 0
+        """Ticks on which IEAOB_m's health check failed (each followed by its recovery)."""
+        self.was_safe = False
         # Before the first tick, as Rust's `MasterOutputs::default()`: all zero.
         self._out: dict[str, float] = dict.fromkeys(MASTER_OUTPUTS, 0.0)
         self.param_sd = (0.0, 0.0, 0.0)
@@ -786,18 +1182,25 @@ class Master:
     def step(self, y: float, packet: FeedbackPacket | None = None) -> tuple[float, ForwardPacket]:
         """One tick (``Master::step``).
 
-        1. a packet fresher than the one held replaces it and is given to the VIM;
-        2. IEAOB_m fuses ``y``; 3. the delay observer takes ``u = q̂_m`` and the echo held;
-        4. the VIM advances, its history gives ``T̂_ve(t − τ̂)``; 5. ``T_fb``; 6. the
-        sliding term; 7. (24a), clamped; IEAOB_m is propagated with it.
+        1. a packet with a position (or echo) beyond ``q_range``, or not plausible
+        (:meth:`FeedbackPacket.valid`), is dropped and counted in ``rejected``; one
+        fresher than the one held replaces it and is given to the VIM; the watchdog hears
+        whether one did; 2. the guard screens ``y`` and IEAOB_m fuses it if it passes
+        (:func:`fuse_guarded`); the watchdog decides the mode (leaving the safe state
+        restarts the sliding term from ``σ = 0``); 3. the delay observer takes
+        ``u = q̂_m`` and the echo held; 4. the VIM advances, its history gives
+        ``T̂_ve(t − τ̂)``; 5. ``T_fb``; 6. the sliding term (paused in the safe state, its
+        torque held); 7. (24a), clamped; in the safe state ``−damping·q̂̇_m`` instead,
+        blended back over the ramp; IEAOB_m is propagated with it
+        (:func:`propagate_recovering`) and its health checked.
 
         Parameters
         ----------
         y : float
-            Encoder reading, rad (a non-finite one is skipped by the observer).
+            Encoder reading, rad (one the guard refuses is not fused).
         packet : FeedbackPacket or None
             A slave packet that arrived this tick (one no fresher than the one held is
-            ignored).
+            ignored, an implausible one dropped and counted).
 
         Returns
         -------
@@ -808,33 +1211,35 @@ class Master:
 
         Raises
         ------
-        InputError
-            A packet holding a non-finite value (field ``"packet"``).
         NumericalError
-            A non-finite torque or estimate.
+            A non-finite torque, or a failure the recoveries cannot mend.
         """
+        fresh = False
         if packet is not None:
+            q_range = self.safety.q_range
             e = packet.echo
-            echo_ok = e is None or (math.isfinite(e.q) and math.isfinite(e.sent))
-            if not (
-                math.isfinite(packet.q)
-                and math.isfinite(packet.qd)
-                and math.isfinite(packet.t_e)
-                and math.isfinite(packet.torque)
-                and math.isfinite(packet.sent)
-                and echo_ok
-            ):
-                raise InputError("feedback packet holds a non-finite value", field="packet")
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
-                self.vim.observe(packet)
+            in_range = abs(packet.q) <= q_range and (e is None or abs(e.q) <= q_range)
+            if not (in_range and packet.valid(False)):
+                self.rejected += 1
+            else:
+                self.held, fresh = hold_freshest(self.held, packet)
+                if fresh:
+                    self.vim.observe(packet)
+        self.watchdog.heard(fresh)
+
         u_prev = self.torque
-        x = self.ieaob.update(y)
+        x = fuse_guarded(self.ieaob, self.guard, y)
         q, qd, m, vv, vc, t_h = (float(v) for v in x)
         qdd = self.ieaob.acceleration(u_prev)
+        held = self.held
+        peer_up = held is None or held.link_up
+        mode = self.watchdog.decide(self.tick, peer_up, self.guard.unfused_run)
+        safe = mode.kind == "safe"
+        if self.was_safe and not safe and self.smc is not None:
+            self.smc.reset()
+        self.was_safe = safe
 
         # (19)–(20): the echo held is the master sample the round trip ago.
-        held = self.held
         echo = held.echo.q if held is not None and held.echo is not None else math.nan
         tau = self.delay.step(q, echo)
 
@@ -845,12 +1250,13 @@ class Master:
 
         if self.asp:
             t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed)
-            # (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve.
-            t_sliding = (
-                0.0
-                if self.smc is None
-                else self.smc.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)
-            )
+            # (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve; paused in the safe state.
+            if self.smc is None:
+                t_sliding = 0.0
+            elif not safe:
+                t_sliding = self.smc.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)
+            else:
+                t_sliding = self.smc.torque()
         else:
             t_fb, t_sliding = t_e_recv, 0.0
 
@@ -862,8 +1268,19 @@ class Master:
         )
         if not math.isfinite(raw):
             raise NumericalError("master torque is not finite")
-        torque = clamp_torque(raw, self.torque_limit)
-        self.ieaob.propagate(torque)
+        law = clamp_torque(raw, self.torque_limit)
+        # The safe state: damping only, no force feedback.
+        damp = clamp_torque(-self.safety.damping * qd, self.torque_limit)
+        if mode.kind == "normal":
+            torque = law
+        elif mode.kind == "safe":
+            torque = damp
+        else:
+            a = mode.alpha
+            torque = clamp_torque(a * law + (1.0 - a) * damp, self.torque_limit)
+        propagate_recovering(self.ieaob, torque)
+        if self.ieaob.check_health() is not None:
+            self.health_faults += 1
         self.torque = torque
         self.param_sd = param_sd(self.ieaob.P)
         vo = self.vim.outputs()
@@ -883,6 +1300,7 @@ class Master:
             "t_sliding": t_sliding,
             "sigma": 0.0 if self.smc is None else self.smc.sigma,
             "torque": torque,
+            "safe": self.watchdog.code(),
             "q_v": vo["q_v"],
             "qd_v": vo["qd_v"],
             "m_hat_v": vo["m_hat"],
@@ -894,7 +1312,13 @@ class Master:
             "xc_hat": vo["xc_hat"],
             "be_hat": vo["be_hat"],
         }
-        out = ForwardPacket(seq=self.tick, sent=float(self.tick) * self.dt, q=q, qd=qd)
+        out = ForwardPacket(
+            seq=self.tick,
+            sent=float(self.tick) * self.dt,
+            q=q,
+            qd=qd,
+            link_up=self.watchdog.link_up(),
+        )
         self.tick += 1
         return torque, out
 
@@ -902,22 +1326,28 @@ class Master:
         """This tick's outputs, with the keys of ``teleop_asp._core.Master.outputs()``."""
         return dict(self._out)
 
+    def counters(self) -> dict[str, int]:
+        """What the fault handling counted, as ``teleop_asp._core.Master.counters()``."""
+        return _counters(self.rejected, self.guard, self.watchdog, self.ieaob, self.health_faults)
+
 
 class Slave:
     """The slave side: IEAOB_s and the PD law (24b).
 
     ``T_s = K_p (q̂_m,r − q̂_s) + K_v (q̂̇_m,r − q̂̇_s) + T̂_e + T̂_fs``, the master's estimate as
-    last received (before the first packet: hold the current position).
+    last received (before the first packet: hold the current position). In the safe state
+    ``T_s = K_p (q_hold − q̂_s) − K_v q̂̇_s + T̂_fs``, ``q_hold`` the position on entry.
 
     Parameters
     ----------
     scenario : mapping
-        The scenario dict: ``gains``, ``ieaob_s`` (optional ``learn_gate``), ``dt`` and
-        ``slave_device.torque_limit``.
+        The scenario dict: ``gains``, ``ieaob_s`` (optional ``learn_gate``), ``dt``,
+        ``slave_device.torque_limit`` and ``safety``.
     """
 
     def __init__(self, scenario: Mapping[str, Any]) -> None:
         dt = float(scenario["dt"])
+        self.safety = SafetySettings.of(scenario)
         self.gains = _gains(scenario["gains"])
         self.torque_limit = _torque_limit(scenario["slave_device"]["torque_limit"])
         self.dt = dt
@@ -925,6 +1355,15 @@ class Slave:
         self.held: ForwardPacket | None = None
         self.impulse = 0.0
         self.tick = 0
+        self.guard = Guard(self.safety)
+        self.watchdog = Watchdog(self.safety, dt)
+        self.rejected = 0
+        """Packets dropped as implausible."""
+        self.health_faults = 0
+        """Ticks on which IEAOB_s's health check failed (each followed by its recovery)."""
+        self.hold: float | None = None
+        """The position held in the safe state (latched on entry, cleared in the normal
+        mode)."""
         # Before the first tick, as Rust's `SlaveOutputs::default()`: all zero.
         self._out: dict[str, float] = dict.fromkeys(SLAVE_OUTPUTS, 0.0)
         self.param_sd = (0.0, 0.0, 0.0)
@@ -936,14 +1375,18 @@ class Slave:
         return self.ieaob.x
 
     def step(self, y: float, packet: ForwardPacket | None = None) -> tuple[float, FeedbackPacket]:
-        """One tick (``Slave::step``): fuse ``y``, (24b) from the posterior, propagate.
+        """One tick (``Slave::step``): take the packet (one with ``|q|`` beyond ``q_range``
+        or implausible is dropped and counted), screen and fuse ``y``, decide the mode,
+        (24b) from the posterior (the hold torque in the safe state, blended back over the
+        ramp), propagate, check IEAOB_s's health.
 
         Parameters
         ----------
         y : float
-            Encoder reading, rad (a non-finite one is skipped by the observer).
+            Encoder reading, rad (one the guard refuses is not fused).
         packet : ForwardPacket or None
-            A master packet that arrived this tick (an older one than held is ignored).
+            A master packet that arrived this tick (an older one than held is ignored, an
+            implausible one dropped and counted).
 
         Returns
         -------
@@ -954,34 +1397,52 @@ class Slave:
 
         Raises
         ------
-        InputError
-            A packet holding a non-finite value (field ``"packet"``).
         NumericalError
-            A non-finite torque or estimate.
+            A non-finite torque, or a failure the recoveries cannot mend.
         """
+        fresh = False
         if packet is not None:
-            if not (
-                math.isfinite(packet.q) and math.isfinite(packet.qd) and math.isfinite(packet.sent)
-            ):
-                raise InputError("forward packet holds a non-finite value", field="packet")
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
-        x = self.ieaob.update(y)
+            if abs(packet.q) > self.safety.q_range or not packet.valid(False):
+                self.rejected += 1
+            else:
+                self.held, fresh = hold_freshest(self.held, packet)
+        self.watchdog.heard(fresh)
+        x = fuse_guarded(self.ieaob, self.guard, y)
         q, qd, m, vv, vc, t_e = (float(v) for v in x)
         held = self.held
+        peer_up = held is None or held.link_up
+        mode = self.watchdog.decide(self.tick, peer_up, self.guard.unfused_run)
+        f = friction(vv, vc, qd, self.ieaob.eps)
+        # Before the first master sample: hold the current position.
         q_ref, qd_ref = (q, 0.0) if held is None else (held.q, held.qd)
         # (24b).
-        raw = (
-            self.gains.k_p * (q_ref - q)
-            + self.gains.k_v * (qd_ref - qd)
-            + t_e
-            + friction(vv, vc, qd, self.ieaob.eps)
-        )
+        raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd) + t_e + f
         if not math.isfinite(raw):
             raise NumericalError("slave torque is not finite")
-        torque = clamp_torque(raw, self.torque_limit)
+        law = clamp_torque(raw, self.torque_limit)
+        # The safe state: hold the position of entry with the PD, no T̂_e fed forward.
+        if mode.kind == "safe":
+            if self.hold is None:
+                self.hold = q
+            q_hold = self.hold
+        else:
+            q_hold = q if self.hold is None else self.hold
+        hold = clamp_torque(
+            self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f, self.torque_limit
+        )
+        if mode.kind == "normal":
+            torque = law
+        elif mode.kind == "safe":
+            torque = hold
+        else:
+            a = mode.alpha
+            torque = clamp_torque(a * law + (1.0 - a) * hold, self.torque_limit)
+        if mode.kind == "normal":
+            self.hold = None
         qdd = self.ieaob.acceleration(torque)
-        self.ieaob.propagate(torque)
+        propagate_recovering(self.ieaob, torque)
+        if self.ieaob.check_health() is not None:
+            self.health_faults += 1
         self.param_sd = param_sd(self.ieaob.P)
         self._out = {
             "q_hat": q,
@@ -994,6 +1455,7 @@ class Slave:
             "q_ref": math.nan if held is None else held.q,
             "qd_ref": math.nan if held is None else held.qd,
             "torque": torque,
+            "safe": self.watchdog.code(),
         }
         out = FeedbackPacket(
             seq=self.tick,
@@ -1004,6 +1466,7 @@ class Slave:
             torque=torque,
             impulse=self.impulse,
             echo=None if held is None else Echo(seq=held.seq, sent=held.sent, q=held.q),
+            link_up=self.watchdog.link_up(),
         )
         self.impulse += torque * self.dt
         self.tick += 1
@@ -1012,3 +1475,7 @@ class Slave:
     def outputs(self) -> dict[str, float]:
         """This tick's outputs, with the keys of ``teleop_asp._core.Slave.outputs()``."""
         return dict(self._out)
+
+    def counters(self) -> dict[str, int]:
+        """What the fault handling counted, as ``teleop_asp._core.Slave.counters()``."""
+        return _counters(self.rejected, self.guard, self.watchdog, self.ieaob, self.health_faults)

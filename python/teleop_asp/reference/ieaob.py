@@ -12,7 +12,10 @@ continuous–discrete extended Kalman filter:
 * the Coulomb term's ``sgn(q̇)`` is ``tanh(q̇ / eps)`` in ``f`` and in its Jacobian ``F``;
 * the inertia is floored at ``m_min`` after each update;
 * beyond the paper, a CUSUM test on the normalised innovation detects an unexplained force
-  and re-opens the covariance of ``(q, q̇, T_ext)`` (see ``docs/ieaob.md``).
+  and re-opens the covariance of ``(q, q̇, T_ext)`` (see ``docs/ieaob.md``);
+* the fault handling of ``docs/faults.md``: :meth:`Ieaob.check_health` (``X̂``, ``P``
+  finite, ``P`` symmetric, positive definite and bounded by :data:`HEALTH_GROWTH` ``·P₀``),
+  :meth:`Ieaob.recover` and :meth:`Ieaob.reacquire`.
 
 Every function here is the readable statement of what the Rust core computes; the two are
 checked against each other to 1e-9 relative by ``tests/test_ieaob_twin.py``.
@@ -32,6 +35,8 @@ from .kalman import joseph_update_partial, symmetrize
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
+    "HEALTH_ASYMMETRY",
+    "HEALTH_GROWTH",
     "MAX_SUBSTEPS",
     "N_STATES",
     "RK4_STEP",
@@ -355,6 +360,20 @@ def _scalar(name: str, v: npt.ArrayLike) -> float:
     return float(a.reshape(()))
 
 
+# Overflow and NaN as the Rust arithmetic has them, without warnings: the results are
+# checked for finiteness afterwards (and the failure raised as NumericalError).
+def _ieee() -> np.errstate:
+    return np.errstate(over="ignore", invalid="ignore", divide="ignore")
+
+
+HEALTH_GROWTH = 1e8
+"""Each variance may grow to this multiple of its initial value before
+:meth:`Ieaob.check_health` calls the covariance unbounded (``ieaob::HEALTH_GROWTH``)."""
+
+HEALTH_ASYMMETRY = 1e-9
+"""Largest relative asymmetry ``max|P − Pᵀ| / max|P|`` :meth:`Ieaob.check_health` accepts."""
+
+
 _Fused = tuple[FloatArray, FloatArray, FloatArray, int, int, float, int, int, bool]
 
 
@@ -481,8 +500,12 @@ class Ieaob:
         self._Qc_contact = Q_contact / self.dt
         self.held = 0
         self.holding = False
+        self._x0: FloatArray = x0a.copy()
+        self._P0: FloatArray = P0.copy()
         self._x: FloatArray = x0a.copy()
         self._P: FloatArray = P0
+        self.recoveries = 0
+        """Recoveries and re-acquisitions so far (:meth:`recover`, :meth:`reacquire`)."""
         self.skipped = 0
         self.detections = 0
         self.nis = 0.0
@@ -541,7 +564,8 @@ class Ieaob:
             raise InputError(f"invalid input u: must be finite, got {uv}", field="u")
         fused = self._fuse(yv)
         Qc = self._Qc_contact if fused[8] else self._Qc
-        x, P = ieaob_predict(fused[0], fused[1], uv, self.dt, Qc, self._sign, self.eps)
+        with _ieee():
+            x, P = ieaob_predict(fused[0], fused[1], uv, self.dt, Qc, self._sign, self.eps)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise NumericalError("propagation produced a non-finite value")
         self._commit(fused)
@@ -571,11 +595,15 @@ class Ieaob:
                 self.learn_gate is not None
                 and (abs(x[5]) > self.learn_gate or hold > 0 or fires)
             )
-            if holding:
-                held += 1
-                x, P, nis = ieaob_update_held(x, P, yv, self._R)
-            else:
-                x, P, nis = ieaob_update(x, P, yv, self._R)
+            with _ieee():
+                if holding:
+                    held += 1
+                    x, P, nis = ieaob_update_held(x, P, yv, self._R)
+                else:
+                    x, P, nis = ieaob_update(x, P, yv, self._R)
+            if not (math.isfinite(nis) and np.isfinite(x).all() and np.isfinite(P).all()):
+                # As Rust's joseph_update: nothing is committed.
+                raise NumericalError("measurement update produced a non-finite value")
             x[2] = max(x[2], self.m_min)  # keep the inertia positive
         else:
             skipped += 1
@@ -671,12 +699,88 @@ class Ieaob:
         if isinstance(ticks, bool) or not isinstance(ticks, int) or ticks < 1:
             raise InputError(f"invalid input ticks: must be >= 1, got {ticks}", field="ticks")
         Qc = self._Qc_contact if self.holding else self._Qc
-        x, P = ieaob_predict(self._x, self._P, uv, self.dt * ticks, Qc, self._sign, self.eps)
+        with _ieee():
+            x, P = ieaob_predict(self._x, self._P, uv, self.dt * ticks, Qc, self._sign, self.eps)
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise NumericalError("propagation produced a non-finite value")
         self._x, self._P = x, P
         out: FloatArray = self._x.copy()
         return out
+
+    @property
+    def R(self) -> FloatArray:
+        """The measurement covariance, shape (1, 1) (a copy; ``Ieaob::r``)."""
+        out: FloatArray = self._R.copy()
+        return out
+
+    def check_health(self) -> str | None:
+        """Check ``x`` and ``P`` (``Ieaob::check_health``): finite, ``P`` symmetric (to
+        :data:`HEALTH_ASYMMETRY`), positive definite and no variance above
+        :data:`HEALTH_GROWTH` times its initial value. On a fault :meth:`recover` and
+        return it.
+
+        Returns
+        -------
+        str or None
+            ``"non_finite"``, ``"asymmetric"``, ``"indefinite"``, ``"unbounded"``, or
+            ``None`` when healthy.
+        """
+        fault = self._health()
+        if fault is not None:
+            self.recover()
+        return fault
+
+    def _health(self) -> str | None:
+        x, P = self._x, self._P
+        if not (np.isfinite(x).all() and np.isfinite(P).all()):
+            return "non_finite"
+        # Rust checks the rows in turn for an unbounded variance before it compares the
+        # asymmetry over the whole matrix with its largest entry: the same verdicts.
+        if np.any(np.diagonal(P) > HEALTH_GROWTH * np.diagonal(self._P0)):
+            return "unbounded"
+        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * float(np.max(np.abs(P))):
+            return "asymmetric"
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return "indefinite"
+        return None
+
+    def recover(self) -> None:
+        """The recovery from a health fault or a failed update (``Ieaob::recover``):
+        ``P ← P₀``, any non-finite entry of ``x`` reset to ``x0``'s, the inertia floored
+        at ``m_min``, the detector's statistics cleared; counted in ``recoveries``."""
+        self._P = self._P0.copy()
+        x = self._x.copy()
+        bad = ~np.isfinite(x)
+        x[bad] = self._x0[bad]
+        x[2] = max(x[2], self.m_min)
+        self._x = x
+        self._g = np.zeros(2)
+        self.recoveries += 1
+
+    def reacquire(self, nu: float) -> None:
+        """Re-acquire after the measurement guard judged the observer lost
+        (``Ieaob::reacquire``): the position and velocity rows and columns of ``P``
+        cleared, their variances ``P₀``'s plus ``ν²`` and ``(ν/dt)²``; counted in
+        ``recoveries``.
+
+        Parameters
+        ----------
+        nu : float
+            The innovation of the reading, rad.
+        """
+        P = self._P.copy()
+        for i in (0, 1):
+            d = P[i, i]
+            P[i, :] = 0.0
+            P[:, i] = 0.0
+            P[i, i] = d
+        nu2 = float(nu) * float(nu)
+        P[0, 0] = self._P0[0, 0] + nu2
+        P[1, 1] = self._P0[1, 1] + nu2 / (self.dt * self.dt)
+        self._P = P
+        self.recoveries += 1
 
     def acceleration(self, u: float) -> float:
         """The model's acceleration ``q̈`` (row 2 of (22a)) at the current estimate, torque

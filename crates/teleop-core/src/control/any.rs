@@ -101,6 +101,11 @@ impl AnyMaster {
         dispatch!(self, c => c.tick())
     }
 
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        dispatch!(self, c => c.rejected())
+    }
+
     /// A1's master, if this is A1.
     pub fn a1(&self) -> Option<&Master> {
         match self {
@@ -162,6 +167,11 @@ impl AnySlave {
     /// Ticks done.
     pub fn tick(&self) -> u64 {
         dispatch!(self, c => c.tick())
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        dispatch!(self, c => c.rejected())
     }
 
     /// A1's slave, if this is A1.

@@ -17,11 +17,19 @@
 //! 6. the sliding variable integrates `σ̇ = M̂ q̈̂_m / K_f − T̂_h + T̂_ve` (DESIGN §3.7), `q̈̂_m`
 //!    the observer's model acceleration with the previous torque;
 //! 7. (24a), clamped to the torque limit; IEAOB_m is propagated with it.
+//!
+//! Around it (`docs/faults.md`, [`crate::control::safety`]): an implausible packet is
+//! dropped and counted; the measurement guard decides whether the reading is fused; the
+//! link watchdog replaces (24a) by damping only, `−b q̂̇_m`, in the safe state (the sliding
+//! term paused, and restarted from `σ = 0` on resuming), and blends back over the ramp;
+//! IEAOB_m's health is checked every tick, and a numerical failure of its update or
+//! propagation is recovered from rather than returned.
 
 use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
-use crate::control::packet::{hold_freshest, FeedbackPacket, ForwardPacket, AUX};
+use crate::control::packet::{receive, FeedbackPacket, ForwardPacket, Receipt, AUX};
+use crate::control::safety::{Guard, Mode, SafetySettings, Screened, Watchdog};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
@@ -52,6 +60,8 @@ pub struct MasterSettings {
     pub m_min: f64,
     /// The controller never commands more than this, N·m (`> 0`, may be infinite).
     pub torque_limit: f64,
+    /// The measurement guard and the link watchdog.
+    pub safety: SafetySettings,
 }
 
 /// What the master computed this tick, for logging.
@@ -88,6 +98,8 @@ pub struct MasterOutputs {
     pub sigma: f64,
     /// The torque commanded, N·m.
     pub torque: f64,
+    /// The safe state: 0 normal, else [`crate::control::safety::SafeReason::code`].
+    pub safe: f64,
     /// The VIM's outputs.
     pub vim: VimOutputs,
 }
@@ -112,6 +124,7 @@ impl MasterOutputs {
             t_sliding: f64::NAN,
             sigma: f64::NAN,
             torque: f64::NAN,
+            safe: f64::NAN,
             vim: VimOutputs::nan(),
         }
     }
@@ -133,6 +146,12 @@ pub struct Master {
     torque: f64,
     tick: u64,
     out: MasterOutputs,
+    safety: SafetySettings,
+    guard: Guard,
+    watchdog: Watchdog,
+    rejected: u64,
+    health_faults: u64,
+    was_safe: bool,
 }
 
 impl Master {
@@ -143,6 +162,7 @@ impl Master {
         if settings.torque_limit != f64::INFINITY {
             validate::positive("torque_limit", settings.torque_limit)?;
         }
+        settings.safety.validate("safety")?;
         let dt = settings.ieaob.dt;
         if settings.delay.dt != dt || settings.ieaob_v.dt != dt {
             return Err(Error::config(
@@ -181,28 +201,54 @@ impl Master {
             torque: 0.0,
             tick: 0,
             out: MasterOutputs::default(),
+            safety: settings.safety,
+            guard: Guard::new(&settings.safety),
+            watchdog: Watchdog::new(&settings.safety, dt),
+            rejected: 0,
+            health_faults: 0,
+            was_safe: false,
         })
     }
 
-    /// One tick: `y` the encoder reading (a non-finite one is skipped by the observer),
-    /// `packet` a slave packet that arrived this tick, if any (one no fresher than the one
-    /// held is ignored). Returns the torque to apply and the packet to send. On an error
-    /// the caller should apply no torque (`crate::sim` stops the run and records it).
+    /// One tick: `y` the encoder reading (one the measurement guard refuses is not
+    /// fused), `packet` a slave packet that arrived this tick, if any (one no fresher than
+    /// the one held is ignored, an implausible one dropped and counted). Returns the
+    /// torque to apply and the packet to send. An error is left only for what the
+    /// recoveries cannot mend (the VIM's or the delay observer's numerical failure); the
+    /// caller should then apply no torque (`crate::sim` goes to its fault state).
     pub fn step(
         &mut self,
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
+        let mut fresh = false;
         if let Some(p) = packet {
-            p.check(false)?;
-            if hold_freshest(&mut self.held, p) {
+            let plausible = p.q.abs() <= self.safety.q_range
+                && p.echo.is_none_or(|e| e.q.abs() <= self.safety.q_range);
+            if !plausible {
+                self.rejected = self.rejected.saturating_add(1);
+            } else if receive(&mut self.held, p, false, &mut self.rejected) == Receipt::Fresh {
+                fresh = true;
                 self.vim.observe(p)?;
             }
         }
+        self.watchdog.heard(fresh);
+
         let u_prev = Vector1::new(self.torque);
-        let x = *self.ieaob.update(&Vector1::new(y))?;
+        let x = *fuse_guarded(&mut self.ieaob, &mut self.guard, y)?;
         let (q, qd, m, vv, vc, t_h) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let qdd = self.ieaob.acceleration(&u_prev)?[0];
+        let peer_up = self.held.is_none_or(|p| p.link_up);
+        let mode = self
+            .watchdog
+            .decide(self.tick, peer_up, self.guard.unfused_run());
+        let safe = matches!(mode, Mode::Safe(_));
+        if self.was_safe && !safe {
+            if let Some(s) = self.smc.as_mut() {
+                s.reset();
+            }
+        }
+        self.was_safe = safe;
 
         // (19)–(20): the echo held is the master sample the round trip ago.
         let echo = self.held.and_then(|p| p.echo).map_or(f64::NAN, |e| e.q);
@@ -216,8 +262,9 @@ impl Master {
         let (t_fb, t_sliding) = if self.asp {
             let t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed);
             let t_sl = match self.smc.as_mut() {
-                // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve.
-                Some(s) => s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)?,
+                // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve; paused in the safe state.
+                Some(s) if !safe => s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)?,
+                Some(s) => s.torque(),
                 None => 0.0,
             };
             (t_fb, t_sl)
@@ -231,8 +278,18 @@ impl Master {
         if !raw.is_finite() {
             return Err(Error::numerical("master torque is not finite"));
         }
-        let torque = clamp_torque(raw, self.torque_limit);
-        self.ieaob.propagate(&Vector1::new(torque))?;
+        let law = clamp_torque(raw, self.torque_limit);
+        // The safe state: damping only, no force feedback.
+        let damp = clamp_torque(-self.safety.damping * qd, self.torque_limit);
+        let torque = match mode {
+            Mode::Normal => law,
+            Mode::Safe(_) => damp,
+            Mode::Blend(a) => clamp_torque(a * law + (1.0 - a) * damp, self.torque_limit),
+        };
+        propagate_recovering(&mut self.ieaob, torque)?;
+        if self.ieaob.check_health().is_some() {
+            self.health_faults += 1;
+        }
         self.torque = torque;
         self.out = MasterOutputs {
             q_hat: q,
@@ -250,6 +307,7 @@ impl Master {
             t_sliding,
             sigma: self.smc.as_ref().map_or(0.0, |s| s.sigma()),
             torque,
+            safe: self.watchdog.state().map_or(0.0, |r| r.code()),
             vim: *self.vim.outputs(),
         };
         let out = ForwardPacket {
@@ -258,6 +316,7 @@ impl Master {
             q,
             qd,
             aux: [0.0; AUX],
+            link_up: self.watchdog.link_up(),
         };
         self.tick += 1;
         Ok((torque, out))
@@ -292,6 +351,59 @@ impl Master {
     pub fn tick(&self) -> u64 {
         self.tick
     }
+
+    /// The measurement guard (its counts).
+    pub fn guard(&self) -> &Guard {
+        &self.guard
+    }
+
+    /// The link watchdog (safe-state entries, ticks, the last entry).
+    pub fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Ticks on which IEAOB_m's health check failed (each followed by its recovery).
+    pub fn health_faults(&self) -> u64 {
+        self.health_faults
+    }
+}
+
+/// Screen `y` with `guard` and fuse it into `ieaob` if it passes (re-acquiring first if
+/// the guard says so); a numerical failure of the update is recovered from
+/// ([`crate::estimation::ieaob::Ieaob::recover`]) and the reading dropped. Returns the
+/// posterior.
+pub(crate) fn fuse_guarded<'a>(
+    ieaob: &'a mut PhantomJoint1Ieaob,
+    guard: &mut Guard,
+    y: f64,
+) -> Result<&'a nalgebra::SVector<f64, 6>> {
+    let q_prior = ieaob.x()[0];
+    let var = ieaob.p()[(0, 0)] + ieaob.r()[(0, 0)];
+    let verdict = guard.screen(y, q_prior, var);
+    if verdict == Screened::Reacquire {
+        ieaob.reacquire(&Vector1::new(y - q_prior));
+    }
+    let fused = matches!(verdict, Screened::Fuse | Screened::Reacquire);
+    let y = Vector1::new(if fused { y } else { f64::NAN });
+    if ieaob.update(&y).is_err() {
+        ieaob.recover();
+    }
+    Ok(ieaob.x())
+}
+
+/// Propagate `ieaob` with `torque`; on a numerical failure recover and try once more.
+pub(crate) fn propagate_recovering(ieaob: &mut PhantomJoint1Ieaob, torque: f64) -> Result<()> {
+    let u = Vector1::new(torque);
+    if ieaob.propagate(&u).is_err() {
+        ieaob.recover();
+        ieaob.propagate(&u)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -314,6 +426,7 @@ mod tests {
                 q: 0.0,
             }),
             aux: [0.0; AUX],
+            link_up: true,
         }
     }
 

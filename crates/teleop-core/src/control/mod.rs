@@ -12,6 +12,7 @@ pub mod asp;
 pub mod baselines;
 pub mod master;
 pub mod packet;
+pub mod safety;
 pub mod slave;
 pub mod smc;
 pub mod vim;

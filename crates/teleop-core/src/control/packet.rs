@@ -11,7 +11,31 @@ use crate::{Error, Result};
 pub trait Sequenced: Copy {
     /// The packet's sequence number (typically its send tick).
     fn seq(&self) -> u64;
+
+    /// Whether the payload is plausible: every value finite (with `aux`, the
+    /// controller-specific values too) and no magnitude above [`PACKET_MAX`]. A receiver
+    /// drops a packet that is not, and counts it. Every packet is, by default.
+    fn valid(&self, _aux: bool) -> bool {
+        true
+    }
+
+    /// A copy with its payload damaged as a corrupting link would (the simulated
+    /// channel's `corrupt`): `draw` (uniform 64 bits) picks the value and what it becomes
+    /// (NaN, ±∞ or a finite value far out of range). The header (sequence number, send
+    /// time) is left alone: a transport checksum guards it. Unchanged by default.
+    fn corrupted(&self, _draw: u64) -> Self {
+        *self
+    }
 }
+
+/// Largest magnitude of any value a plausible packet carries (positions in rad,
+/// velocities in rad/s, torques in N·m): `10⁶`, far beyond any device and far below what
+/// breaks the arithmetic.
+pub const PACKET_MAX: f64 = 1e6;
+
+/// Largest magnitude of a plausible torque impulse `Σ T_s·dt`, N·m·s: `10⁹`, 63 years at
+/// a torque of 0.5 N·m (the impulse grows with the run, so [`PACKET_MAX`] would not do).
+pub const IMPULSE_MAX: f64 = 1e9;
 
 /// Keep `p` in `held` if it is fresher (a higher sequence number) than what is held, as
 /// every controller's receiver does. Returns whether it was kept.
@@ -21,6 +45,68 @@ pub fn hold_freshest<P: Sequenced>(held: &mut Option<P>, p: &P) -> bool {
         *held = Some(*p);
     }
     fresher
+}
+
+/// What a receiver did with a packet ([`receive`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Receipt {
+    /// Fresher than the one held: it is held now.
+    Fresh,
+    /// No fresher than the one held: ignored.
+    Old,
+    /// Implausible ([`Sequenced::valid`]): dropped and counted.
+    Rejected,
+}
+
+/// The receiver of every controller: drop `p` if it is not [`Sequenced::valid`]
+/// (counting it in `rejected`), else [`hold_freshest`]. A corrupted packet never stops a
+/// controller; it is as if it had been lost.
+pub fn receive<P: Sequenced>(
+    held: &mut Option<P>,
+    p: &P,
+    aux: bool,
+    rejected: &mut u64,
+) -> Receipt {
+    if !p.valid(aux) {
+        *rejected = rejected.saturating_add(1);
+        Receipt::Rejected
+    } else if hold_freshest(held, p) {
+        Receipt::Fresh
+    } else {
+        Receipt::Old
+    }
+}
+
+/// `packet` if it is plausible ([`Sequenced::valid`]); an implausible one is counted in
+/// `rejected` and dropped, as if it had been lost.
+pub fn screen<'a, P: Sequenced>(
+    packet: Option<&'a P>,
+    aux: bool,
+    rejected: &mut u64,
+) -> Option<&'a P> {
+    let p = packet?;
+    if p.valid(aux) {
+        Some(p)
+    } else {
+        *rejected = rejected.saturating_add(1);
+        None
+    }
+}
+
+/// `v` is finite and within [`PACKET_MAX`].
+fn plausible(v: f64) -> bool {
+    v.abs() <= PACKET_MAX
+}
+
+/// What a corruption `draw` makes of a value: NaN, +∞, −∞ or `±10¹²`.
+fn damaged(draw: u64) -> f64 {
+    match (draw >> 8) % 5 {
+        0 => f64::NAN,
+        1 => f64::INFINITY,
+        2 => f64::NEG_INFINITY,
+        3 => 1e12,
+        _ => -1e12,
+    }
 }
 
 /// Master → slave.
@@ -38,6 +124,10 @@ pub struct ForwardPacket {
     /// What a controller other than A1 sends besides (a wave variable, a port energy...);
     /// zero for A1.
     pub aux: [f64; AUX],
+    /// The sender has heard its peer within `T_max` (A1's link watchdog,
+    /// [`crate::control::safety`]): `false` tells the receiver that the other direction is
+    /// down, so that both sides go to their safe state. Always `true` from the baselines.
+    pub link_up: bool,
 }
 
 /// Number of controller-specific values a packet carries ([`ForwardPacket::aux`]).
@@ -47,19 +137,34 @@ impl Sequenced for ForwardPacket {
     fn seq(&self) -> u64 {
         self.seq
     }
+
+    fn valid(&self, aux: bool) -> bool {
+        self.check(aux).is_ok()
+    }
+
+    fn corrupted(&self, draw: u64) -> Self {
+        let mut p = *self;
+        let v = damaged(draw);
+        match draw % 3 {
+            0 => p.q = v,
+            1 => p.qd = v,
+            _ => p.aux[((draw >> 4) % AUX as u64) as usize] = v,
+        }
+        p
+    }
 }
 
 impl ForwardPacket {
-    /// Refuse a packet whose `q`, `qd` or `sent` is not finite (and, with `aux`, any of
-    /// its `aux` values): an [`Error::Input`] for `"packet"`.
+    /// Refuse a packet whose `q`, `qd` or `sent` is not finite or beyond [`PACKET_MAX`]
+    /// (and, with `aux`, any of its `aux` values): an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        let aux_ok = !aux || self.aux.iter().all(|a| a.is_finite());
-        if self.q.is_finite() && self.qd.is_finite() && self.sent.is_finite() && aux_ok {
+        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
+        if plausible(self.q) && plausible(self.qd) && self.sent.is_finite() && aux_ok {
             Ok(())
         } else {
             Err(Error::input(
                 "packet",
-                "forward packet holds a non-finite value",
+                "forward packet holds a non-finite or out-of-range value",
             ))
         }
     }
@@ -100,26 +205,51 @@ pub struct FeedbackPacket {
     pub echo: Option<Echo>,
     /// What a controller other than A1 sends besides; zero for A1.
     pub aux: [f64; AUX],
+    /// The sender has heard its peer within `T_max` (see [`ForwardPacket::link_up`]).
+    pub link_up: bool,
 }
 
 impl Sequenced for FeedbackPacket {
     fn seq(&self) -> u64 {
         self.seq
     }
+
+    fn valid(&self, aux: bool) -> bool {
+        self.check(aux).is_ok()
+    }
+
+    fn corrupted(&self, draw: u64) -> Self {
+        let mut p = *self;
+        let v = damaged(draw);
+        match draw % 6 {
+            0 => p.q = v,
+            1 => p.qd = v,
+            2 => p.t_e = v,
+            3 => p.torque = v,
+            4 => match p.echo.as_mut() {
+                Some(e) => e.q = v,
+                None => p.impulse = v,
+            },
+            _ => p.aux[((draw >> 4) % AUX as u64) as usize] = v,
+        }
+        p
+    }
 }
 
 impl FeedbackPacket {
-    /// Refuse a packet holding a non-finite value in `q`, `qd`, `t_e`, `torque`, `sent`
-    /// or its echo (and, with `aux`, in `aux`): an [`Error::Input`] for `"packet"`.
+    /// Refuse a packet holding a non-finite value, or one beyond [`PACKET_MAX`], in `q`,
+    /// `qd`, `t_e`, `torque`, `sent` or its echo (and, with `aux`, in `aux`), or an
+    /// `impulse` beyond [`IMPULSE_MAX`]: an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
         let echo_ok = self
             .echo
-            .is_none_or(|e| e.q.is_finite() && e.sent.is_finite());
-        let aux_ok = !aux || self.aux.iter().all(|a| a.is_finite());
-        if self.q.is_finite()
-            && self.qd.is_finite()
-            && self.t_e.is_finite()
-            && self.torque.is_finite()
+            .is_none_or(|e| plausible(e.q) && e.sent.is_finite());
+        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
+        if plausible(self.q)
+            && plausible(self.qd)
+            && plausible(self.t_e)
+            && plausible(self.torque)
+            && self.impulse.abs() <= IMPULSE_MAX
             && self.sent.is_finite()
             && echo_ok
             && aux_ok
@@ -128,7 +258,7 @@ impl FeedbackPacket {
         } else {
             Err(Error::input(
                 "packet",
-                "feedback packet holds a non-finite value",
+                "feedback packet holds a non-finite or out-of-range value",
             ))
         }
     }

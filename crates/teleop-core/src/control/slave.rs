@@ -6,10 +6,18 @@
 //! The PD acts on the position *and velocity* error (DESIGN §3.4), so the forward packet
 //! carries the master's velocity. Per tick the observer fuses the encoder reading, the law
 //! is computed from the posterior, and the observer is propagated with the torque sent.
+//!
+//! Around it (`docs/faults.md`, [`crate::control::safety`]): an implausible packet is
+//! dropped and counted; the measurement guard decides whether the reading is fused; in
+//! the safe state the slave holds the position it had on entry with its PD, friction
+//! fed forward and no `T̂_e`, and blends back over the ramp on resuming; IEAOB_s's health
+//! is checked every tick and its numerical failures recovered from.
 
 use nalgebra::Vector1;
 
-use crate::control::packet::{hold_freshest, Echo, FeedbackPacket, ForwardPacket, AUX};
+use crate::control::master::{fuse_guarded, propagate_recovering};
+use crate::control::packet::{receive, Echo, FeedbackPacket, ForwardPacket, Receipt, AUX};
+use crate::control::safety::{Guard, Mode, SafetySettings, Watchdog};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
@@ -26,6 +34,8 @@ pub struct SlaveSettings {
     pub m_min: f64,
     /// The controller never commands more than this, N·m (`> 0`, may be infinite).
     pub torque_limit: f64,
+    /// The measurement guard and the link watchdog.
+    pub safety: SafetySettings,
 }
 
 /// What the slave computed this tick, for logging.
@@ -53,6 +63,8 @@ pub struct SlaveOutputs {
     pub qd_ref: f64,
     /// The torque commanded, N·m.
     pub torque: f64,
+    /// The safe state: 0 normal, else [`crate::control::safety::SafeReason::code`].
+    pub safe: f64,
 }
 
 impl SlaveOutputs {
@@ -71,6 +83,7 @@ impl SlaveOutputs {
             q_ref: f64::NAN,
             qd_ref: f64::NAN,
             torque: f64::NAN,
+            safe: f64::NAN,
         }
     }
 }
@@ -86,6 +99,12 @@ pub struct Slave {
     impulse: f64,
     tick: u64,
     out: SlaveOutputs,
+    safety: SafetySettings,
+    guard: Guard,
+    watchdog: Watchdog,
+    rejected: u64,
+    health_faults: u64,
+    hold: Option<f64>,
 }
 
 impl Slave {
@@ -96,6 +115,7 @@ impl Slave {
         if settings.torque_limit != f64::INFINITY {
             validate::positive("torque_limit", settings.torque_limit)?;
         }
+        settings.safety.validate("safety")?;
         let dt = settings.ieaob.dt;
         let model = PhantomJoint1::new(settings.m_min).map_err(|e| e.prefixed("ieaob_s"))?;
         let ieaob = PhantomJoint1Ieaob::new(model, Side::Slave, settings.ieaob)
@@ -109,37 +129,72 @@ impl Slave {
             impulse: 0.0,
             tick: 0,
             out: SlaveOutputs::default(),
+            safety: settings.safety,
+            guard: Guard::new(&settings.safety),
+            watchdog: Watchdog::new(&settings.safety, dt),
+            rejected: 0,
+            health_faults: 0,
+            hold: None,
         })
     }
 
-    /// One tick: `y` the encoder reading (a non-finite one is skipped by the observer),
-    /// `packet` a packet that arrived this tick, if any (an older one than held is
-    /// ignored). Returns the torque to apply and the packet to send.
+    /// One tick: `y` the encoder reading (one the measurement guard refuses is not
+    /// fused), `packet` a packet that arrived this tick, if any (an older one than held
+    /// is ignored, an implausible one dropped and counted). Returns the torque to apply
+    /// and the packet to send.
     pub fn step(
         &mut self,
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
+        let mut fresh = false;
         if let Some(p) = packet {
-            p.check(false)?;
-            hold_freshest(&mut self.held, p);
+            if p.q.abs() > self.safety.q_range {
+                self.rejected = self.rejected.saturating_add(1);
+            } else {
+                fresh = receive(&mut self.held, p, false, &mut self.rejected) == Receipt::Fresh;
+            }
         }
-        let x = *self.ieaob.update(&Vector1::new(y))?;
+        self.watchdog.heard(fresh);
+        let x = *fuse_guarded(&mut self.ieaob, &mut self.guard, y)?;
         let (q, qd, m, vv, vc, t_e) = (x[0], x[1], x[2], x[3], x[4], x[5]);
+        let peer_up = self.held.is_none_or(|p| p.link_up);
+        let mode = self
+            .watchdog
+            .decide(self.tick, peer_up, self.guard.unfused_run());
+        let f = friction(vv, vc, qd, self.ieaob.eps());
         // Before the first master sample: hold the current position.
         let (q_ref, qd_ref) = self.held.map_or((q, 0.0), |p| (p.q, p.qd));
         // (24b).
-        let raw = self.gains.k_p * (q_ref - q)
-            + self.gains.k_v * (qd_ref - qd)
-            + t_e
-            + friction(vv, vc, qd, self.ieaob.eps());
+        let raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd) + t_e + f;
         if !raw.is_finite() {
             return Err(Error::numerical("slave torque is not finite"));
         }
-        let torque = clamp_torque(raw, self.torque_limit);
+        let law = clamp_torque(raw, self.torque_limit);
+        // The safe state: hold the position of entry with the PD, no T̂_e fed forward.
+        let q_hold = match (mode, self.hold) {
+            (Mode::Safe(_), None) => *self.hold.insert(q),
+            (Mode::Safe(_), Some(h)) => h,
+            (_, h) => h.unwrap_or(q),
+        };
+        let hold = clamp_torque(
+            self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f,
+            self.torque_limit,
+        );
+        let torque = match mode {
+            Mode::Normal => law,
+            Mode::Safe(_) => hold,
+            Mode::Blend(a) => clamp_torque(a * law + (1.0 - a) * hold, self.torque_limit),
+        };
+        if matches!(mode, Mode::Normal) {
+            self.hold = None;
+        }
         let u = Vector1::new(torque);
         let qdd = self.ieaob.acceleration(&u)?;
-        self.ieaob.propagate(&u)?;
+        propagate_recovering(&mut self.ieaob, torque)?;
+        if self.ieaob.check_health().is_some() {
+            self.health_faults += 1;
+        }
         self.out = SlaveOutputs {
             q_hat: q,
             qd_hat: qd,
@@ -152,6 +207,7 @@ impl Slave {
             q_ref: self.held.map_or(f64::NAN, |p| p.q),
             qd_ref: self.held.map_or(f64::NAN, |p| p.qd),
             torque,
+            safe: self.watchdog.state().map_or(0.0, |r| r.code()),
         };
         let out = FeedbackPacket {
             seq: self.tick,
@@ -167,6 +223,7 @@ impl Slave {
                 q: p.q,
             }),
             aux: [0.0; AUX],
+            link_up: self.watchdog.link_up(),
         };
         self.impulse += torque * self.dt;
         self.tick += 1;
@@ -192,6 +249,26 @@ impl Slave {
     pub fn tick(&self) -> u64 {
         self.tick
     }
+
+    /// The measurement guard (its counts).
+    pub fn guard(&self) -> &Guard {
+        &self.guard
+    }
+
+    /// The link watchdog (safe-state entries, ticks, the last entry).
+    pub fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Ticks on which IEAOB_s's health check failed (each followed by its recovery).
+    pub fn health_faults(&self) -> u64 {
+        self.health_faults
+    }
 }
 
 #[cfg(test)]
@@ -204,6 +281,7 @@ mod tests {
             ieaob: IeaobSettings::phantom(Side::Slave, 1e-3),
             m_min: 1e-5,
             torque_limit: limit,
+            safety: SafetySettings::default(),
         })
         .unwrap()
     }
@@ -215,6 +293,7 @@ mod tests {
             q,
             qd,
             aux: [0.0; AUX],
+            link_up: true,
         }
     }
 
@@ -246,14 +325,15 @@ mod tests {
     }
 
     #[test]
-    fn bad_packets_are_refused_without_changing_state() {
+    fn bad_packets_are_dropped_as_if_lost() {
         let mut s = slave(0.5);
         let x = *s.observer().x();
-        assert!(matches!(
-            s.step(0.0, Some(&fwd(0, f64::NAN, 0.0))),
-            Err(Error::Input { .. })
-        ));
+        s.step(0.0, Some(&fwd(0, f64::NAN, 0.0))).unwrap();
+        s.step(0.0, Some(&fwd(1, 10.0, 0.0))).unwrap();
+        // Dropped as if lost: the ticks run at rest on no reference.
+        assert_eq!(s.rejected(), 2);
+        assert!(s.held().is_none());
         assert_eq!(*s.observer().x(), x);
-        assert_eq!(s.tick(), 0);
+        assert_eq!(s.tick(), 2);
     }
 }

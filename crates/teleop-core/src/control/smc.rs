@@ -76,6 +76,12 @@ impl SlidingMode {
         -self.settings.k_l * s - self.settings.k_s * sw
     }
 
+    /// Restart from `σ = 0` (on leaving the safe state: what `σ` integrated while the
+    /// loop was open is not a tracking error).
+    pub fn reset(&mut self) {
+        self.sigma = 0.0;
+    }
+
     /// The sliding variable `σ`, N·m·s.
     pub fn sigma(&self) -> f64 {
         self.sigma

@@ -330,13 +330,24 @@ impl Vim {
         let mut left = n;
         while left > 0 {
             let span = left.min(CATCHUP_SPAN);
-            self.ieaob.propagate_ticks(&u, span as u32)?;
+            if self.ieaob.propagate_ticks(&u, span as u32).is_err() {
+                // A numerical failure across the gap: recover (docs/faults.md), and
+                // start again from here.
+                self.ieaob.recover();
+                break;
+            }
             left -= span;
         }
         // The slave reports contact: its wall is no random walk, hold the parameters.
         let contact = packet.t_e.abs() > self.settings.contact_threshold;
-        self.ieaob
-            .update_holding(&Vector1::new(packet.q), contact)?;
+        if self
+            .ieaob
+            .update_holding(&Vector1::new(packet.q), contact)
+            .is_err()
+        {
+            self.ieaob.recover();
+        }
+        self.ieaob.check_health();
         self.last = Some((packet.seq, packet.impulse));
         self.last_torque = packet.torque;
         if contact && packet.t_e > 0.0 {
@@ -486,6 +497,7 @@ mod tests {
             impulse: 0.0,
             echo: None,
             aux: [0.0; crate::control::packet::AUX],
+            link_up: true,
         };
         vim.observe(&p).unwrap();
         let x = *vim.observer().x();

@@ -29,6 +29,11 @@ use crate::estimation::pade::{pade_ss, Realization, MAX_ORDER};
 use crate::linalg::expm_taylor;
 use crate::{validate, Error, Result};
 
+/// Most models in the re-acquisition bank ([`DelayObserverSettings::bank_size`]); as
+/// `teleop_asp.scenario.MAX_BANK_SIZE` and the NumPy twin. The bank is allocated up
+/// front, so a larger one is refused rather than allowed to exhaust memory.
+pub const MAX_BANK_SIZE: usize = 10_000;
+
 /// Every setting of a [`DelayObserver`]. [`DelayObserverSettings::new`] gives the defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DelayObserverSettings {
@@ -51,7 +56,8 @@ pub struct DelayObserverSettings {
     pub p0: DMatrix<f64>,
     /// Enable the change detector and the model bank.
     pub reacquire: bool,
-    /// Number of fixed-delay models, evenly spaced on `[tau_min, tau_max]`, `≥ 3`.
+    /// Number of fixed-delay models, evenly spaced on `[tau_min, tau_max]`,
+    /// `3..=`[`MAX_BANK_SIZE`].
     pub bank_size: usize,
     /// Time constant (s) of the bank's exponentially weighted squared output errors, `≥ dt`.
     pub bank_window: f64,
@@ -125,8 +131,12 @@ impl DelayObserverSettings {
         validate::psd("q", &self.q)?;
         check_shape("p0", &self.p0, s)?;
         validate::spd("p0", &self.p0)?;
-        if self.bank_size < 3 {
-            return Err(Error::config("bank_size", self.bank_size, "must be >= 3"));
+        if !(3..=MAX_BANK_SIZE).contains(&self.bank_size) {
+            return Err(Error::config(
+                "bank_size",
+                self.bank_size,
+                format!("must be an integer in 3..={MAX_BANK_SIZE}"),
+            ));
         }
         validate::positive("bank_window", self.bank_window)?;
         at_least_dt("bank_window", self.bank_window, self.dt)?;
@@ -586,6 +596,12 @@ mod tests {
         s = DelayObserverSettings::new(2);
         s.bank_size = 2;
         assert_eq!(field(&s), "bank_size");
+        s.bank_size = MAX_BANK_SIZE + 1;
+        assert_eq!(field(&s), "bank_size");
+        s.bank_size = usize::MAX;
+        assert_eq!(field(&s), "bank_size");
+        s.bank_size = MAX_BANK_SIZE;
+        assert!(s.validate().is_ok());
         assert!(DelayObserver::<4>::new(&DelayObserverSettings::new(2)).is_err());
     }
 }

@@ -265,6 +265,29 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
     skipped: u64,
     held: u64,
     nis: f64,
+    x0: SVector<f64, S>,
+    p0: SMatrix<f64, S, S>,
+    recoveries: u64,
+}
+
+/// Each variance may grow to this multiple of its initial value (`P₀`) before
+/// [`Ieaob::check_health`] calls the covariance unbounded.
+pub const HEALTH_GROWTH: f64 = 1e8;
+
+/// Largest relative asymmetry `max|P − Pᵀ| / max|P|` [`Ieaob::check_health`] accepts.
+pub const HEALTH_ASYMMETRY: f64 = 1e-9;
+
+/// What [`Ieaob::check_health`] found wrong with the covariance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HealthFault {
+    /// A value of `X̂` or `P` is not finite.
+    NonFinite,
+    /// `P` is not symmetric.
+    Asymmetric,
+    /// `P` is not positive definite.
+    Indefinite,
+    /// A variance grew past [`HEALTH_GROWTH`] times its initial value.
+    Unbounded,
 }
 
 /// The IEAOB of the 1-DOF Phantom joint (37): `X = [q, q̇, M, v_v, v_c, T_ext]`.
@@ -313,6 +336,13 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         }
         validate::diag_nonneg("q", q.diagonal().as_slice())?;
         validate::psd("q", &q)?;
+        if let Some(v) = (q / dt).iter().find(|v| !v.is_finite()) {
+            return Err(Error::config(
+                "q",
+                v,
+                format!("q/dt must be finite (dt = {dt}): the per-tick variance is too large"),
+            ));
+        }
         if N == 1 {
             validate::positive("r", r[(0, 0)])?;
         } else {
@@ -362,6 +392,9 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             skipped: 0,
             held: 0,
             nis: 0.0,
+            x0,
+            p0,
+            recoveries: 0,
         })
     }
 
@@ -686,6 +719,95 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         self.held = st.held;
         self.holding = st.holding;
         self.nis = st.nis;
+    }
+
+    /// Check the estimator's health: `X̂` and `P` finite, `P` symmetric (to
+    /// [`HEALTH_ASYMMETRY`]), positive definite (it has a Cholesky factor) and bounded (no
+    /// variance above [`HEALTH_GROWTH`]·`P₀`). On a fault, [`Ieaob::recover`] and return
+    /// it. A controller calls this once per tick; it allocates nothing.
+    pub fn check_health(&mut self) -> Option<HealthFault> {
+        let fault = self.health();
+        if fault.is_some() {
+            self.recover();
+        }
+        fault
+    }
+
+    fn health(&self) -> Option<HealthFault> {
+        if self.x.iter().chain(self.p.iter()).any(|v| !v.is_finite()) {
+            return Some(HealthFault::NonFinite);
+        }
+        let mut scale = 0.0_f64;
+        let mut asym = 0.0_f64;
+        for i in 0..S {
+            for j in 0..S {
+                scale = scale.max(self.p[(i, j)].abs());
+                asym = asym.max((self.p[(i, j)] - self.p[(j, i)]).abs());
+            }
+            if self.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
+                return Some(HealthFault::Unbounded);
+            }
+        }
+        if asym > HEALTH_ASYMMETRY * scale {
+            return Some(HealthFault::Asymmetric);
+        }
+        if self.p.cholesky().is_none() {
+            return Some(HealthFault::Indefinite);
+        }
+        None
+    }
+
+    /// The documented recovery from a health fault or a failed update: `P ← P₀` (the
+    /// observer is as unsure as at the start, and re-learns), `X̂` kept but any
+    /// non-finite entry (which no update commits) reset to `X̂₀`'s and the parameters
+    /// projected into the model's valid set, the jump detector's statistics cleared.
+    /// Counted in [`Ieaob::recoveries`].
+    pub fn recover(&mut self) {
+        self.p = self.p0;
+        for (v, v0) in self.x.iter_mut().zip(self.x0.iter()) {
+            if !v.is_finite() {
+                *v = *v0;
+            }
+        }
+        let mut th: SVector<f64, P> = self.x.fixed_rows::<P>(Self::THETA).into_owned();
+        self.model.project(&mut th);
+        self.x.fixed_rows_mut::<P>(Self::THETA).copy_from(&th);
+        self.g_pos = SVector::zeros();
+        self.g_neg = SVector::zeros();
+        self.recoveries += 1;
+    }
+
+    /// Re-acquire after the measurement guard judged the observer lost (too many
+    /// readings in a row failed its χ² gate): the position and velocity variances are
+    /// re-opened to `P₀`'s plus the innovation `ν` squared (position) and `(ν/dt)²`
+    /// (velocity), with their correlations cleared, so that the next update believes
+    /// the reading. Counted in [`Ieaob::recoveries`].
+    pub fn reacquire(&mut self, nu: &SVector<f64, N>) {
+        for j in 0..N {
+            for &i in &[j, Self::QD + j] {
+                for k in 0..S {
+                    if k != i {
+                        self.p[(i, k)] = 0.0;
+                        self.p[(k, i)] = 0.0;
+                    }
+                }
+            }
+            let nu2 = nu[j] * nu[j];
+            self.p[(j, j)] = self.p0[(j, j)] + nu2;
+            let qd = Self::QD + j;
+            self.p[(qd, qd)] = self.p0[(qd, qd)] + nu2 / (self.dt * self.dt);
+        }
+        self.recoveries += 1;
+    }
+
+    /// Recoveries and re-acquisitions so far ([`Ieaob::recover`], [`Ieaob::reacquire`]).
+    pub fn recoveries(&self) -> u64 {
+        self.recoveries
+    }
+
+    /// The measurement covariance `R`.
+    pub fn r(&self) -> &SMatrix<f64, N, N> {
+        &self.r
     }
 
     /// The state estimate `X̂` (after the last [`Ieaob::step`], the prediction for the
@@ -1018,6 +1140,48 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn health_faults_are_found_and_recovered_from() {
+        let mut obs = slave();
+        assert_eq!(obs.check_health(), None);
+        let p0 = obs.p0;
+        type Spoil = fn(&mut SMatrix<f64, 6, 6>);
+        let cases: [(Spoil, HealthFault); 4] = [
+            (|p| p[(5, 0)] += 1e-3, HealthFault::Asymmetric),
+            (
+                |p| {
+                    p[(1, 1)] = -1.0;
+                },
+                HealthFault::Indefinite,
+            ),
+            (|p| p[(5, 5)] = 1e6, HealthFault::Unbounded),
+            (|p| p[(2, 3)] = f64::NAN, HealthFault::NonFinite),
+        ];
+        for (i, (spoil, fault)) in cases.into_iter().enumerate() {
+            obs.x[4] = 2.0e-3;
+            obs.x[2] = -1.0; // an inertia below the floor, projected back
+            spoil(&mut obs.p);
+            assert_eq!(obs.check_health(), Some(fault));
+            assert_eq!(obs.p, p0);
+            assert_eq!(obs.x[4], 2.0e-3, "the estimate is kept");
+            assert!(obs.x[2] >= obs.model().m_min());
+            assert_eq!(obs.recoveries(), i as u64 + 1);
+            assert_eq!(obs.check_health(), None);
+        }
+    }
+
+    #[test]
+    fn reacquiring_believes_the_next_reading() {
+        let mut obs = slave();
+        let y = Vector1::new(0.1);
+        obs.reacquire(&y);
+        assert_eq!(obs.p[(0, 1)], 0.0);
+        obs.update(&y).unwrap();
+        assert!((obs.x()[0] - 0.1).abs() < 1e-3, "{}", obs.x()[0]);
+        assert!(obs.p().cholesky().is_some());
+        assert_eq!(obs.recoveries(), 1);
     }
 
     #[test]

@@ -117,12 +117,35 @@ fn check(tau: f64, order: usize) -> Result<Vec<f64>> {
     Ok(c)
 }
 
+/// `ss` itself, or an [`Error::Config`] on `tau` when one of its entries is not finite:
+/// the entries grow as `τ⁻ⁿ` (paper) or `τ⁻¹`, `τ⁻²` (scaled, derivatives), so a tiny
+/// `τ` overflows them (`pade_ss(1e-50, 10)`, `pade_ss_dtau(1e-200, 1)`).
+fn finite_in_tau(ss: ContinuousSs, tau: f64, order: usize, what: &str) -> Result<ContinuousSs> {
+    let finite =
+        ss.a.iter()
+            .chain(ss.b.iter())
+            .chain(ss.c.iter())
+            .all(|v| v.is_finite())
+            && ss.d.is_finite();
+    if finite {
+        Ok(ss)
+    } else {
+        Err(Error::config(
+            "tau",
+            format!("{tau:e}"),
+            format!("too small for order {order}: {what} would not be finite in f64"),
+        ))
+    }
+}
+
 /// The order-`n` Padé approximation of `e^{−τ s}` (16) as a state-space system.
 ///
 /// [`Realization::Paper`] is (18): `A` has ones on the superdiagonal and last row
 /// `−c_k/(c_n τ^{n−k})`, `B = e_n`, `C_k = ((−1)^k − (−1)^n) c_k/(c_n τ^{n−k})`,
 /// `D = (−1)^n` (k = 0..n−1). [`Realization::Scaled`] is the same transfer function in
-/// states of the units of `u`. `tau` must be finite and `> 0`, `order` in `1..=MAX_ORDER`.
+/// states of the units of `u`. `tau` must be finite and `> 0`, `order` in `1..=MAX_ORDER`;
+/// a `tau` so small that an entry overflows (`τ⁻ⁿ/c_n` beyond `f64::MAX`) is an
+/// [`Error::Config`] on `"tau"`.
 pub fn pade_ss(tau: f64, order: usize, realization: Realization) -> Result<ContinuousSs> {
     let c = check(tau, order)?;
     let n = order;
@@ -155,14 +178,20 @@ pub fn pade_ss(tau: f64, order: usize, realization: Realization) -> Result<Conti
             b[n - 1] = c[0] / (cn * tau);
         }
     }
-    Ok(ContinuousSs { a, b, c: cv, d })
+    finite_in_tau(
+        ContinuousSs { a, b, c: cv, d },
+        tau,
+        n,
+        "the model's entries",
+    )
 }
 
 /// The exact derivatives `(∂A/∂τ, ∂B/∂τ, ∂C/∂τ, ∂D/∂τ = 0)` of [`pade_ss`], returned in a
 /// [`ContinuousSs`] whose fields hold the derivatives.
 ///
 /// Paper: `∂A_{n,k}/∂τ = (n−k) c_k/(c_n τ^{n−k+1})`, `∂B = 0`, `∂C_k = −(n−k) C_k/τ`.
-/// Scaled: `∂A = −A/τ`, `∂B = −B/τ`, `∂C = 0`.
+/// Scaled: `∂A = −A/τ`, `∂B = −B/τ`, `∂C = 0`. Refuses `tau` as [`pade_ss`] does, here
+/// when a derivative overflows.
 pub fn pade_ss_dtau(tau: f64, order: usize, realization: Realization) -> Result<ContinuousSs> {
     let c = check(tau, order)?;
     let n = order;
@@ -192,18 +221,20 @@ pub fn pade_ss_dtau(tau: f64, order: usize, realization: Realization) -> Result<
             db[n - 1] = -c[0] / (cn * tau2);
         }
     }
-    Ok(ContinuousSs {
+    let ds = ContinuousSs {
         a: da,
         b: db,
         c: dc,
         d: 0.0,
-    })
+    };
+    finite_in_tau(ds, tau, n, "the derivatives")
 }
 
 /// Zero-order-hold discretisation: `[[A_d, B_d], [0, 1]] = exp([[A, B], [0, 0]] dt)`.
 ///
 /// The exponential is [`expm`] (scaling and squaring with the degree-13 Padé
-/// approximant). `dt` must be finite and `> 0`; `A` must be square with `B` and `C` of
+/// approximant). `dt` must be finite and `> 0`, and small enough that `A dt` and `B dt`
+/// are finite (else an [`Error::Config`] on `"dt"`); `A` must be square with `B` and `C` of
 /// matching length.
 pub fn c2d_zoh(ss: &ContinuousSs, dt: f64) -> Result<DiscreteSs> {
     validate::positive("dt", dt)?;
@@ -222,6 +253,13 @@ pub fn c2d_zoh(ss: &ContinuousSs, dt: f64) -> Result<DiscreteSs> {
     let mut m = DMatrix::zeros(n + 1, n + 1);
     m.view_mut((0, 0), (n, n)).copy_from(&(&ss.a * dt));
     m.view_mut((0, n), (n, 1)).copy_from(&(&ss.b * dt));
+    if m.iter().any(|v| !v.is_finite()) {
+        return Err(Error::config(
+            "dt",
+            format!("{dt:e}"),
+            "too large for this system: A dt or B dt would not be finite in f64",
+        ));
+    }
     let e = expm(&m)?;
     Ok(DiscreteSs {
         ad: e.view((0, 0), (n, n)).into_owned(),
@@ -466,8 +504,27 @@ mod tests {
                 ));
             }
         }
+        // Tiny delays whose entries overflow: refused on tau, never inf/NaN.
+        for (tau, n, r) in [
+            (1e-320, 2, Realization::Paper),
+            (1e-50, 10, Realization::Paper),
+            (1e-320, 2, Realization::Scaled),
+        ] {
+            assert!(matches!(
+                pade_ss(tau, n, r),
+                Err(Error::Config { ref field, .. }) if field == "tau"
+            ));
+        }
+        // The scaled entries only grow as 1/tau: still finite there.
+        assert!(pade_ss(1e-50, 10, Realization::Scaled).is_ok());
+        for (tau, n) in [(1e-200, 1), (1e-150, 2)] {
+            assert!(matches!(
+                pade_ss_dtau(tau, n, Realization::Paper),
+                Err(Error::Config { ref field, .. }) if field == "tau"
+            ));
+        }
         let ss = pade_ss(0.1, 2, Realization::Paper).unwrap();
-        for dt in [0.0, -1e-3, f64::NAN] {
+        for dt in [0.0, -1e-3, f64::NAN, 1e308] {
             assert!(matches!(
                 c2d_zoh(&ss, dt),
                 Err(Error::Config { ref field, .. }) if field == "dt"

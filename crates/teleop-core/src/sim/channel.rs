@@ -114,6 +114,14 @@ pub struct ChannelSettings {
     /// Probability that a packet is sent twice (the copy has its own delay sample and its
     /// own loss draw), in `[0, 1]`.
     pub duplicate: f64,
+    /// Outages: every packet sent at a time `t` with `start ≤ t < end` for one of these
+    /// `(start, end)` windows (s, finite, `start < end`) is lost, whatever the loss model
+    /// (counted in [`Channel::lost`] and [`Channel::outage_lost`]).
+    pub outages: Vec<(f64, f64)>,
+    /// Probability that a copy that gets through arrives corrupted
+    /// ([`Sequenced::corrupted`]: a payload value NaN, infinite or far out of range), in
+    /// `[0, 1]`.
+    pub corrupt: f64,
 }
 
 /// Largest ring a channel may allocate (`⌈max_delay/dt⌉ + 2` slots).
@@ -272,16 +280,28 @@ impl ChannelSettings {
             },
             loss: LossModel::None,
             duplicate: 0.0,
+            outages: Vec::new(),
+            corrupt: 0.0,
         }
     }
 
     /// Checks every setting; errors name the field under `prefix`, e.g.
     /// `"{prefix}.delay.low"`, `"{prefix}.delay.times[2]"`, `"{prefix}.loss.p"`,
-    /// `"{prefix}.duplicate"`.
+    /// `"{prefix}.duplicate"`, `"{prefix}.outages[1]"`, `"{prefix}.corrupt"`.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         self.delay.validate(&join(prefix, "delay"))?;
         self.loss.validate(&join(prefix, "loss"))?;
-        probability(&join(prefix, "duplicate"), self.duplicate)
+        probability(&join(prefix, "duplicate"), self.duplicate)?;
+        for (i, &(a, b)) in self.outages.iter().enumerate() {
+            if !(a.is_finite() && b.is_finite() && a < b) {
+                return Err(Error::config(
+                    format!("{}[{i}]", join(prefix, "outages")),
+                    format!("[{a}, {b}]"),
+                    "must be a finite window [start, end] with start < end",
+                ));
+            }
+        }
+        probability(&join(prefix, "corrupt"), self.corrupt)
     }
 
     /// The largest delay the delay process can produce, s (for valid settings).
@@ -342,6 +362,7 @@ pub struct Channel<T: Sequenced> {
     delay_rng: Rng,
     loss_rng: Rng,
     dup_rng: Rng,
+    corrupt_rng: Rng,
     /// Current value of the random walk, s.
     walk: f64,
     /// Gilbert–Elliott state: `true` when bad.
@@ -361,12 +382,15 @@ pub struct Channel<T: Sequenced> {
     duplicated: u64,
     delivered: u64,
     stale: u64,
+    outage_lost: u64,
+    corrupted: u64,
 }
 
-/// Stream ids of the three forks of a channel's rng.
+/// Stream ids of the forks of a channel's rng.
 const FORK_DELAY: u64 = 0xD1;
 const FORK_LOSS: u64 = 0x105;
 const FORK_DUP: u64 = 0xD0B;
+const FORK_CORRUPT: u64 = 0xC0DE;
 
 impl<T: Sequenced> Channel<T> {
     /// A channel with tick `dt` (s, finite `> 0`, named `"{prefix}.dt"`), drawing from
@@ -392,12 +416,14 @@ impl<T: Sequenced> Channel<T> {
         let delay_rng = rng.fork(FORK_DELAY);
         let loss_rng = rng.fork(FORK_LOSS);
         let dup_rng = rng.fork(FORK_DUP);
+        let corrupt_rng = rng.fork(FORK_CORRUPT);
         Ok(Self {
             settings: settings.clone(),
             dt,
             delay_rng,
             loss_rng,
             dup_rng,
+            corrupt_rng,
             walk,
             bad: false,
             piece: 0,
@@ -411,6 +437,8 @@ impl<T: Sequenced> Channel<T> {
             duplicated: 0,
             delivered: 0,
             stale: 0,
+            outage_lost: 0,
+            corrupted: 0,
         })
     }
 
@@ -494,11 +522,39 @@ impl<T: Sequenced> Channel<T> {
             }
         };
 
+        // An outage loses every copy; the streams above were drawn all the same.
+        let t_send = tick as f64 * dt;
+        let out = self
+            .settings
+            .outages
+            .iter()
+            .any(|&(a, b)| a <= t_send && t_send < b);
+        let (lost, copy_lost) = if out {
+            self.outage_lost = self
+                .outage_lost
+                .saturating_add(if duplicated { 2 } else { 1 });
+            (true, true)
+        } else {
+            (lost, copy_lost)
+        };
+        // Corruption stream: two draws per call, whatever happens.
+        let (c0, c1) = (self.corrupt_rng.next_u64(), self.corrupt_rng.next_u64());
+        let corrupt = self.settings.corrupt;
+        let damage = |p: T, draw: u64, n: &mut u64| {
+            // The top 53 bits decide whether, the low bits how.
+            if ((draw >> 11) as f64) * (1.0 / (1u64 << 53) as f64) < corrupt {
+                *n = n.saturating_add(1);
+                p.corrupted(draw)
+            } else {
+                p
+            }
+        };
         let mut true_delay = f64::NAN;
         if lost {
             self.lost = self.lost.saturating_add(1);
         } else {
-            self.enqueue(tick, delay, packet);
+            let p = damage(packet, c0, &mut self.corrupted);
+            self.enqueue(tick, delay, p);
             true_delay = delay;
         }
         if duplicated {
@@ -506,7 +562,8 @@ impl<T: Sequenced> Channel<T> {
             if copy_lost {
                 self.lost = self.lost.saturating_add(1);
             } else {
-                self.enqueue(tick, copy_delay, packet);
+                let p = damage(packet, c1, &mut self.corrupted);
+                self.enqueue(tick, copy_delay, p);
                 true_delay = if true_delay.is_nan() {
                     copy_delay
                 } else {
@@ -629,6 +686,16 @@ impl<T: Sequenced> Channel<T> {
     pub fn stale(&self) -> u64 {
         self.stale
     }
+
+    /// Copies lost to an outage (also counted in [`Channel::lost`]).
+    pub fn outage_lost(&self) -> u64 {
+        self.outage_lost
+    }
+
+    /// Copies that got through corrupted.
+    pub fn corrupted(&self) -> u64 {
+        self.corrupted
+    }
 }
 
 #[cfg(test)]
@@ -662,6 +729,8 @@ mod tests {
             delay,
             loss: LossModel::None,
             duplicate: 0.0,
+            outages: Vec::new(),
+            corrupt: 0.0,
         }
     }
 
@@ -1016,6 +1085,8 @@ mod tests {
                 delay,
                 loss,
                 duplicate,
+                outages: Vec::new(),
+                corrupt: 0.0,
             };
             field_of(Channel::<Pkt>::new(&s, DT, Rng::new(0, 0), "forward"))
         };

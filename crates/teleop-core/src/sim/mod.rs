@@ -13,5 +13,6 @@ pub mod channel;
 pub mod device;
 pub mod rng;
 pub mod scenarios;
+pub mod soak;
 pub mod system;
 pub mod world;

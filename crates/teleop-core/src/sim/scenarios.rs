@@ -7,6 +7,7 @@ use nalgebra::{SMatrix, SVector};
 use crate::control::any::{Baseline, BaselineKind};
 use crate::control::baselines::Common;
 use crate::control::master::MasterSettings;
+use crate::control::safety::SafetySettings;
 use crate::control::slave::SlaveSettings;
 use crate::control::smc::SmcSettings;
 use crate::control::vim::VimSettings;
@@ -73,6 +74,8 @@ fn base(seed: u64, master: MasterSettings, slave: SlaveSettings) -> SystemSettin
         master,
         slave,
         baseline: None,
+        master_sensor: Vec::new(),
+        slave_sensor: Vec::new(),
     }
 }
 
@@ -91,12 +94,14 @@ pub fn paper(seed: u64) -> SystemSettings {
         asp: true,
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit,
+        safety: SafetySettings::default(),
     };
     let slave = SlaveSettings {
         gains: Gains::PAPER,
         ieaob: IeaobSettings::phantom_paper(Side::Slave, DT),
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit,
+        safety: SafetySettings::default(),
     };
     base(seed, master, slave)
 }
@@ -144,12 +149,14 @@ pub fn paper_tuned(seed: u64) -> SystemSettings {
         asp: true,
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit,
+        safety: SafetySettings::default(),
     };
     let slave = SlaveSettings {
         gains: Gains::PAPER,
         ieaob: tuned_slave_observer(),
         m_min: PhantomJoint1::DEFAULT_M_MIN,
         torque_limit,
+        safety: SafetySettings::default(),
     };
     base(seed, master, slave)
 }

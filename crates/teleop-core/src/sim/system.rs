@@ -10,13 +10,17 @@
 //!    the wall evaluated at every substep;
 //! 5. one [`TickRecord`] is stored.
 //!
-//! A fault (an estimator's numerical failure) stops the controllers: the run ends there,
-//! the remaining ticks are recorded as NaN and [`RunLog::fault`] says when and why.
+//! A fault (a controller's error that its own recoveries could not mend) stops the
+//! controllers: from that tick both devices are held in the safe state by the system
+//! itself (the master damped, the slave holding its position, from the encoder
+//! readings; `docs/faults.md`), the controllers' columns are NaN, and [`RunLog::fault`]
+//! says when and why. Sensor faults ([`SensorFault`]) are injected into the encoder
+//! readings before the controllers see them.
 
 use crate::control::any::{AnyMaster, AnySlave, Baseline};
-use crate::control::master::MasterSettings;
+use crate::control::master::{MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
-use crate::control::slave::SlaveSettings;
+use crate::control::slave::{SlaveOutputs, SlaveSettings};
 use crate::sim::channel::{Channel, ChannelSettings};
 use crate::sim::device::{Device, DeviceSettings};
 use crate::sim::rng::{
@@ -52,6 +56,82 @@ pub struct SystemSettings {
     pub slave: SlaveSettings,
     /// A comparison controller in place of A1's `master` and `slave`, or `None`.
     pub baseline: Option<Baseline>,
+    /// Faults injected into the master's encoder readings.
+    pub master_sensor: Vec<SensorFault>,
+    /// Faults injected into the slave's encoder readings.
+    pub slave_sensor: Vec<SensorFault>,
+}
+
+/// What a faulty sensor reads instead of the encoder.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SensorFaultKind {
+    /// NaN.
+    Nan,
+    /// `+∞`.
+    Infinite,
+    /// The last reading before the fault, repeated.
+    Frozen,
+    /// The reading plus `offset` rad (a glitch: far out of range, or a jump the χ² gate
+    /// should catch).
+    Offset(f64),
+}
+
+/// A sensor fault over the ticks with `start ≤ t < end` (s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorFault {
+    /// Start, s (finite).
+    pub start: f64,
+    /// End, s (finite, `> start`).
+    pub end: f64,
+    /// What the sensor reads meanwhile.
+    pub kind: SensorFaultKind,
+}
+
+impl SensorFault {
+    fn validate(&self, field: &str) -> Result<()> {
+        validate::finite(&format!("{field}.start"), self.start)?;
+        validate::finite(&format!("{field}.end"), self.end)?;
+        if self.end <= self.start {
+            return Err(Error::config(
+                format!("{field}.end"),
+                self.end,
+                "must be > start",
+            ));
+        }
+        if let SensorFaultKind::Offset(v) = self.kind {
+            validate::finite(&format!("{field}.offset"), v)?;
+        }
+        Ok(())
+    }
+}
+
+/// The reading the controller sees at `t`: `y` unless a fault of `faults` is active;
+/// `frozen` holds the last reading before a fault (updated here).
+fn faulty_reading(faults: &[SensorFault], t: f64, y: f64, frozen: &mut f64) -> f64 {
+    match faults.iter().find(|f| f.start <= t && t < f.end) {
+        None => {
+            *frozen = y;
+            y
+        }
+        Some(f) => match f.kind {
+            SensorFaultKind::Nan => f64::NAN,
+            SensorFaultKind::Infinite => f64::INFINITY,
+            SensorFaultKind::Frozen => *frozen,
+            SensorFaultKind::Offset(v) => y + v,
+        },
+    }
+}
+
+/// Something that happened in a run: a side entering or leaving its safe state, or the
+/// fault that stopped the controllers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    /// The tick.
+    pub tick: u64,
+    /// `"master"`, `"slave"` or `"system"`.
+    pub side: &'static str,
+    /// `"safe:silence"`, `"safe:peer_silent"`, `"safe:sensor"`, `"resume"` or `"fault"`.
+    pub what: &'static str,
 }
 
 macro_rules! record {
@@ -201,6 +281,11 @@ record! {
     be_hat,
     /// 1 when the true slave is beyond the wall.
     contact,
+    /// The master's safe state: 0 normal, 1 silence, 2 the slave hears nothing, 3 sensor
+    /// lost, 4 the system's fault state (NaN for a controller without a watchdog).
+    safe_m,
+    /// The slave's safe state, coded as `safe_m`.
+    safe_s,
 }
 
 /// A run's signals, one column per [`TickRecord`] field, and its counters.
@@ -214,6 +299,8 @@ pub struct RunLog {
     pub counters: Vec<(&'static str, f64)>,
     /// The tick and error that stopped the controllers, if any.
     pub fault: Option<(u64, Error)>,
+    /// Safe-state entries and exits and the fault, in order.
+    pub events: Vec<Event>,
 }
 
 /// The system: plant, world, network and controllers.
@@ -229,6 +316,25 @@ pub struct System {
     feedback: Channel<FeedbackPacket>,
     master: AnyMaster,
     slave: AnySlave,
+    master_sensor: Vec<SensorFault>,
+    slave_sensor: Vec<SensorFault>,
+    frozen: (f64, f64),
+    /// After a fault: the safe state the system holds the devices in.
+    fallback: Option<Fallback>,
+    fault: Option<(u64, Error)>,
+    safe_damping: f64,
+    hold_gains: (f64, f64),
+    /// Tests only: the tick at which the controllers report a fault.
+    #[cfg(test)]
+    inject_fault_at: Option<u64>,
+}
+
+/// The system's own safe state after a controller fault, from the encoder readings.
+#[derive(Debug, Clone, Copy)]
+struct Fallback {
+    y_m: f64,
+    y_s: f64,
+    q_hold: f64,
 }
 
 impl System {
@@ -246,6 +352,12 @@ impl System {
         }
         s.operator.validate("operator")?;
         s.wall.validate("wall")?;
+        for (i, f) in s.master_sensor.iter().enumerate() {
+            f.validate(&format!("master_sensor[{i}]"))?;
+        }
+        for (i, f) in s.slave_sensor.iter().enumerate() {
+            f.validate(&format!("slave_sensor[{i}]"))?;
+        }
         Ok(Self {
             dt: s.dt,
             ticks: ticks as u64,
@@ -276,6 +388,15 @@ impl System {
             )?,
             master: AnyMaster::new(s.master.clone(), s.baseline.as_ref())?,
             slave: AnySlave::new(s.slave.clone(), s.baseline.as_ref())?,
+            master_sensor: s.master_sensor.clone(),
+            slave_sensor: s.slave_sensor.clone(),
+            frozen: (0.0, 0.0),
+            fallback: None,
+            fault: None,
+            safe_damping: s.master.safety.damping,
+            hold_gains: (s.slave.gains.k_p, s.slave.gains.k_v),
+            #[cfg(test)]
+            inject_fault_at: None,
         })
     }
 
@@ -284,21 +405,44 @@ impl System {
         self.ticks
     }
 
-    /// One tick (see the module documentation). Allocates nothing.
+    /// One tick (see the module documentation). Allocates nothing. A controller's error
+    /// does not fail the tick: the system goes to its fault state ([`System::fault`]) and
+    /// runs in it from that tick on.
     pub fn tick(&mut self) -> Result<TickRecord> {
         let k = self.k;
         let t = k as f64 * self.dt;
         let (q_m, qd_m) = (self.master_dev.q(), self.master_dev.qd());
         let (q_s, qd_s) = (self.slave_dev.q(), self.slave_dev.qd());
-        let y_m = self.master_dev.measure();
-        let y_s = self.slave_dev.measure();
+        let y_m = faulty_reading(
+            &self.master_sensor,
+            t,
+            self.master_dev.measure(),
+            &mut self.frozen.0,
+        );
+        let y_s = faulty_reading(
+            &self.slave_sensor,
+            t,
+            self.slave_dev.measure(),
+            &mut self.frozen.1,
+        );
 
         let fb_in = self.feedback.receive(k);
-        let (t_m_cmd, fwd) = self.master.step(y_m, fb_in.as_ref())?;
-        self.forward.send(k, fwd);
-        let fwd_in = self.forward.receive(k);
-        let (t_s_cmd, fb) = self.slave.step(y_s, fwd_in.as_ref())?;
-        self.feedback.send(k, fb);
+        let (t_m_cmd, t_s_cmd) = match self.fallback {
+            Some(f) => self.fallback_torques(f, y_m, y_s),
+            None => match self.controllers(k, y_m, y_s, fb_in.as_ref()) {
+                Ok(tt) => tt,
+                Err(e) => {
+                    // The devices are held from this very tick.
+                    let f = Fallback {
+                        y_m,
+                        y_s,
+                        q_hold: if y_s.is_finite() { y_s } else { q_s },
+                    };
+                    self.fault = Some((k, e));
+                    self.fallback_torques(f, y_m, y_s)
+                }
+            },
+        };
 
         let t_h = self.operator.torque(t, q_m, qd_m);
         let t_e = self.wall.torque(q_s, qd_s);
@@ -311,10 +455,19 @@ impl System {
             .slave_dev
             .step(t, self.dt, t_s_cmd, |_, q, qd| -wall.torque(q, qd));
 
-        let mo = self.master.outputs();
-        let so = self.slave.outputs();
+        let nan_m = MasterOutputs::nan();
+        let nan_s = SlaveOutputs::nan();
+        let (mo, so) = if self.fallback.is_some() {
+            (&nan_m, &nan_s)
+        } else {
+            (self.master.outputs(), self.slave.outputs())
+        };
         let v = &mo.vim;
-        let held_fb = self.master.held();
+        let held_fb = if self.fallback.is_some() {
+            None
+        } else {
+            self.master.held()
+        };
         let rec = TickRecord {
             t,
             q_intent: self.operator.intent.position(t),
@@ -344,7 +497,12 @@ impl System {
             t_s,
             t1_true: self.forward.last_true_delay(),
             t2_true: self.feedback.last_true_delay(),
-            t1_eff: self.slave.held().map_or(f64::NAN, |p| t - p.sent),
+            t1_eff: if self.fallback.is_some() {
+                None
+            } else {
+                self.slave.held()
+            }
+            .map_or(f64::NAN, |p| t - p.sent),
             t2_eff: held_fb.map_or(f64::NAN, |p| t - p.sent),
             rtt_eff: held_fb
                 .and_then(|p| p.echo)
@@ -378,9 +536,73 @@ impl System {
             xc_hat: v.xc_hat,
             be_hat: v.be_hat,
             contact: if self.wall.in_contact(q_s) { 1.0 } else { 0.0 },
+            safe_m: if self.fallback.is_some() {
+                4.0
+            } else {
+                mo.safe
+            },
+            safe_s: if self.fallback.is_some() {
+                4.0
+            } else {
+                so.safe
+            },
         };
         self.k += 1;
         Ok(rec)
+    }
+
+    /// The controllers' tick: the master with the feedback packet `fb_in`, then the slave
+    /// with the forward packet that arrives this tick.
+    fn controllers(
+        &mut self,
+        k: u64,
+        y_m: f64,
+        y_s: f64,
+        fb_in: Option<&FeedbackPacket>,
+    ) -> Result<(f64, f64)> {
+        #[cfg(test)]
+        if self.inject_fault_at == Some(k) {
+            return Err(Error::numerical("injected fault"));
+        }
+        let (t_m_cmd, fwd) = self.master.step(y_m, fb_in)?;
+        self.forward.send(k, fwd);
+        let fwd_in = self.forward.receive(k);
+        let (t_s_cmd, fb) = self.slave.step(y_s, fwd_in.as_ref())?;
+        self.feedback.send(k, fb);
+        Ok((t_m_cmd, t_s_cmd))
+    }
+
+    /// The system's safe state after a fault: the master damped with the master's safe
+    /// damping, the slave held at its position of the fault with the slave's PD gains,
+    /// velocities from the difference of two readings (a non-finite reading: the last
+    /// finite one).
+    fn fallback_torques(&mut self, f: Fallback, y_m: f64, y_s: f64) -> (f64, f64) {
+        let y_m = if y_m.is_finite() { y_m } else { f.y_m };
+        let y_s = if y_s.is_finite() { y_s } else { f.y_s };
+        let v_m = if f.y_m.is_finite() {
+            (y_m - f.y_m) / self.dt
+        } else {
+            0.0
+        };
+        let v_s = if f.y_s.is_finite() {
+            (y_s - f.y_s) / self.dt
+        } else {
+            0.0
+        };
+        self.fallback = Some(Fallback { y_m, y_s, ..f });
+        let (k_p, k_v) = self.hold_gains;
+        let t_m = -self.safe_damping * v_m;
+        let t_s = k_p * (f.q_hold - y_s) - k_v * v_s;
+        (
+            if t_m.is_finite() { t_m } else { 0.0 },
+            if t_s.is_finite() { t_s } else { 0.0 },
+        )
+    }
+
+    /// The tick and error of the controller fault that put the system in its own safe
+    /// state, if any.
+    pub fn fault(&self) -> Option<&(u64, Error)> {
+        self.fault.as_ref()
     }
 
     /// The slave controller.
@@ -408,6 +630,55 @@ impl System {
                 ("vim_env_fitted", m.vim().environment().fitted() as f64),
                 ("delay_skipped", d.skipped() as f64),
                 ("delay_reacquisitions", d.reacquisitions() as f64),
+                ("ieaob_m_recoveries", m.observer().recoveries() as f64),
+                ("ieaob_s_recoveries", sl.observer().recoveries() as f64),
+                ("ieaob_v_recoveries", m.vim().observer().recoveries() as f64),
+                ("ieaob_m_health_faults", m.health_faults() as f64),
+                ("ieaob_s_health_faults", sl.health_faults() as f64),
+            ]);
+            for (side, g, w, rejected) in [
+                ("master", m.guard().counts(), m.watchdog(), m.rejected()),
+                ("slave", sl.guard().counts(), sl.watchdog(), sl.rejected()),
+            ] {
+                let names: [&'static str; 8] = if side == "master" {
+                    [
+                        "master_non_finite",
+                        "master_out_of_range",
+                        "master_frozen",
+                        "master_gated",
+                        "master_reacquired",
+                        "master_packets_rejected",
+                        "master_safe_entries",
+                        "master_safe_ticks",
+                    ]
+                } else {
+                    [
+                        "slave_non_finite",
+                        "slave_out_of_range",
+                        "slave_frozen",
+                        "slave_gated",
+                        "slave_reacquired",
+                        "slave_packets_rejected",
+                        "slave_safe_entries",
+                        "slave_safe_ticks",
+                    ]
+                };
+                let values = [
+                    g.non_finite,
+                    g.out_of_range,
+                    g.frozen,
+                    g.gated,
+                    g.reacquired,
+                    rejected,
+                    w.entries(),
+                    w.safe_ticks(),
+                ];
+                out.extend(names.into_iter().zip(values.map(|v| v as f64)));
+            }
+        } else {
+            out.extend([
+                ("master_packets_rejected", self.master.rejected() as f64),
+                ("slave_packets_rejected", self.slave.rejected() as f64),
             ]);
         }
         out.extend([
@@ -416,44 +687,73 @@ impl System {
             ("forward_duplicated", self.forward.duplicated() as f64),
             ("forward_delivered", self.forward.delivered() as f64),
             ("forward_stale", self.forward.stale() as f64),
+            ("forward_outage_lost", self.forward.outage_lost() as f64),
+            ("forward_corrupted", self.forward.corrupted() as f64),
             ("feedback_sent", self.feedback.sent() as f64),
             ("feedback_lost", self.feedback.lost() as f64),
             ("feedback_duplicated", self.feedback.duplicated() as f64),
             ("feedback_delivered", self.feedback.delivered() as f64),
             ("feedback_stale", self.feedback.stale() as f64),
+            ("feedback_outage_lost", self.feedback.outage_lost() as f64),
+            ("feedback_corrupted", self.feedback.corrupted() as f64),
         ]);
         out
     }
 }
 
-/// Run a whole scenario. A fault mid-run does not fail the call: the log ends in NaN from
-/// the faulty tick and [`RunLog::fault`] holds it. Invalid settings are an error.
+/// What a change of a safe-state code means.
+fn safe_event(code: f64) -> &'static str {
+    match code as i64 {
+        0 => "resume",
+        1 => "safe:silence",
+        2 => "safe:peer_silent",
+        3 => "safe:sensor",
+        _ => "fault",
+    }
+}
+
+/// Run a whole scenario. A fault mid-run does not fail the call: the system holds the
+/// devices in its safe state from the faulty tick, the controllers' columns are NaN, and
+/// [`RunLog::fault`] holds it. Every safe-state entry and exit is an [`Event`]. Invalid
+/// settings are an error.
 pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
     let mut sys = System::new(settings)?;
     let n = sys.ticks() as usize;
     let names = TickRecord::NAMES;
     let mut columns: Vec<Vec<f64>> = (0..names.len()).map(|_| Vec::with_capacity(n)).collect();
-    let mut fault = None;
+    let mut events = Vec::new();
+    let mut last = (0.0, 0.0);
     for k in 0..n {
-        let rec = match sys.tick() {
-            Ok(r) => r,
-            Err(e) => {
-                fault = Some((k as u64, e));
-                break;
+        let rec = sys.tick()?;
+        for (side, now, before) in [
+            ("master", rec.safe_m, &mut last.0),
+            ("slave", rec.safe_s, &mut last.1),
+        ] {
+            // A baseline has no watchdog (NaN): no events.
+            if now.is_finite() && now != *before {
+                if now == 4.0 {
+                    if side == "master" {
+                        events.push(Event {
+                            tick: k as u64,
+                            side: "system",
+                            what: "fault",
+                        });
+                    }
+                } else {
+                    events.push(Event {
+                        tick: k as u64,
+                        side,
+                        what: safe_event(now),
+                    });
+                }
+                *before = now;
             }
-        };
+        }
         for (c, v) in columns.iter_mut().zip(rec.values()) {
             c.push(v);
         }
     }
-    let done = columns[0].len();
-    for k in done..n {
-        let mut rec = TickRecord::nan();
-        rec.t = k as f64 * settings.dt;
-        for (c, v) in columns.iter_mut().zip(rec.values()) {
-            c.push(v);
-        }
-    }
+    let fault = sys.fault().cloned();
     let mut counters = sys.counters();
     counters.push((
         "fault_tick",
@@ -464,6 +764,7 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
         columns,
         counters,
         fault,
+        events,
     })
 }
 
@@ -506,4 +807,49 @@ pub fn simulate_many(settings: &[SystemSettings], threads: usize) -> Vec<Result<
     out.into_iter()
         .map(|r| r.unwrap_or_else(|| Err(Error::numerical("a worker thread failed"))))
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scenarios::paper_tuned;
+
+    #[test]
+    fn a_controller_fault_holds_both_devices_in_the_systems_safe_state() {
+        let mut s = paper_tuned(0);
+        s.duration = 9.0;
+        let mut sys = System::new(&s).unwrap();
+        // In contact (the second push, 6.3–11 s) at 7 s.
+        sys.inject_fault_at = Some(7000);
+        let mut recs = Vec::new();
+        for _ in 0..sys.ticks() {
+            recs.push(sys.tick().unwrap());
+        }
+        assert_eq!(sys.fault().map(|f| f.0), Some(7000));
+        let (before, after) = recs.split_at(7000);
+        assert!(before
+            .iter()
+            .all(|r| r.safe_m == 0.0 && r.t_h_hat.is_finite()));
+        let q_hold = after[0].q_s_meas;
+        for r in after {
+            assert_eq!((r.safe_m, r.safe_s), (4.0, 4.0));
+            assert!(r.t_h_hat.is_nan() && r.t_e_hat.is_nan());
+            assert!(r.t_m.is_finite() && r.t_s.is_finite());
+            assert!(r.t_m.abs() <= 0.5 && r.t_s.abs() <= 0.5);
+            // Held against the wall's push with the PD alone: within 30 mrad.
+            assert!((r.q_s - q_hold).abs() < 0.03, "{} {}", r.q_s, q_hold);
+        }
+        // The master is damped: its torque opposes its measured motion.
+        let moving: Vec<_> = after
+            .windows(2)
+            .filter(|w| w[1].q_m_meas != w[0].q_m_meas)
+            .collect();
+        assert!(!moving.is_empty());
+        let log = {
+            let mut s2 = s.clone();
+            s2.duration = 0.01;
+            simulate(&s2).unwrap()
+        };
+        assert!(log.fault.is_none() && log.events.is_empty());
+    }
 }

@@ -20,7 +20,9 @@ agree tick by tick to rounding (``docs/baselines/cdob.md`` gives the law and its
 
 :class:`Common` is the twin of ``control/baselines/mod.rs``'s ``Common``. Errors are those
 of the Rust core: :class:`~teleop_asp.errors.ConfigError` naming the dotted field,
-:class:`~teleop_asp.errors.InputError` for a packet holding a non-finite value.
+none for a packet: an implausible one (a value not finite or beyond ``PACKET_MAX``) is
+dropped as if lost and counted in ``rejected``, as ``packet::screen`` does. A reading that
+is not :func:`~teleop_asp.reference.baselines.wave.plausible_reading` is missing.
 """
 
 from __future__ import annotations
@@ -29,9 +31,20 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from ...errors import ConfigError, InputError, NumericalError
+from ...errors import ConfigError, NumericalError
 from .. import _checks
-from ..controllers import Echo, FeedbackPacket, ForwardPacket, Gains, clamp_torque, friction
+from ..controllers import (
+    PACKET_MAX,
+    Echo,
+    FeedbackPacket,
+    ForwardPacket,
+    Gains,
+    clamp_torque,
+    friction,
+    hold_freshest,
+    screen,
+)
+from .wave import plausible_reading
 
 __all__ = [
     "AUX",
@@ -251,9 +264,10 @@ class PseudoDerivative:
         self.gap = 0
 
     def update(self, y: float) -> tuple[float, float]:
-        """Fuse reading ``y`` (non-finite: missing); return ``(q, v)``."""
+        """Fuse reading ``y`` (not :func:`~.wave.plausible_reading`: missing); return
+        ``(q, v)``."""
         self.gap += 1
-        if math.isfinite(y):
+        if plausible_reading(y):
             if self.valid:
                 dq = (y - self.q) / self.gap
                 self.v = (self.v + self.g * dq) / self.den
@@ -464,11 +478,14 @@ class CdobMaster:
         )
         self.cdob = NetworkDisturbanceObserver(settings.g_c, common.dt)
         self.held: FeedbackPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self._tick = 0
         self.out = MasterOutputs()
 
     def step(self, y: float, packet: FeedbackPacket | None) -> tuple[float, ForwardPacket]:
-        """One tick: reading ``y`` (NaN: missing), the slave packet that arrived, if any.
+        """One tick: reading ``y`` (NaN: missing), the slave packet that arrived, if any
+        (an implausible one is dropped and counted in ``rejected``).
 
         Returns
         -------
@@ -476,27 +493,11 @@ class CdobMaster:
             N·m, within the limit.
         packet : ForwardPacket
             To send.
-
-        Raises
-        ------
-        InputError
-            For a packet holding a non-finite value (the state is unchanged).
         """
-        if packet is not None:
-            echo_ok = packet.echo is None or (
-                math.isfinite(packet.echo.q) and math.isfinite(packet.echo.sent)
-            )
-            if not (
-                math.isfinite(packet.q)
-                and math.isfinite(packet.qd)
-                and math.isfinite(packet.t_e)
-                and math.isfinite(packet.torque)
-                and math.isfinite(packet.sent)
-                and echo_ok
-            ):
-                raise InputError("feedback packet holds a non-finite value", field="packet")
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        p, dropped = screen(packet, False)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         g = self.gains
         q, v, dis, reac = self.joint.observe(y)
         t_h = -reac
@@ -567,12 +568,16 @@ class CdobSlave:
             common.dt,
         )
         self.held: ForwardPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.impulse = 0.0
         self._tick = 0
         self.out = SlaveOutputs()
 
     def step(self, y: float, packet: ForwardPacket | None) -> tuple[float, FeedbackPacket]:
-        """One tick: reading ``y`` (NaN: missing), the master packet that arrived, if any.
+        """One tick: reading ``y`` (NaN: missing), the master packet that arrived, if any
+        (an implausible one, or one whose ``aux[0]`` is, is dropped and counted in
+        ``rejected``).
 
         Returns
         -------
@@ -580,22 +585,15 @@ class CdobSlave:
             N·m, within the limit.
         packet : FeedbackPacket
             To send.
-
-        Raises
-        ------
-        InputError
-            For a packet holding a non-finite value (the state is unchanged).
         """
-        if packet is not None:
-            if not (
-                math.isfinite(packet.q)
-                and math.isfinite(packet.qd)
-                and math.isfinite(packet.sent)
-                and math.isfinite(packet.aux[0])
-            ):
-                raise InputError("forward packet holds a non-finite value", field="packet")
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        # Of the aux slots the slave reads only T̂_h: one beyond PACKET_MAX drops it too.
+        if packet is not None and not abs(packet.aux[0]) <= PACKET_MAX:
+            self.rejected += 1
+            packet = None
+        p, dropped = screen(packet, False)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         g = self.gains
         q, v, dis, t_e = self.joint.observe(y)
         held = self.held

@@ -28,9 +28,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ...errors import ConfigError, InputError, NumericalError
+from ...errors import ConfigError, NumericalError
 from .. import _checks
-from ..controllers import Echo, FeedbackPacket, ForwardPacket, clamp_torque, friction
+from ..controllers import (
+    Echo,
+    FeedbackPacket,
+    ForwardPacket,
+    clamp_torque,
+    friction,
+    hold_freshest,
+    screen,
+)
+from .wave import plausible_reading
 
 __all__ = [
     "AUX",
@@ -439,20 +448,6 @@ MASTER_OUTPUTS = ("q_hat", "qd_hat", "t_h_hat", "t_e_recv", "t_fb", "torque")
 SLAVE_OUTPUTS = ("q_hat", "qd_hat", "t_e_hat", "q_ref", "qd_ref", "torque")
 
 
-def _check_feedback(p: FeedbackPacket) -> None:
-    e = p.echo
-    echo_ok = e is None or (math.isfinite(e.q) and math.isfinite(e.sent))
-    if not (
-        math.isfinite(p.q)
-        and math.isfinite(p.qd)
-        and math.isfinite(p.t_e)
-        and math.isfinite(p.torque)
-        and math.isfinite(p.sent)
-        and echo_ok
-    ):
-        raise InputError("feedback packet holds a non-finite value", field="packet")
-
-
 class RbfnnMaster:
     """A3's master (``RbfnnMaster``): force reflection through an admittance reference.
 
@@ -490,6 +485,8 @@ class RbfnnMaster:
             common.dt,
         )
         self.held: FeedbackPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.primed = False
         self.q = 0.0
         self.qd = 0.0
@@ -509,7 +506,8 @@ class RbfnnMaster:
         y : float
             Encoder reading, rad (NaN: missing).
         packet : FeedbackPacket or None
-            The slave packet that arrived this tick, if any.
+            The slave packet that arrived this tick, if any (an implausible one is dropped
+            and counted in ``rejected``).
 
         Returns
         -------
@@ -519,16 +517,14 @@ class RbfnnMaster:
 
         Raises
         ------
-        InputError
-            A packet holding a non-finite value.
         NumericalError
             A non-finite torque.
         """
-        if packet is not None:
-            _check_feedback(packet)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
-        if math.isfinite(y):
+        p, dropped = screen(packet, False)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
+        if plausible_reading(y):
             if not self.primed:
                 self.vel.reset(y)
                 self.q_d = y
@@ -601,6 +597,8 @@ class RbfnnSlave:
             common.dt,
         )
         self.held: ForwardPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.primed = False
         self.q = 0.0
         self.qd = 0.0
@@ -619,7 +617,8 @@ class RbfnnSlave:
         y : float
             Encoder reading, rad (NaN: missing).
         packet : ForwardPacket or None
-            The master packet that arrived this tick, if any.
+            The master packet that arrived this tick, if any (an implausible one is dropped
+            and counted in ``rejected``).
 
         Returns
         -------
@@ -629,22 +628,18 @@ class RbfnnSlave:
 
         Raises
         ------
-        InputError
-            A packet holding a non-finite value.
         NumericalError
             A non-finite torque.
         """
-        if packet is not None:
-            if not (
-                math.isfinite(packet.q) and math.isfinite(packet.qd) and math.isfinite(packet.sent)
-            ):
-                raise InputError("forward packet holds a non-finite value", field="packet")
+        p, dropped = screen(packet, False)
+        self.rejected += dropped
+        if p is not None:
             if self.held is None:
-                self.ref_v.reset(packet.q)
+                # No spike from the jump to the first reference.
+                self.ref_v.reset(p.q)
                 self.ref_a.reset(0.0)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
-        if math.isfinite(y):
+            self.held, _ = hold_freshest(self.held, p)
+        if plausible_reading(y):
             if not self.primed:
                 self.vel.reset(y)
                 self.primed = True

@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 from ...errors import NumericalError
 from .. import _checks
-from ..controllers import clamp_torque
+from ..controllers import clamp_torque, hold_freshest, screen
 from .wave import (
     Common,
     Echo,
@@ -41,8 +41,6 @@ from .wave import (
     MasterOutputs,
     ObserverSettings,
     SlaveOutputs,
-    check_feedback,
-    check_forward,
     drift_gain_for_tick,
 )
 
@@ -220,21 +218,24 @@ class TdpaMaster:
         )
         self.port = PortEnergy()
         self.held: FeedbackPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.tick = 0
         self.out = MasterOutputs()
 
     def step(self, y: float, packet: FeedbackPacket | None) -> tuple[float, ForwardPacket]:
-        """One tick: the encoder reading and the packet that arrived, if any.
+        """One tick: the encoder reading and the packet that arrived, if any (an
+        implausible one, ``aux`` included, is dropped and counted in ``rejected``).
 
         Returns
         -------
         tuple
             ``(torque, forward packet)``.
         """
-        if packet is not None:
-            check_feedback(packet)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        p, dropped = screen(packet, True)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         self.observer.update(y)
         q, qd, d = self.observer.q, self.observer.qd, self.observer.d
         h = self.held
@@ -288,6 +289,8 @@ class TdpaSlave:
         )
         self.port = PortEnergy()
         self.held: ForwardPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.hold_q = math.nan
         self.delta = 0.0
         self.f_prev = 0.0
@@ -296,17 +299,18 @@ class TdpaSlave:
         self.out = SlaveOutputs()
 
     def step(self, y: float, packet: ForwardPacket | None) -> tuple[float, FeedbackPacket]:
-        """One tick: the encoder reading and the packet that arrived, if any.
+        """One tick: the encoder reading and the packet that arrived, if any (an
+        implausible one, ``aux`` included, is dropped and counted in ``rejected``).
 
         Returns
         -------
         tuple
             ``(torque, feedback packet)``.
         """
-        if packet is not None:
-            check_forward(packet)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        p, dropped = screen(packet, True)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         self.observer.update(y)
         q, qd, d = self.observer.q, self.observer.qd, self.observer.d
         t_e = -d

@@ -33,9 +33,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from ...errors import ConfigError, InputError, NumericalError
+from ...errors import ConfigError, NumericalError
 from .. import _checks
-from ..controllers import Echo, FeedbackPacket, ForwardPacket, Gains, clamp_torque, friction
+from ..controllers import (
+    PACKET_MAX,
+    Echo,
+    FeedbackPacket,
+    ForwardPacket,
+    Gains,
+    clamp_torque,
+    friction,
+    hold_freshest,
+    screen,
+)
 
 __all__ = [
     "AUX",
@@ -53,6 +63,7 @@ __all__ = [
     "WaveSettings",
     "WaveSlave",
     "observer_gains",
+    "plausible_reading",
     "wave_decode_slave",
     "wave_master_force",
 ]
@@ -151,35 +162,11 @@ class SlaveOutputs:
     torque: float = NAN
 
 
-def _check_aux(aux: Aux) -> bool:
-    return len(aux) == AUX and all(math.isfinite(a) for a in aux)
-
-
-def check_forward(p: ForwardPacket) -> None:
-    """Raise :class:`InputError` if the packet holds a non-finite value (as Rust)."""
-    if not (
-        math.isfinite(p.q) and math.isfinite(p.qd) and math.isfinite(p.sent) and _check_aux(p.aux)
-    ):
-        raise InputError(
-            "invalid input packet: forward packet holds a non-finite value", field="packet"
-        )
-
-
-def check_feedback(p: FeedbackPacket) -> None:
-    """Raise :class:`InputError` if the packet holds a non-finite value (as Rust)."""
-    echo_ok = p.echo is None or (math.isfinite(p.echo.q) and math.isfinite(p.echo.sent))
-    if not (
-        math.isfinite(p.q)
-        and math.isfinite(p.qd)
-        and math.isfinite(p.t_e)
-        and math.isfinite(p.torque)
-        and math.isfinite(p.sent)
-        and echo_ok
-        and _check_aux(p.aux)
-    ):
-        raise InputError(
-            "invalid input packet: feedback packet holds a non-finite value", field="packet"
-        )
+def plausible_reading(y: float) -> bool:
+    """Whether an encoder reading is used (``wave::plausible_reading``): finite and within
+    :data:`~teleop_asp.reference.controllers.PACKET_MAX` in magnitude. Every baseline
+    treats any other reading as missing, exactly like a NaN one."""
+    return abs(y) <= PACKET_MAX
 
 
 # --- the joint observer -------------------------------------------------------------------
@@ -277,8 +264,8 @@ class JointObserver:
         self.started = False
 
     def update(self, y: float) -> None:
-        """Fuse the encoder reading ``y`` (skipped if not finite)."""
-        if not math.isfinite(y):
+        """Fuse the encoder reading ``y`` (skipped unless :func:`plausible_reading`)."""
+        if not plausible_reading(y):
             return
         if not self.started:
             self.x[0] = y
@@ -544,23 +531,26 @@ class WaveMaster:
         self.sender = WaveSender(common.dt)
         self.receiver = WaveReceiver(settings, common.dt)
         self.held: FeedbackPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.q0 = NAN
         self.impulse = 0.0
         self.tick = 0
         self.out = MasterOutputs()
 
     def step(self, y: float, packet: FeedbackPacket | None) -> tuple[float, ForwardPacket]:
-        """One tick: the encoder reading and the packet that arrived, if any.
+        """One tick: the encoder reading and the packet that arrived, if any (an
+        implausible one, ``aux`` included, is dropped and counted in ``rejected``).
 
         Returns
         -------
         tuple
             ``(torque, forward packet)``.
         """
-        if packet is not None:
-            check_feedback(packet)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        p, dropped = screen(packet, True)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         self.observer.update(y)
         q, qd, d = self.observer.q, self.observer.qd, self.observer.d
         h = self.held
@@ -626,23 +616,26 @@ class WaveSlave:
         self.sender = WaveSender(common.dt)
         self.receiver = WaveReceiver(settings, common.dt)
         self.held: ForwardPacket | None = None
+        self.rejected = 0
+        """Packets dropped as implausible (``packet::screen``)."""
         self.q_sd = NAN
         self.impulse = 0.0
         self.tick = 0
         self.out = SlaveOutputs()
 
     def step(self, y: float, packet: ForwardPacket | None) -> tuple[float, FeedbackPacket]:
-        """One tick: the encoder reading and the packet that arrived, if any.
+        """One tick: the encoder reading and the packet that arrived, if any (an
+        implausible one, ``aux`` included, is dropped and counted in ``rejected``).
 
         Returns
         -------
         tuple
             ``(torque, feedback packet)``.
         """
-        if packet is not None:
-            check_forward(packet)
-            if self.held is None or packet.seq > self.held.seq:
-                self.held = packet
+        p, dropped = screen(packet, True)
+        self.rejected += dropped
+        if p is not None:
+            self.held, _ = hold_freshest(self.held, p)
         self.observer.update(y)
         q, qd, d = self.observer.q, self.observer.qd, self.observer.d
         # The reference starts where the slave is.

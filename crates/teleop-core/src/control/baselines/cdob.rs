@@ -33,7 +33,9 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, Echo, FeedbackPacket, ForwardPacket, AUX};
+use crate::control::packet::{
+    hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket, AUX, PACKET_MAX,
+};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction, Gains};
 use crate::{validate, Error, Result};
@@ -176,10 +178,11 @@ impl PseudoDerivative {
         })
     }
 
-    /// Fuse the reading `y` (non-finite: missing); the position and velocity.
+    /// Fuse the reading `y` (non-finite or beyond `PACKET_MAX`: missing); the position
+    /// and velocity.
     pub fn update(&mut self, y: f64) -> (f64, f64) {
         self.gap += 1;
-        if y.is_finite() {
+        if super::wave::plausible_reading(y) {
             if self.valid {
                 let dq = (y - self.q) / self.gap as f64;
                 self.v = (self.v + self.g * dq) / self.den;
@@ -406,6 +409,7 @@ pub struct CdobMaster {
     joint: AccelerationJoint,
     cdob: NetworkDisturbanceObserver,
     held: Option<FeedbackPacket>,
+    rejected: u64,
     tick: u64,
     out: MasterOutputs,
 }
@@ -430,6 +434,7 @@ impl CdobMaster {
             )?,
             cdob: NetworkDisturbanceObserver::new(settings.g_c, common.dt)?,
             held: None,
+            rejected: 0,
             tick: 0,
             out: MasterOutputs::nan(),
         })
@@ -444,8 +449,7 @@ impl CdobMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            p.check(false)?;
+        if let Some(p) = screen(packet, false, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         let g = self.gains;
@@ -491,6 +495,7 @@ impl CdobMaster {
             q,
             qd: v,
             aux: [t_h, q_s, v_s, d_q],
+            link_up: true,
         };
         self.tick += 1;
         Ok((torque, out))
@@ -505,6 +510,11 @@ impl CdobMaster {
     /// The freshest slave packet held.
     pub fn held(&self) -> Option<&FeedbackPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The CDOB and its virtual slave.
@@ -535,6 +545,7 @@ pub struct CdobSlave {
     dt: f64,
     joint: AccelerationJoint,
     held: Option<ForwardPacket>,
+    rejected: u64,
     impulse: f64,
     tick: u64,
     out: SlaveOutputs,
@@ -558,6 +569,7 @@ impl CdobSlave {
                 common.dt,
             )?,
             held: None,
+            rejected: 0,
             impulse: 0.0,
             tick: 0,
             out: SlaveOutputs::nan(),
@@ -572,15 +584,15 @@ impl CdobSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            p.check(false)?;
+        let packet = packet.filter(|p| {
             // Of the aux slots the slave reads only `T̂_h`.
-            if !p.aux[0].is_finite() {
-                return Err(Error::input(
-                    "packet",
-                    "forward packet holds a non-finite value",
-                ));
+            let ok = p.aux[0].abs() <= PACKET_MAX;
+            if !ok {
+                self.rejected = self.rejected.saturating_add(1);
             }
+            ok
+        });
+        if let Some(p) = screen(packet, false, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         let g = self.gains;
@@ -616,6 +628,7 @@ impl CdobSlave {
                 q: p.q,
             }),
             aux: [acc_ref, dis, 0.0, 0.0],
+            link_up: true,
         };
         self.impulse += torque * self.dt;
         self.tick += 1;
@@ -631,6 +644,11 @@ impl CdobSlave {
     /// The freshest master packet held.
     pub fn held(&self) -> Option<&ForwardPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The side's velocity, DOB and RTOB.
@@ -889,6 +907,7 @@ mod tests {
             impulse: 0.0,
             echo: None,
             aux: [0.0; AUX],
+            link_up: true,
         }
     }
 
@@ -899,6 +918,7 @@ mod tests {
             q,
             qd,
             aux: [t_h, 0.0, 0.0, 0.0],
+            link_up: true,
         }
     }
 
@@ -995,20 +1015,17 @@ mod tests {
         let q = s.outputs().q_hat;
         s.step(f64::NAN, None).unwrap();
         assert_eq!(s.outputs().q_hat, q);
-        let before = s.joint().torque();
         let tick = s.tick();
-        assert!(matches!(
-            s.step(0.0, Some(&fwd(99, 0.0, 0.0, f64::NAN))),
-            Err(Error::Input { .. })
-        ));
-        assert_eq!((s.tick(), s.joint().torque()), (tick, before));
+        s.step(0.0, Some(&fwd(99, 0.0, 0.0, f64::NAN))).unwrap();
+        // Dropped as if lost: the tick runs on the packet held.
+        assert_eq!(s.rejected(), 1);
+        assert_eq!(s.tick(), tick + 1);
         assert!(s.held().is_some_and(|p| p.seq == 19));
         let tick = m.tick();
-        assert!(matches!(
-            m.step(0.0, Some(&fb(99, f64::INFINITY, 0.0, 0.0))),
-            Err(Error::Input { .. })
-        ));
-        assert_eq!(m.tick(), tick);
+        m.step(0.0, Some(&fb(99, f64::INFINITY, 0.0, 0.0))).unwrap();
+        assert_eq!(m.rejected(), 1);
+        assert_eq!(m.tick(), tick + 1);
+        assert!(m.held().is_some_and(|p| p.seq == 19));
     }
 
     // --- closed loop --------------------------------------------------------------------
@@ -1069,6 +1086,8 @@ mod tests {
             delay: t.delay.clone(),
             loss: LossModel::None,
             duplicate: 0.0,
+            outages: Vec::new(),
+            corrupt: 0.0,
         };
         let mut rng = Rng::new(7, 0);
         let mut forward: Channel<ForwardPacket> =

@@ -43,7 +43,7 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -412,6 +412,7 @@ pub struct RbfnnMaster {
     vel: DirtyDerivative,
     dob: ExternalTorqueObserver,
     held: Option<FeedbackPacket>,
+    rejected: u64,
     primed: bool,
     q: f64,
     qd: f64,
@@ -449,6 +450,7 @@ impl RbfnnMaster {
                 dt,
             ),
             held: None,
+            rejected: 0,
             primed: false,
             q: 0.0,
             qd: 0.0,
@@ -471,11 +473,10 @@ impl RbfnnMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            p.check(false)?;
+        if let Some(p) = screen(packet, false, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
-        if y.is_finite() {
+        if super::wave::plausible_reading(y) {
             if !self.primed {
                 // The admittance starts where the master is.
                 self.vel.reset(y);
@@ -516,6 +517,7 @@ impl RbfnnMaster {
             q: self.q,
             qd: self.qd,
             aux: [self.q_d, terms.r, terms.network, self.law.weight_norm()],
+            link_up: true,
         };
         self.tick += 1;
         Ok((torque, out))
@@ -547,6 +549,11 @@ impl RbfnnMaster {
         self.held.as_ref()
     }
 
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
     /// Ticks done.
     pub fn tick(&self) -> u64 {
         self.tick
@@ -564,6 +571,7 @@ pub struct RbfnnSlave {
     ref_a: DirtyDerivative,
     dob: ExternalTorqueObserver,
     held: Option<ForwardPacket>,
+    rejected: u64,
     primed: bool,
     q: f64,
     qd: f64,
@@ -599,6 +607,7 @@ impl RbfnnSlave {
                 dt,
             ),
             held: None,
+            rejected: 0,
             primed: false,
             q: 0.0,
             qd: 0.0,
@@ -622,8 +631,7 @@ impl RbfnnSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            p.check(false)?;
+        if let Some(p) = screen(packet, false, &mut self.rejected) {
             if self.held.is_none() {
                 // No spike from the jump to the first reference.
                 self.ref_v.reset(p.q);
@@ -631,7 +639,7 @@ impl RbfnnSlave {
             }
             hold_freshest(&mut self.held, p);
         }
-        if y.is_finite() {
+        if super::wave::plausible_reading(y) {
             if !self.primed {
                 self.vel.reset(y);
                 self.primed = true;
@@ -682,6 +690,7 @@ impl RbfnnSlave {
                 q: p.q,
             }),
             aux: [q_d, terms.r, terms.network, self.law.weight_norm()],
+            link_up: true,
         };
         self.impulse += torque * self.dt;
         self.tick += 1;
@@ -707,6 +716,11 @@ impl RbfnnSlave {
     /// The freshest master packet held.
     pub fn held(&self) -> Option<&ForwardPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// Ticks done.
@@ -742,6 +756,7 @@ mod tests {
             impulse: 0.0,
             echo: None,
             aux: [0.0; 4],
+            link_up: true,
         }
     }
 
@@ -752,6 +767,7 @@ mod tests {
             q,
             qd: 0.0,
             aux: [0.0; 4],
+            link_up: true,
         }
     }
 
@@ -1085,26 +1101,31 @@ mod tests {
     }
 
     #[test]
-    fn bad_packets_are_refused_without_changing_state() {
+    fn bad_packets_are_dropped_as_if_lost() {
         let mut s = RbfnnSlave::new(&RbfnnSettings::paper(), &Common::paper()).unwrap();
         let mut p = fwd(0, f64::NAN);
-        assert!(matches!(s.step(0.0, Some(&p)), Err(Error::Input { .. })));
+        s.step(0.0, Some(&p)).unwrap();
+        assert!(s.rejected() > 0);
         p.q = 0.0;
         p.sent = f64::INFINITY;
-        assert!(matches!(s.step(0.0, Some(&p)), Err(Error::Input { .. })));
-        assert_eq!(s.tick(), 0);
+        s.step(0.0, Some(&p)).unwrap();
+        // Dropped as if lost: the ticks run, nothing is held.
+        assert_eq!(s.rejected(), 2);
+        assert_eq!(s.tick(), 2);
         assert!(s.held().is_none());
         let mut m = RbfnnMaster::new(&RbfnnSettings::paper(), &Common::paper()).unwrap();
         let mut p = fb(0, f64::NAN);
-        assert!(matches!(m.step(0.0, Some(&p)), Err(Error::Input { .. })));
+        m.step(0.0, Some(&p)).unwrap();
+        assert!(m.rejected() > 0);
         p.t_e = 0.0;
         p.echo = Some(Echo {
             seq: 0,
             sent: 0.0,
             q: f64::NAN,
         });
-        assert!(matches!(m.step(0.0, Some(&p)), Err(Error::Input { .. })));
-        assert_eq!(m.tick(), 0);
+        m.step(0.0, Some(&p)).unwrap();
+        assert_eq!(m.rejected(), 2);
+        assert_eq!(m.tick(), 2);
         assert!(m.held().is_none());
     }
 

@@ -44,7 +44,7 @@
 use super::wave::{drift_gain_for_tick, JointObserver, ObserverSettings};
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, Gains};
 use crate::{validate, Error, Result};
@@ -161,6 +161,7 @@ pub struct TdpaMaster {
     observer: JointObserver,
     port: PortEnergy,
     held: Option<FeedbackPacket>,
+    rejected: u64,
     tick: u64,
     out: MasterOutputs,
 }
@@ -186,6 +187,7 @@ impl TdpaMaster {
             )?,
             port: PortEnergy::default(),
             held: None,
+            rejected: 0,
             tick: 0,
             out: MasterOutputs::nan(),
         })
@@ -199,8 +201,7 @@ impl TdpaMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            p.check(true)?;
+        if let Some(p) = screen(packet, true, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         self.observer.update(y);
@@ -231,6 +232,7 @@ impl TdpaMaster {
             q,
             qd,
             aux: [self.port.e_in, self.port.e_out, self.port.e_pc, alpha],
+            link_up: true,
         };
         self.tick += 1;
         Ok((torque, pkt))
@@ -257,6 +259,11 @@ impl TdpaMaster {
         self.held.as_ref()
     }
 
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
     /// The joint observer.
     pub fn observer(&self) -> &JointObserver {
         &self.observer
@@ -274,6 +281,7 @@ pub struct TdpaSlave {
     observer: JointObserver,
     port: PortEnergy,
     held: Option<ForwardPacket>,
+    rejected: u64,
     hold_q: f64,
     delta: f64,
     f_prev: f64,
@@ -304,6 +312,7 @@ impl TdpaSlave {
             )?,
             port: PortEnergy::default(),
             held: None,
+            rejected: 0,
             hold_q: f64::NAN,
             delta: 0.0,
             f_prev: 0.0,
@@ -321,8 +330,7 @@ impl TdpaSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            p.check(true)?;
+        if let Some(p) = screen(packet, true, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         self.observer.update(y);
@@ -372,6 +380,7 @@ impl TdpaSlave {
                 q: h.q,
             }),
             aux: [self.port.e_in, self.port.e_out, self.port.e_pc, beta],
+            link_up: true,
         };
         self.f_prev = t_e;
         self.impulse += torque * self.dt;
@@ -403,6 +412,11 @@ impl TdpaSlave {
     /// The freshest master packet held.
     pub fn held(&self) -> Option<&ForwardPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The joint observer.
@@ -517,6 +531,7 @@ mod tests {
             impulse: 0.0,
             echo: None,
             aux: [e_in, 0.0, 0.0, 0.0],
+            link_up: true,
         }
     }
 
@@ -530,13 +545,11 @@ mod tests {
         assert_eq!(p.aux, [0.0, 0.0, 0.0, 0.0]);
         m.step(0.0, Some(&fb(2, 0.5, 0.0))).unwrap();
         assert_eq!(m.outputs().t_e_recv, 0.05);
-        assert!(matches!(
-            m.step(0.0, Some(&fb(9, f64::INFINITY, 0.0))),
-            Err(Error::Input { .. })
-        ));
+        m.step(0.0, Some(&fb(9, f64::INFINITY, 0.0))).unwrap();
+        assert!(m.rejected() > 0);
         let (t, _) = m.step(f64::NAN, Some(&fb(10, 5.0, 0.0))).unwrap();
         assert!(t == -0.5 || t.abs() < 0.5, "{t}");
-        assert_eq!(m.tick(), 4);
+        assert_eq!(m.tick(), 5);
     }
 
     #[test]
@@ -551,6 +564,7 @@ mod tests {
             q: 0.01,
             qd: 0.02,
             aux: [0.0; 4],
+            link_up: true,
         };
         let (t1, p1) = s.step(0.0, Some(&fw)).unwrap();
         // No force yet: the PD on the master's sample.

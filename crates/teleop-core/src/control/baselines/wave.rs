@@ -29,7 +29,9 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{
+    hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket, PACKET_MAX,
+};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -86,6 +88,13 @@ pub fn observer_gains(bandwidth: f64, inertia: f64, dt: f64) -> [f64; 3] {
     ]
 }
 
+/// Whether an encoder reading is used: finite and within [`PACKET_MAX`] in magnitude.
+/// Every baseline treats any other reading as missing, exactly like a NaN one (the
+/// NumPy twins in `teleop_asp.reference.baselines` do the same).
+pub fn plausible_reading(y: f64) -> bool {
+    y.abs() <= PACKET_MAX
+}
+
 /// A fixed-gain observer of `[q, q̇, d]` on the model joint *\[inferred\]*: the baselines
 /// have no IEAOB (A1's contribution), so they get the textbook estimator of position,
 /// velocity and external torque (a disturbance observer) on the model that
@@ -94,8 +103,9 @@ pub fn observer_gains(bandwidth: f64, inertia: f64, dt: f64) -> [f64; 3] {
 /// The model is `M q̈ + T_f(q̇) = u + d`: `d` is the external torque as it enters (37),
 /// `+T_h` at the master and `−T_e` at the slave, constant over a tick; `T_f` is (23) with
 /// the model's coefficients and the smooth sign `tanh(q̇/ε)`. The model inertia is the
-/// side's model (the slave's 20 % low), so `d̂` also holds `−ΔM q̈`. The first finite
-/// reading sets `q̂`; a non-finite one skips the update, leaving the prediction.
+/// side's model (the slave's 20 % low), so `d̂` also holds `−ΔM q̈`. The first plausible
+/// reading sets `q̂`; a non-finite one, or one beyond [`PACKET_MAX`], skips the update,
+/// leaving the prediction.
 #[derive(Debug, Clone)]
 pub struct JointObserver {
     m: f64,
@@ -135,9 +145,10 @@ impl JointObserver {
         })
     }
 
-    /// Fuse the encoder reading `y` (skipped if not finite).
+    /// Fuse the encoder reading `y` (skipped if not finite, or beyond [`PACKET_MAX`] in
+    /// magnitude: no joint reads that, and such a reading would overflow what is sent).
     pub fn update(&mut self, y: f64) {
-        if !y.is_finite() {
+        if !plausible_reading(y) {
             return;
         }
         if !self.started {
@@ -474,6 +485,7 @@ pub struct WaveMaster {
     sender: WaveSender,
     receiver: WaveReceiver,
     held: Option<FeedbackPacket>,
+    rejected: u64,
     q0: f64,
     impulse: f64,
     tick: u64,
@@ -500,6 +512,7 @@ impl WaveMaster {
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
             held: None,
+            rejected: 0,
             q0: f64::NAN,
             impulse: 0.0,
             tick: 0,
@@ -521,8 +534,7 @@ impl WaveMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            p.check(true)?;
+        if let Some(p) = screen(packet, true, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         self.observer.update(y);
@@ -558,6 +570,7 @@ impl WaveMaster {
             q,
             qd,
             aux: [a[0], w_int, a[2], tau],
+            link_up: true,
         };
         self.tick += 1;
         Ok((torque, pkt))
@@ -578,6 +591,11 @@ impl WaveMaster {
     /// The freshest slave packet held.
     pub fn held(&self) -> Option<&FeedbackPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The joint observer.
@@ -608,6 +626,7 @@ pub struct WaveSlave {
     sender: WaveSender,
     receiver: WaveReceiver,
     held: Option<ForwardPacket>,
+    rejected: u64,
     q_sd: f64,
     impulse: f64,
     tick: u64,
@@ -637,6 +656,7 @@ impl WaveSlave {
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
             held: None,
+            rejected: 0,
             q_sd: f64::NAN,
             impulse: 0.0,
             tick: 0,
@@ -652,8 +672,7 @@ impl WaveSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            p.check(true)?;
+        if let Some(p) = screen(packet, true, &mut self.rejected) {
             hold_freshest(&mut self.held, p);
         }
         self.observer.update(y);
@@ -694,6 +713,7 @@ impl WaveSlave {
                 q: h.q,
             }),
             aux: [a[0], a[1], a[2], tau],
+            link_up: true,
         };
         self.q_sd += self.dt * qd_sd;
         self.impulse += torque * self.dt;
@@ -715,6 +735,11 @@ impl WaveSlave {
     /// The freshest master packet held.
     pub fn held(&self) -> Option<&ForwardPacket> {
         self.held.as_ref()
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The joint observer.
@@ -1005,6 +1030,33 @@ mod tests {
         let x = o.x;
         o.update(f64::NAN);
         assert_eq!(o.x, x);
+        // So does one beyond PACKET_MAX (as a NaN one); PACKET_MAX itself is used.
+        for y in [
+            1e200,
+            -1.0542672475490862e307,
+            f64::INFINITY,
+            PACKET_MAX * 1.01,
+        ] {
+            o.update(y);
+            assert_eq!(o.x, x, "{y}");
+        }
+        o.update(PACKET_MAX);
+        assert_ne!(o.x, x);
+    }
+
+    #[test]
+    fn a_huge_reading_is_missing_and_the_packet_stays_finite() {
+        // Master(wave).step(0); step(1e200) once sent an inf; TDPA's master does the same
+        // with its JointObserver. Both now behave exactly as for a NaN reading.
+        let s = bare(0, 0.0, 0.0, false);
+        let mut huge = WaveMaster::new(&s, &Common::paper()).unwrap();
+        let mut nan = WaveMaster::new(&s, &Common::paper()).unwrap();
+        for y in [0.0, 1e200, 1.0542672475490862e307, -1e7] {
+            let (t, p) = huge.step(y, None).unwrap();
+            let y_nan = if y == 0.0 { 0.0 } else { f64::NAN };
+            assert_eq!((t, p), nan.step(y_nan, None).unwrap(), "{y}");
+            assert!(p.q.is_finite() && p.qd.is_finite() && p.aux.iter().all(|a| a.is_finite()));
+        }
     }
 
     #[test]
@@ -1191,6 +1243,7 @@ mod tests {
             impulse: 0.0,
             echo: None,
             aux: [v, v * DT, 0.5 * v * v * DT, 0.0],
+            link_up: true,
         }
     }
 
@@ -1209,8 +1262,9 @@ mod tests {
         assert_eq!(m.receiver().out(), 0.1);
         let mut bad = fb(9, 0.0);
         bad.aux[2] = f64::NAN;
-        assert!(matches!(m.step(0.0, Some(&bad)), Err(Error::Input { .. })));
-        assert_eq!(m.tick(), 3);
+        m.step(0.0, Some(&bad)).unwrap();
+        assert_eq!(m.rejected(), 1);
+        assert_eq!(m.tick(), 4);
         // A missing reading leaves a finite torque; a huge wave is clamped.
         let (t, p) = m.step(f64::NAN, Some(&fb(10, 100.0))).unwrap();
         assert_eq!(t, 0.5);
@@ -1230,6 +1284,7 @@ mod tests {
             q: 0.01,
             qd: 0.0,
             aux: [u, 0.0, 1.0, 0.0],
+            link_up: true,
         };
         let (t0, p0) = sl.step(0.0, None).unwrap();
         assert_eq!((t0, p0.impulse), (0.0, 0.0));
