@@ -331,7 +331,8 @@ impl Watchdog {
             return Mode::Safe(r);
         }
         if self.ramp > 0 {
-            let a = 1.0 - f64::from(self.ramp) / f64::from(self.ramp_ticks + 1);
+            // In f64: ramp_ticks + 1 would wrap at u32::MAX.
+            let a = 1.0 - f64::from(self.ramp) / (f64::from(self.ramp_ticks) + 1.0);
             self.ramp -= 1;
             return Mode::Blend(a);
         }
