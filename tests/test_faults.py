@@ -248,6 +248,28 @@ def test_a_frozen_sensor_is_caught_when_the_encoder_has_noise() -> None:
 # --- the estimators and the system ---------------------------------------------------
 
 
+def test_repeated_recoveries_trip_the_controller_and_the_system_holds() -> None:
+    # The printed settings of section IV.A (docs/scenarios.md) lose their observers at
+    # the first contact; their recoveries pile up until the estimator trip stops the
+    # controller, and the system holds both devices from their encoders.
+    for r in batch.runs([scenarios.paper(seed=s) for s in SEEDS]):
+        assert r.fault is not None and "observers failed repeatedly" in r.fault
+        k = int(r.counters["fault_tick"])
+        assert 1500 < k < 3500, k  # after the first contact (1.5 s)
+        assert [e for e in r.events if e["what"] == "fault"] == [
+            {"tick": k, "t": pytest.approx(k * DT), "side": "system", "what": "fault"}
+        ]
+        after = slice(k, None)
+        for name in ("t_m", "t_s", "q_m", "q_s"):
+            assert np.all(np.isfinite(np.asarray(r[name])[after])), name
+        assert np.max(np.abs(np.asarray(r.t_s)[after])) <= LIMIT
+        assert np.all(np.asarray(r.safe_m)[after] == 4.0)
+        assert np.all(np.isnan(np.asarray(r.t_h_hat)[after]))
+        # Held: neither joint leaves 0.6 rad (the intent peaks at 0.45).
+        assert np.max(np.abs(np.asarray(r.q_s))) < 0.6
+        assert not r.metrics()["stable"]  # a stopped controller is no stable loop
+
+
 def test_an_overflowing_process_noise_is_refused() -> None:
     # q/dt beyond the doubles would make every propagation infinite: refused up front.
     from teleop_asp import ConfigError
@@ -261,7 +283,8 @@ def test_safety_settings_are_validated_and_reach_the_core() -> None:
     from teleop_asp import ConfigError
 
     for key, bad in (("t_max", 0.0), ("chi2", float("nan")), ("reacquire", 0),
-                     ("gate_floor", -1.0), ("damping", float("inf"))):  # fmt: skip
+                     ("gate_floor", -1.0), ("damping", float("inf")),
+                     ("recovery_limit", 0.0)):  # fmt: skip
         with pytest.raises(ConfigError) as e:
             Scenario().replace(**{f"safety.{key}": bad})
         assert e.value.field == f"safety.{key}"

@@ -968,6 +968,10 @@ class Safety:
     frozen_ticks : int
         Identical readings after which a repeated one is not fused (>= 0; 0: off, right
         for an encoder without noise, which reads the same count for seconds at rest).
+    recovery_limit : float
+        The estimator trip: observer recoveries, leaking with a time constant of 1 s,
+        beyond which a controller stops for good and the device is held from its encoder
+        (> 0; ``inf``: never).
     """
 
     t_max: float = 0.25
@@ -978,6 +982,7 @@ class Safety:
     gate_floor: float = 0.05
     reacquire: int = 20
     frozen_ticks: int = 0
+    recovery_limit: float = 5.0
 
     def _check(self, at: str) -> None:
         if not self.t_max > 0.0:
@@ -990,6 +995,10 @@ class Safety:
         _nonneg(_join(at, "gate_floor"), self.gate_floor)
         _int_in(_join(at, "reacquire"), self.reacquire, 1, 2**32 - 1)
         _int_in(_join(at, "frozen_ticks"), self.frozen_ticks, 0, 2**32 - 1)
+        if not self.recovery_limit > 0.0:
+            raise _refuse(
+                _join(at, "recovery_limit"), self.recovery_limit, "must be > 0 (inf allowed)"
+            )
 
 
 # --- the scenario -----------------------------------------------------------------------

@@ -649,6 +649,7 @@ fn safety(root: &Table<'_>) -> PyResult<SafetySettings> {
         "gate_floor",
         "reacquire",
         "frozen_ticks",
+        "recovery_limit",
     ])?;
     let u32_or = |key: &str, default: u32| -> PyResult<u32> {
         if t.d.contains(key)? {
@@ -666,6 +667,7 @@ fn safety(root: &Table<'_>) -> PyResult<SafetySettings> {
         gate_floor: t.f64_or("gate_floor", d.gate_floor)?,
         reacquire: u32_or("reacquire", d.reacquire)?,
         frozen_ticks: u32_or("frozen_ticks", d.frozen_ticks)?,
+        recovery_limit: t.f64_or("recovery_limit", d.recovery_limit)?,
     };
     s.validate("safety").py_err(root.d.py())?;
     Ok(s)

@@ -763,6 +763,9 @@ class SafetySettings:
         Consecutive gated readings after which the observer re-acquires (>= 1).
     frozen_ticks : int
         Identical readings after which a repeated one is frozen (0: off).
+    recovery_limit : float
+        Observer recoveries, leaking with the time constant :data:`RECOVERY_TAU`, beyond
+        which the controller stops (> 0; ``inf``: never).
     """
 
     t_max: float = 0.25
@@ -773,6 +776,7 @@ class SafetySettings:
     gate_floor: float = 0.05
     reacquire: int = 20
     frozen_ticks: int = 0
+    recovery_limit: float = 5.0
 
     def validate(self, prefix: str) -> None:
         """Raise :class:`ConfigError` naming ``"{prefix}.t_max"`` and so on."""
@@ -786,6 +790,10 @@ class SafetySettings:
         _checks.nonnegative(f"{prefix}.gate_floor", self.gate_floor)
         if self.reacquire == 0:
             raise _checks._refuse(f"{prefix}.reacquire", 0, "must be >= 1")
+        if not self.recovery_limit > 0.0:
+            raise _checks._refuse(
+                f"{prefix}.recovery_limit", self.recovery_limit, "must be > 0 (inf allowed)"
+            )
 
     @classmethod
     def of(cls, scenario: Mapping[str, Any]) -> SafetySettings:
@@ -813,6 +821,39 @@ class SafetySettings:
         s = replace(d, **kw)
         s.validate("safety")
         return s
+
+
+#: Time constant of the leak of :class:`EstimatorTrip`, s (``RECOVERY_TAU``).
+RECOVERY_TAU = 1.0
+
+
+class EstimatorTrip:
+    """The estimator trip (``EstimatorTrip``): the observers' recoveries integrated with
+    a leak of time constant :data:`RECOVERY_TAU`; past ``recovery_limit`` it fires, for
+    good."""
+
+    def __init__(self, settings: SafetySettings, dt: float) -> None:
+        self.decay = math.exp(-dt / RECOVERY_TAU)
+        self.limit = settings.recovery_limit
+        self.load = 0.0
+        self.seen = 0
+        self.tripped = False
+
+    def step(self, total: int) -> bool:
+        """Take the total of recoveries so far; whether the trip has fired."""
+        new = max(total - self.seen, 0)
+        self.seen = total
+        self.load = self.load * self.decay + float(new)
+        if self.load > self.limit:
+            self.tripped = True
+        return self.tripped
+
+
+def _tripped() -> NumericalError:
+    return NumericalError(
+        "the controller has stopped: its observers failed repeatedly (docs/faults.md, "
+        "the estimator trip); hold the device from its encoder"
+    )
 
 
 # The guard's verdicts (``Screened``).
@@ -1164,6 +1205,7 @@ class Master:
         self.tick = 0
         self.guard = Guard(self.safety)
         self.watchdog = Watchdog(self.safety, dt)
+        self.trip = EstimatorTrip(self.safety, dt)
         self.rejected = 0
         """Packets dropped as implausible."""
         self.health_faults = 0
@@ -1212,8 +1254,11 @@ class Master:
         Raises
         ------
         NumericalError
-            A non-finite torque, or a failure the recoveries cannot mend.
+            A non-finite torque, a failure the recoveries cannot mend, or the estimator
+            trip (then on every later call).
         """
+        if self.trip.tripped:
+            raise _tripped()
         fresh = False
         if packet is not None:
             q_range = self.safety.q_range
@@ -1281,6 +1326,11 @@ class Master:
         propagate_recovering(self.ieaob, torque)
         if self.ieaob.check_health() is not None:
             self.health_faults += 1
+        failures = (
+            self.ieaob.recoveries - self.guard.counts["reacquired"] + self.vim.ieaob.recoveries
+        )
+        if self.trip.step(failures):
+            raise _tripped()
         self.torque = torque
         self.param_sd = param_sd(self.ieaob.P)
         vo = self.vim.outputs()
@@ -1357,6 +1407,7 @@ class Slave:
         self.tick = 0
         self.guard = Guard(self.safety)
         self.watchdog = Watchdog(self.safety, dt)
+        self.trip = EstimatorTrip(self.safety, dt)
         self.rejected = 0
         """Packets dropped as implausible."""
         self.health_faults = 0
@@ -1398,8 +1449,11 @@ class Slave:
         Raises
         ------
         NumericalError
-            A non-finite torque, or a failure the recoveries cannot mend.
+            A non-finite torque, a failure the recoveries cannot mend, or the estimator
+            trip (then on every later call).
         """
+        if self.trip.tripped:
+            raise _tripped()
         fresh = False
         if packet is not None:
             if abs(packet.q) > self.safety.q_range or not packet.valid(False):
@@ -1443,6 +1497,8 @@ class Slave:
         propagate_recovering(self.ieaob, torque)
         if self.ieaob.check_health() is not None:
             self.health_faults += 1
+        if self.trip.step(self.ieaob.recoveries - self.guard.counts["reacquired"]):
+            raise _tripped()
         self.param_sd = param_sd(self.ieaob.P)
         self._out = {
             "q_hat": q,

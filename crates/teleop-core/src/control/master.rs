@@ -29,7 +29,7 @@ use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
 use crate::control::packet::{receive, FeedbackPacket, ForwardPacket, Receipt, AUX};
-use crate::control::safety::{Guard, Mode, SafetySettings, Screened, Watchdog};
+use crate::control::safety::{EstimatorTrip, Guard, Mode, SafetySettings, Screened, Watchdog};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
@@ -151,6 +151,7 @@ pub struct Master {
     watchdog: Watchdog,
     rejected: u64,
     health_faults: u64,
+    trip: EstimatorTrip,
     was_safe: bool,
 }
 
@@ -206,6 +207,7 @@ impl Master {
             watchdog: Watchdog::new(&settings.safety, dt),
             rejected: 0,
             health_faults: 0,
+            trip: EstimatorTrip::new(&settings.safety, dt),
             was_safe: false,
         })
     }
@@ -221,6 +223,9 @@ impl Master {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
+        if self.trip.tripped() {
+            return Err(tripped());
+        }
         let mut fresh = false;
         if let Some(p) = packet {
             let plausible = p.q.abs() <= self.safety.q_range
@@ -289,6 +294,12 @@ impl Master {
         propagate_recovering(&mut self.ieaob, torque)?;
         if self.ieaob.check_health().is_some() {
             self.health_faults += 1;
+        }
+        // Recoveries other than the guard's re-acquisitions: failures.
+        let failures = self.ieaob.recoveries() - self.guard.counts().reacquired
+            + self.vim.observer().recoveries();
+        if self.trip.step(failures) {
+            return Err(tripped());
         }
         self.torque = torque;
         self.out = MasterOutputs {
@@ -367,6 +378,11 @@ impl Master {
         self.rejected
     }
 
+    /// The estimator trip: once it has fired, every `step` is an error.
+    pub fn trip(&self) -> &EstimatorTrip {
+        &self.trip
+    }
+
     /// Ticks on which IEAOB_m's health check failed (each followed by its recovery).
     pub fn health_faults(&self) -> u64 {
         self.health_faults
@@ -394,6 +410,14 @@ pub(crate) fn fuse_guarded<'a>(
         ieaob.recover();
     }
     Ok(ieaob.x())
+}
+
+/// The error of a controller whose estimator trip has fired.
+pub(crate) fn tripped() -> Error {
+    Error::numerical(
+        "the controller has stopped: its observers failed repeatedly (docs/faults.md, \
+         the estimator trip); hold the device from its encoder",
+    )
 }
 
 /// Propagate `ieaob` with `torque`; on a numerical failure recover and try once more.

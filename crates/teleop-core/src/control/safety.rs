@@ -34,6 +34,15 @@
 //!
 //! The observers keep running with the torque applied. When the cause clears, the side
 //! leaves the safe state and blends from the safe torque to its law's over `ramp`.
+//!
+//! # The estimator trip
+//!
+//! An observer that has to recover (`Ieaob::recover`: a failed update or propagation, an
+//! unhealthy covariance) now and then is mended; one that recovers over and over is
+//! broken, and the torques computed from it are garbage. [`EstimatorTrip`] integrates the
+//! recoveries with a leak of time constant [`RECOVERY_TAU`]; past `recovery_limit` the
+//! controller stops for good: its `step` returns an error from then on, and the caller
+//! (the simulated system, or a real loop) holds the device from its encoder readings.
 
 use crate::{validate, Error, Result};
 
@@ -58,11 +67,17 @@ pub struct SafetySettings {
     pub reacquire: u32,
     /// Identical readings after which a repeated one is frozen (`0`: off).
     pub frozen_ticks: u32,
+    /// Observer recoveries, leaking with the time constant [`RECOVERY_TAU`], beyond which
+    /// the controller stops (`> 0`; `∞`: never).
+    pub recovery_limit: f64,
 }
+
+/// Time constant of the leak of [`EstimatorTrip`], s.
+pub const RECOVERY_TAU: f64 = 1.0;
 
 impl Default for SafetySettings {
     /// `t_max 0.25 s`, `damping 0.01`, `ramp 0.1 s`, `q_range π`, `chi2 25`, `gate_floor 0.05 rad`,
-    /// `reacquire 20`, `frozen_ticks 0`.
+    /// `reacquire 20`, `frozen_ticks 0`, `recovery_limit 5`.
     fn default() -> Self {
         Self {
             t_max: 0.25,
@@ -73,6 +88,7 @@ impl Default for SafetySettings {
             gate_floor: 0.05,
             reacquire: 20,
             frozen_ticks: 0,
+            recovery_limit: 5.0,
         }
     }
 }
@@ -94,6 +110,13 @@ impl SafetySettings {
         validate::nonnegative(&f("gate_floor"), self.gate_floor)?;
         if self.reacquire == 0 {
             return Err(Error::config(f("reacquire"), 0, "must be >= 1"));
+        }
+        if self.recovery_limit.is_nan() || self.recovery_limit <= 0.0 {
+            return Err(Error::config(
+                f("recovery_limit"),
+                self.recovery_limit,
+                "must be > 0 (inf allowed)",
+            ));
         }
         Ok(())
     }
@@ -213,6 +236,51 @@ impl Guard {
     /// What the guard decided so far.
     pub fn counts(&self) -> &GuardCounts {
         &self.counts
+    }
+}
+
+/// The estimator trip (see the [module documentation](self)).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatorTrip {
+    decay: f64,
+    limit: f64,
+    load: f64,
+    seen: u64,
+    tripped: bool,
+}
+
+impl EstimatorTrip {
+    /// A trip for the tick `dt` (settings validated by the caller).
+    pub fn new(settings: &SafetySettings, dt: f64) -> Self {
+        Self {
+            decay: (-dt / RECOVERY_TAU).exp(),
+            limit: settings.recovery_limit,
+            load: 0.0,
+            seen: 0,
+            tripped: false,
+        }
+    }
+
+    /// Take this tick's total of recoveries so far (`total`, non-decreasing); returns
+    /// whether the trip has fired (it stays fired).
+    pub fn step(&mut self, total: u64) -> bool {
+        let new = total.saturating_sub(self.seen);
+        self.seen = total;
+        self.load = self.load * self.decay + new as f64;
+        if self.load > self.limit {
+            self.tripped = true;
+        }
+        self.tripped
+    }
+
+    /// Whether it has fired.
+    pub fn tripped(&self) -> bool {
+        self.tripped
+    }
+
+    /// The leaking count of recoveries.
+    pub fn load(&self) -> f64 {
+        self.load
     }
 }
 
@@ -430,6 +498,29 @@ mod tests {
         assert_eq!(w.last_entry(), Some((6, SafeReason::Silence)));
         assert_eq!(w.decide(12, false, 0), Mode::Safe(SafeReason::PeerSilent));
         assert_eq!(w.decide(13, true, 100), Mode::Safe(SafeReason::Sensor));
+    }
+
+    #[test]
+    fn the_trip_fires_on_repeated_recoveries_only() {
+        let s = SafetySettings::default();
+        let mut t = EstimatorTrip::new(&s, 1e-3);
+        // One recovery a second for a minute: the leak keeps the load near 1.6.
+        let mut total = 0;
+        for k in 0..60_000 {
+            if k % 1000 == 0 {
+                total += 1;
+            }
+            assert!(!t.step(total), "tick {k}: load {}", t.load());
+        }
+        // Six within a few ticks: fired, and it stays fired.
+        for _ in 0..6 {
+            total += 1;
+            t.step(total);
+        }
+        assert!(t.tripped());
+        for _ in 0..10_000 {
+            assert!(t.step(total));
+        }
     }
 
     #[test]

@@ -15,9 +15,9 @@
 
 use nalgebra::Vector1;
 
-use crate::control::master::{fuse_guarded, propagate_recovering};
+use crate::control::master::{fuse_guarded, propagate_recovering, tripped};
 use crate::control::packet::{receive, Echo, FeedbackPacket, ForwardPacket, Receipt, AUX};
-use crate::control::safety::{Guard, Mode, SafetySettings, Watchdog};
+use crate::control::safety::{EstimatorTrip, Guard, Mode, SafetySettings, Watchdog};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
@@ -104,6 +104,7 @@ pub struct Slave {
     watchdog: Watchdog,
     rejected: u64,
     health_faults: u64,
+    trip: EstimatorTrip,
     hold: Option<f64>,
 }
 
@@ -134,6 +135,7 @@ impl Slave {
             watchdog: Watchdog::new(&settings.safety, dt),
             rejected: 0,
             health_faults: 0,
+            trip: EstimatorTrip::new(&settings.safety, dt),
             hold: None,
         })
     }
@@ -147,6 +149,9 @@ impl Slave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
+        if self.trip.tripped() {
+            return Err(tripped());
+        }
         let mut fresh = false;
         if let Some(p) = packet {
             if p.q.abs() > self.safety.q_range {
@@ -194,6 +199,11 @@ impl Slave {
         propagate_recovering(&mut self.ieaob, torque)?;
         if self.ieaob.check_health().is_some() {
             self.health_faults += 1;
+        }
+        // Recoveries other than the guard's re-acquisitions: failures.
+        let failures = self.ieaob.recoveries() - self.guard.counts().reacquired;
+        if self.trip.step(failures) {
+            return Err(tripped());
         }
         self.out = SlaveOutputs {
             q_hat: q,
@@ -263,6 +273,11 @@ impl Slave {
     /// Packets dropped as implausible.
     pub fn rejected(&self) -> u64 {
         self.rejected
+    }
+
+    /// The estimator trip: once it has fired, every `step` is an error.
+    pub fn trip(&self) -> &EstimatorTrip {
+        &self.trip
     }
 
     /// Ticks on which IEAOB_s's health check failed (each followed by its recovery).
