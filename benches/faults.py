@@ -2,7 +2,7 @@
 
 Each fault is added to ``paper_tuned`` and run on seeds 0–4; the script prints, per
 fault, how many runs were stable, the mean free-motion position RMSE, the largest torque
-applied, what the controllers counted and the safe states they entered (mean entries and
+commanded, what the controllers counted and the safe states they entered (mean entries and
 ticks per run). The table in ``docs/faults.md`` is this output.
 """
 
@@ -87,8 +87,9 @@ def measure(seeds: range) -> list[dict[str, Any]]:
                 "stable": sum(bool(m["stable"]) for m in ms),
                 "runs": len(rs),
                 "rmse_free_mrad": 1e3 * float(np.mean([m["pos_rmse_free"] for m in ms])),
+                # commanded, before the device's saturation
                 "max_torque": max(
-                    float(np.max(np.abs(np.concatenate([r.t_m, r.t_s])))) for r in rs
+                    float(np.max(np.abs(np.concatenate([r.t_m_cmd, r.t_s_cmd])))) for r in rs
                 ),
                 "counted": counted,
                 "safe": {

@@ -927,10 +927,17 @@ def test_the_observer_checks_its_health_recovers_and_reacquires() -> None:
     o.reacquire(0.02)
     Q = o.P
     nu2 = 0.02 * 0.02
-    assert Q[0, 0] == p0[0] + nu2 and Q[1, 1] == p0[1] + nu2 / (1e-3 * 1e-3)
+    # Opened by ν² and (ν/dt)² = 400, the latter capped at 1e-2·HEALTH_GROWTH·P₀ = 1.0 so
+    # that the health check does not take the re-acquisition for a runaway.
+    cap = 1e-2 * ref_ieaob.HEALTH_GROWTH
+    assert Q[0, 0] == p0[0] + nu2 and Q[1, 1] == min(p0[1] + nu2 / (1e-3 * 1e-3), cap * p0[1])
+    assert Q[1, 1] == 1.0
+    o.propagate(0.0)
+    assert o.check_health() is None
     assert np.count_nonzero(Q[:2, :]) == np.count_nonzero(Q[:, :2]) == 2
     np.testing.assert_array_equal(Q[2:, 2:], P[2:, 2:])
     assert o.recoveries == 1
+    P = o.P
     # A non-finite entry is reset to x0's, P to P0, the CUSUM cleared.
     o._x[1] = math.nan
     o._g[:] = 3.0

@@ -43,7 +43,8 @@ def assert_sound(r: Run) -> None:
     m = r.metrics()
     assert r.fault is None, r.fault
     assert m["stable"], {k: m[k] for k in ("finite", "excursion", "osc_rms")}
-    for name in ("t_m", "t_s"):
+    # What the controllers commanded, before the device's own saturation.
+    for name in ("t_m_cmd", "t_s_cmd", "t_m", "t_s"):
         torque = np.asarray(r[name])
         assert np.all(np.isfinite(torque)), name
         assert np.max(np.abs(torque)) <= LIMIT, name
@@ -131,10 +132,21 @@ def test_a_delay_spike_above_t_max_enters_and_leaves_the_safe_state() -> None:
 
 
 def test_a_two_second_outage_holds_both_sides_safe_and_resumes() -> None:
-    for seed, r in zip(SEEDS, runs(**both(outages=[[7.0, 9.0]])), strict=True):
+    clean = runs()
+    cut = runs(**both(outages=[[7.0, 9.0]]))
+    for seed, r0, r in zip(SEEDS, clean, cut, strict=True):
         assert_sound(r)
         c = r.counters
         assert c["forward_outage_lost"] == c["feedback_outage_lost"] == 2000
+        # A clean resume: no step of the master's torque in the 1.5 s after the outage
+        # larger than the largest of the whole run without it (measured: 0.010–0.018
+        # against 0.026–0.110 N·m a tick), and the delay estimate back within 20 ms of
+        # the effective round trip 0.5 s after.
+        after = slice(int(9.0 / DT), int(10.5 / DT))
+        jolt = np.max(np.abs(np.diff(np.asarray(r.t_m)[after])))
+        assert jolt <= np.max(np.abs(np.diff(np.asarray(r0.t_m)))), (seed, jolt)
+        k = int(9.5 / DT)
+        assert abs(r.tau_hat[k] - r.rtt_eff[k]) < 0.02, (seed, r.tau_hat[k], r.rtt_eff[k])
         for side in ("master", "slave"):
             (w,) = safe_windows(r, side)
             # Silence from the last packet before 7 s (at most 0.2 s late) + t_max.
@@ -224,6 +236,9 @@ def test_a_persistent_offset_is_reacquired() -> None:
     c = r.counters
     assert c["slave_gated"] == 2 * (r.scenario.safety.reacquire - 1)
     assert c["slave_reacquired"] == 2
+    # A re-acquisition is no health fault: the rest of the covariance is kept.
+    assert c["ieaob_s_health_faults"] == 0
+    assert c["ieaob_s_recoveries"] == c["slave_reacquired"]
     assert np.all(np.isfinite(np.asarray(r.t_s)))
     assert np.max(np.abs(np.asarray(r.t_s))) <= LIMIT
 
@@ -260,9 +275,9 @@ def test_repeated_recoveries_trip_the_controller_and_the_system_holds() -> None:
             {"tick": k, "t": pytest.approx(k * DT), "side": "system", "what": "fault"}
         ]
         after = slice(k, None)
-        for name in ("t_m", "t_s", "q_m", "q_s"):
+        for name in ("t_m_cmd", "t_s_cmd", "q_m", "q_s"):
             assert np.all(np.isfinite(np.asarray(r[name])[after])), name
-        assert np.max(np.abs(np.asarray(r.t_s)[after])) <= LIMIT
+        assert np.max(np.abs(np.asarray(r.t_s_cmd)[after])) <= LIMIT
         assert np.all(np.asarray(r.safe_m)[after] == 4.0)
         assert np.all(np.isnan(np.asarray(r.t_h_hat)[after]))
         # Held: neither joint leaves 0.6 rad (the intent peaks at 0.45).
@@ -291,3 +306,15 @@ def test_safety_settings_are_validated_and_reach_the_core() -> None:
     # t_max = inf turns the watchdog off: the outage then passes without a safe state.
     r = run(**both(outages=[[7.0, 9.0]]), **{"safety.t_max": float("inf")})
     assert r.counters["master_safe_entries"] == r.counters["slave_safe_entries"] == 0
+
+
+def test_events_survive_save_and_load(tmp_path: Any) -> None:
+    from teleop_asp import load
+
+    r = run(**both(outages=[[7.0, 9.0]]), duration=10.0)
+    # One entry and one exit per side: the change of reason (silence, then the peer's
+    # silence while the other direction comes back) is no new entry.
+    assert [e["what"] for e in r.events] == ["safe:silence", "safe:silence", "resume", "resume"]
+    back = load(r.save(tmp_path / "run.npz"))
+    assert back.events == r.events
+    assert back.counters == r.counters

@@ -594,8 +594,8 @@ CONTROLLERS = ["a1", "direct", "a2", "a3", "wave", "tdpa"]
 BIG = dict.fromkeys(CONTROLLERS, 1e308)
 
 
-def _check_step(who: str, out: Any, packet_type: type) -> None:
-    """A finite torque and a packet of finite numbers, or a TeleopError."""
+def _check_step(who: str, out: Any, packet_type: type, limit: float = math.inf) -> None:
+    """A finite torque within ``limit`` and a packet of finite numbers, or a TeleopError."""
     if refused(out):
         assert isinstance(out.exc, TeleopError)
         return
@@ -604,6 +604,7 @@ def _check_step(who: str, out: Any, packet_type: type) -> None:
     no_nan(f"{who} torque", torque)
     no_nan(f"{who} packet", packet_values(packet))
     assert math.isfinite(torque), f"{who} torque {torque!r}"
+    assert abs(torque) <= limit, f"{who} torque {torque!r} beyond the limit {limit}"
     assert all(math.isfinite(v) for v in packet_values(packet)), f"{who} packet {packet!r}"
 
 
@@ -617,7 +618,12 @@ def test_master_step_with_arbitrary_inputs(controller: str, data: st.DataObject)
     )
     m = _core.Master(SHORT.replace(controller=controller).to_dict())
     for y, packet in steps:
-        _check_step(f"master ({controller})", call(m.step, y, packet), _core.ForwardPacket)
+        _check_step(
+            f"master ({controller})",
+            call(m.step, y, packet),
+            _core.ForwardPacket,
+            SHORT.master_device.torque_limit,
+        )
     assert isinstance(call(m.outputs), dict)
     assert isinstance(m.tick, int)
 
@@ -632,7 +638,12 @@ def test_slave_step_with_arbitrary_inputs(controller: str, data: st.DataObject) 
     )
     s = _core.Slave(SHORT.replace(controller=controller).to_dict())
     for y, packet in steps:
-        _check_step(f"slave ({controller})", call(s.step, y, packet), _core.FeedbackPacket)
+        _check_step(
+            f"slave ({controller})",
+            call(s.step, y, packet),
+            _core.FeedbackPacket,
+            SHORT.slave_device.torque_limit,
+        )
     assert isinstance(call(s.outputs), dict)
 
 

@@ -92,6 +92,9 @@ ARRAYS: dict[str, str] = {
     "safe_m": "master safe state: 0 normal, 1 silence, 2 slave hears nothing, 3 sensor lost, "
     "4 system fault state; NaN for a controller without a watchdog",
     "safe_s": "slave safe state, coded as safe_m",
+    "t_m_cmd": "torque the master controller (or the system's fault state) commanded, before "
+    "the device's saturation (N·m)",
+    "t_s_cmd": "torque commanded to the slave, before the device's saturation (N·m)",
 }
 
 # Keys of a saved run that are not arrays; names of arrays must not clash with them, nor

@@ -213,18 +213,24 @@ class SoakResult:
         dict of str to bool
             ``no_fault``; ``all_finite`` (no non-finite tick); per observer
             ``p_pd_ieaob_m`` ... (no tick without a Cholesky factor, no health fault of
-            the controller's own check, the smallest sampled eigenvalue > 0, the relative
-            asymmetry within 1e-9); ``torque_m``, ``torque_s`` (``|t| <= limit``);
+            the controller's own check and no recovery but the guard's re-acquisitions,
+            the smallest sampled eigenvalue > 0, the relative asymmetry within 1e-9);
+            ``torque_m``, ``torque_s`` (``|t| <= limit``, the torque commanded);
             ``position`` (both within :attr:`q_limit`); per estimate ``m_hat_m`` ...
             (within :meth:`parameter_ranges`).
         """
         r, c = self.report, self.counters
         out = {"no_fault": self.fault is None, "all_finite": r["non_finite_ticks"] == 0}
         for obs, sfx in OBSERVERS.items():
-            health = c.get(f"{obs}_health_faults", 0.0)
+            health = c[f"{obs}_health_faults"]
+            # Recoveries other than the guard's re-acquisitions: every one replaced an
+            # unhealthy P by P₀ before the soak's own check could see it.
+            side = {"ieaob_m": "master", "ieaob_s": "slave"}.get(obs)
+            reacquired = c[f"{side}_reacquired"] if side else 0.0
             out[f"p_pd_{obs}"] = bool(
                 r[f"p_not_pd_ticks{sfx}"] == 0
                 and health == 0
+                and c[f"{obs}_recoveries"] == reacquired
                 and r[f"p_min_eig{sfx}"] > 0.0
                 and r[f"p_max_asymmetry{sfx}"] <= 1e-9
             )

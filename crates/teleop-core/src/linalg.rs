@@ -8,6 +8,43 @@ pub const TAYLOR_DEGREE: usize = 12;
 /// [`expm_taylor`] halves its argument until the 1-norm is at most this.
 pub const TAYLOR_THETA: f64 = 0.25;
 
+/// Whether the symmetric matrix `p` (its lower triangle is read) is positive definite:
+/// a Cholesky factorisation on a stack copy that stops at the first pivot that is not
+/// positive (or not a number). `S³/6` multiply–adds, `S` square roots; no allocation
+/// (nalgebra's factorisation, for `S > 8`).
+pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
+    // Column-major storage: entry (i, j) at i + S·j. The factor overwrites the copy's
+    // lower triangle, column by column.
+    let mut a = [0.0_f64; 64];
+    if S > 8 {
+        return p.cholesky().is_some();
+    }
+    let src = p.as_slice();
+    a[..S * S].copy_from_slice(src);
+    for j in 0..S {
+        let mut d = a[j + S * j];
+        for k in 0..j {
+            let l = a[j + S * k];
+            d -= l * l;
+        }
+        // Refuses a NaN pivot too.
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let ljj = d.sqrt();
+        a[j + S * j] = ljj;
+        let inv = 1.0 / ljj;
+        for i in (j + 1)..S {
+            let mut v = a[i + S * j];
+            for k in 0..j {
+                v -= a[i + S * k] * a[j + S * k];
+            }
+            a[i + S * j] = v * inv;
+        }
+    }
+    true
+}
+
 /// 1-norm (largest absolute column sum) of a square matrix.
 pub fn norm1<const S: usize>(m: &SMatrix<f64, S, S>) -> f64 {
     let mut nrm = 0.0_f64;
@@ -51,6 +88,19 @@ pub fn expm_taylor<const S: usize>(m: &SMatrix<f64, S, S>) -> SMatrix<f64, S, S>
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn positive_definiteness_agrees_with_nalgebras_cholesky() {
+        let mut p = SMatrix::<f64, 3, 3>::new(4.0, 1.0, 0.5, 1.0, 3.0, 0.2, 0.5, 0.2, 2.0);
+        assert!(is_positive_definite(&p) && p.cholesky().is_some());
+        p[(2, 2)] = -0.1;
+        assert!(!is_positive_definite(&p) && p.cholesky().is_none());
+        p[(2, 2)] = f64::NAN;
+        assert!(!is_positive_definite(&p));
+        // Singular: a zero pivot is not positive.
+        let q = SMatrix::<f64, 2, 2>::new(1.0, 1.0, 1.0, 1.0);
+        assert!(!is_positive_definite(&q));
+    }
     use nalgebra::{DMatrix, Matrix2, Matrix3};
 
     #[test]

@@ -139,6 +139,52 @@ fn system_tick_does_not_allocate() {
     }
 }
 
+#[test]
+fn system_tick_under_faults_does_not_allocate() {
+    use teleop_core::sim::channel::LossModel;
+    use teleop_core::sim::system::{SensorFault, SensorFaultKind};
+    // Loss, duplication, corruption and an outage on both links, and every kind of sensor
+    // fault, over ticks that go through the guard's every verdict, the safe states, the
+    // blend back and the recoveries; the printed settings add the estimator trip and the
+    // system's fault state.
+    for settings in [paper_tuned(0), paper(0)] {
+        let mut s = settings;
+        s.duration = 12.0;
+        for ch in [&mut s.forward, &mut s.feedback] {
+            ch.loss = LossModel::Bernoulli { p: 0.3 };
+            ch.duplicate = 0.1;
+            ch.corrupt = 0.05;
+            ch.outages = vec![(2.0, 3.0)];
+        }
+        s.master.safety.frozen_ticks = 20;
+        s.slave.safety.frozen_ticks = 20;
+        let fault = |start: f64, kind: SensorFaultKind| SensorFault {
+            start,
+            end: start + 0.3,
+            kind,
+        };
+        s.master_sensor = vec![
+            fault(4.0, SensorFaultKind::Nan),
+            fault(5.0, SensorFaultKind::Offset(0.2)),
+        ];
+        s.slave_sensor = vec![
+            fault(4.5, SensorFaultKind::Infinite),
+            fault(5.5, SensorFaultKind::Frozen),
+            fault(6.5, SensorFaultKind::Offset(10.0)),
+        ];
+        let mut sys = Teleop::new(&s).unwrap();
+        let mut at = Vec::with_capacity(16);
+        let n = allocations_of(1000, |k| {
+            let before = allocations();
+            sys.tick().unwrap();
+            if allocations() != before && at.len() < 16 {
+                at.push(k);
+            }
+        });
+        assert_eq!(n, 0, "allocations at ticks {at:?} ({:?})", sys.fault());
+    }
+}
+
 thread_local! {
     static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
 }

@@ -1210,7 +1210,6 @@ class Master:
         """Packets dropped as implausible."""
         self.health_faults = 0
         """Ticks on which IEAOB_m's health check failed (each followed by its recovery)."""
-        self.was_safe = False
         # Before the first tick, as Rust's `MasterOutputs::default()`: all zero.
         self._out: dict[str, float] = dict.fromkeys(MASTER_OUTPUTS, 0.0)
         self.param_sd = (0.0, 0.0, 0.0)
@@ -1280,12 +1279,11 @@ class Master:
         peer_up = held is None or held.link_up
         mode = self.watchdog.decide(self.tick, peer_up, self.guard.unfused_run)
         safe = mode.kind == "safe"
-        if self.was_safe and not safe and self.smc is not None:
-            self.smc.reset()
-        self.was_safe = safe
 
-        # (19)–(20): the echo held is the master sample the round trip ago.
-        echo = held.echo.q if held is not None and held.echo is not None else math.nan
+        # (19)–(20): the echo held is the master sample the round trip ago; stale and not
+        # used in the safe state.
+        live = not safe and held is not None and held.echo is not None
+        echo = held.echo.q if live and held is not None and held.echo is not None else math.nan
         tau = self.delay.step(q, echo)
 
         t_ve = self.vim.step(q, qd)
@@ -1295,13 +1293,15 @@ class Master:
 
         if self.asp:
             t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed)
-            # (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve; paused in the safe state.
+            # (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve; off (σ = 0) in the safe state
+            # and the blend back.
             if self.smc is None:
                 t_sliding = 0.0
-            elif not safe:
+            elif mode.kind == "normal":
                 t_sliding = self.smc.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)
             else:
-                t_sliding = self.smc.torque()
+                self.smc.reset()
+                t_sliding = 0.0
         else:
             t_fb, t_sliding = t_e_recv, 0.0
 
@@ -1311,9 +1311,9 @@ class Master:
             - t_h
             + friction(vv, vc, qd, self.ieaob.eps)
         )
-        if not math.isfinite(raw):
+        if not math.isfinite(raw) and not safe:
             raise NumericalError("master torque is not finite")
-        law = clamp_torque(raw, self.torque_limit)
+        law = clamp_torque(raw if math.isfinite(raw) else 0.0, self.torque_limit)
         # The safe state: damping only, no force feedback.
         damp = clamp_torque(-self.safety.damping * qd, self.torque_limit)
         if mode.kind == "normal":
@@ -1413,6 +1413,7 @@ class Slave:
         self.health_faults = 0
         """Ticks on which IEAOB_s's health check failed (each followed by its recovery)."""
         self.hold: float | None = None
+        self.entries_seen = 0
         """The position held in the safe state (latched on entry, cleared in the normal
         mode)."""
         # Before the first tick, as Rust's `SlaveOutputs::default()`: all zero.
@@ -1471,10 +1472,14 @@ class Slave:
         q_ref, qd_ref = (q, 0.0) if held is None else (held.q, held.qd)
         # (24b).
         raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd) + t_e + f
-        if not math.isfinite(raw):
+        if not math.isfinite(raw) and mode.kind != "safe":
             raise NumericalError("slave torque is not finite")
-        law = clamp_torque(raw, self.torque_limit)
-        # The safe state: hold the position of entry with the PD, no T̂_e fed forward.
+        law = clamp_torque(raw if math.isfinite(raw) else 0.0, self.torque_limit)
+        # The safe state: hold the position of entry with the PD, no T̂_e fed forward; a
+        # new entry (even during a blend back) takes a new position.
+        if self.watchdog.entries != self.entries_seen:
+            self.entries_seen = self.watchdog.entries
+            self.hold = None
         if mode.kind == "safe":
             if self.hold is None:
                 self.hold = q

@@ -371,7 +371,7 @@ HEALTH_GROWTH = 1e8
 :meth:`Ieaob.check_health` calls the covariance unbounded (``ieaob::HEALTH_GROWTH``)."""
 
 HEALTH_ASYMMETRY = 1e-9
-"""Largest relative asymmetry ``max|P − Pᵀ| / max|P|`` :meth:`Ieaob.check_health` accepts."""
+"""Largest relative asymmetry ``max|P − Pᵀ| / max P_ii`` :meth:`Ieaob.check_health` accepts."""
 
 
 _Fused = tuple[FloatArray, FloatArray, FloatArray, int, int, float, int, int, bool]
@@ -735,10 +735,11 @@ class Ieaob:
         if not (np.isfinite(x).all() and np.isfinite(P).all()):
             return "non_finite"
         # Rust checks the rows in turn for an unbounded variance before it compares the
-        # asymmetry over the whole matrix with its largest entry: the same verdicts.
+        # asymmetry with the largest variance: the same verdicts.
         if np.any(np.diagonal(P) > HEALTH_GROWTH * np.diagonal(self._P0)):
             return "unbounded"
-        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * float(np.max(np.abs(P))):
+        scale = float(np.max(np.abs(np.diagonal(P))))
+        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * scale:
             return "asymmetric"
         try:
             np.linalg.cholesky(P)
@@ -762,8 +763,8 @@ class Ieaob:
     def reacquire(self, nu: float) -> None:
         """Re-acquire after the measurement guard judged the observer lost
         (``Ieaob::reacquire``): the position and velocity rows and columns of ``P``
-        cleared, their variances ``P₀``'s plus ``ν²`` and ``(ν/dt)²``; counted in
-        ``recoveries``.
+        cleared, their variances ``P₀``'s plus ``ν²`` and ``(ν/dt)²``, each at most
+        ``1e-2·HEALTH_GROWTH`` times its ``P₀``; counted in ``recoveries``.
 
         Parameters
         ----------
@@ -777,8 +778,11 @@ class Ieaob:
             P[:, i] = 0.0
             P[i, i] = d
         nu2 = float(nu) * float(nu)
-        P[0, 0] = self._P0[0, 0] + nu2
-        P[1, 1] = self._P0[1, 1] + nu2 / (self.dt * self.dt)
+        # each capped at a hundredth of the health bound
+        P[0, 0] = min(self._P0[0, 0] + nu2, 1e-2 * HEALTH_GROWTH * self._P0[0, 0])
+        P[1, 1] = min(
+            self._P0[1, 1] + nu2 / (self.dt * self.dt), 1e-2 * HEALTH_GROWTH * self._P0[1, 1]
+        )
         self._P = P
         self.recoveries += 1
 

@@ -21,7 +21,8 @@
 //! Around it (`docs/faults.md`, [`crate::control::safety`]): an implausible packet is
 //! dropped and counted; the measurement guard decides whether the reading is fused; the
 //! link watchdog replaces (24a) by damping only, `−b q̂̇_m`, in the safe state (the sliding
-//! term paused, and restarted from `σ = 0` on resuming), and blends back over the ramp;
+//! term off until the blend back is over, then from `σ = 0`; the delay observer given no
+//! echo), and blends back over the ramp;
 //! IEAOB_m's health is checked every tick, and a numerical failure of its update or
 //! propagation is recovered from rather than returned.
 
@@ -152,7 +153,6 @@ pub struct Master {
     rejected: u64,
     health_faults: u64,
     trip: EstimatorTrip,
-    was_safe: bool,
 }
 
 impl Master {
@@ -208,7 +208,6 @@ impl Master {
             rejected: 0,
             health_faults: 0,
             trip: EstimatorTrip::new(&settings.safety, dt),
-            was_safe: false,
         })
     }
 
@@ -248,15 +247,13 @@ impl Master {
             .watchdog
             .decide(self.tick, peer_up, self.guard.unfused_run());
         let safe = matches!(mode, Mode::Safe(_));
-        if self.was_safe && !safe {
-            if let Some(s) = self.smc.as_mut() {
-                s.reset();
-            }
-        }
-        self.was_safe = safe;
 
-        // (19)–(20): the echo held is the master sample the round trip ago.
-        let echo = self.held.and_then(|p| p.echo).map_or(f64::NAN, |e| e.q);
+        // (19)–(20): the echo held is the master sample the round trip ago; in the safe
+        // state it is stale (the link is down one way or the other) and not used.
+        let echo = match (safe, self.held.and_then(|p| p.echo)) {
+            (false, Some(e)) => e.q,
+            _ => f64::NAN,
+        };
         let tau = self.delay.step(q, echo)?;
 
         let t_ve = self.vim.step(q, qd)?;
@@ -267,9 +264,16 @@ impl Master {
         let (t_fb, t_sliding) = if self.asp {
             let t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed);
             let t_sl = match self.smc.as_mut() {
-                // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve; paused in the safe state.
-                Some(s) if !safe => s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)?,
-                Some(s) => s.torque(),
+                // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve.
+                Some(s) if matches!(mode, Mode::Normal) => {
+                    s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)?
+                }
+                // Off in the safe state and the blend back, from σ = 0 after: what σ
+                // would integrate with the loop open is no tracking error.
+                Some(s) => {
+                    s.reset();
+                    0.0
+                }
                 None => 0.0,
             };
             (t_fb, t_sl)
@@ -280,10 +284,11 @@ impl Master {
         // (24a) as DESIGN §3.3 reads it.
         let raw = self.gains.k_f * (t_h - t_fb + t_sliding) - t_h
             + friction(vv, vc, qd, self.ieaob.eps());
-        if !raw.is_finite() {
+        if !raw.is_finite() && !safe {
             return Err(Error::numerical("master torque is not finite"));
         }
-        let law = clamp_torque(raw, self.torque_limit);
+        // (Not used in the safe state, where it may be non-finite.)
+        let law = clamp_torque(if raw.is_finite() { raw } else { 0.0 }, self.torque_limit);
         // The safe state: damping only, no force feedback.
         let damp = clamp_torque(-self.safety.damping * qd, self.torque_limit);
         let torque = match mode {

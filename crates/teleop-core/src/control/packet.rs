@@ -139,7 +139,7 @@ impl Sequenced for ForwardPacket {
     }
 
     fn valid(&self, aux: bool) -> bool {
-        self.check(aux).is_ok()
+        self.plausible(aux)
     }
 
     fn corrupted(&self, draw: u64) -> Self {
@@ -155,11 +155,17 @@ impl Sequenced for ForwardPacket {
 }
 
 impl ForwardPacket {
+    /// What [`ForwardPacket::check`] tests, without building an error (no allocation:
+    /// a receiver runs it every tick).
+    fn plausible(&self, aux: bool) -> bool {
+        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
+        plausible(self.q) && plausible(self.qd) && self.sent.is_finite() && aux_ok
+    }
+
     /// Refuse a packet whose `q`, `qd` or `sent` is not finite or beyond [`PACKET_MAX`]
     /// (and, with `aux`, any of its `aux` values): an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
-        if plausible(self.q) && plausible(self.qd) && self.sent.is_finite() && aux_ok {
+        if self.plausible(aux) {
             Ok(())
         } else {
             Err(Error::input(
@@ -215,7 +221,7 @@ impl Sequenced for FeedbackPacket {
     }
 
     fn valid(&self, aux: bool) -> bool {
-        self.check(aux).is_ok()
+        self.plausible(aux)
     }
 
     fn corrupted(&self, draw: u64) -> Self {
@@ -237,15 +243,13 @@ impl Sequenced for FeedbackPacket {
 }
 
 impl FeedbackPacket {
-    /// Refuse a packet holding a non-finite value, or one beyond [`PACKET_MAX`], in `q`,
-    /// `qd`, `t_e`, `torque`, `sent` or its echo (and, with `aux`, in `aux`), or an
-    /// `impulse` beyond [`IMPULSE_MAX`]: an [`Error::Input`] for `"packet"`.
-    pub fn check(&self, aux: bool) -> Result<()> {
+    /// What [`FeedbackPacket::check`] tests, without building an error.
+    fn plausible(&self, aux: bool) -> bool {
         let echo_ok = self
             .echo
             .is_none_or(|e| plausible(e.q) && e.sent.is_finite());
         let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
-        if plausible(self.q)
+        plausible(self.q)
             && plausible(self.qd)
             && plausible(self.t_e)
             && plausible(self.torque)
@@ -253,7 +257,13 @@ impl FeedbackPacket {
             && self.sent.is_finite()
             && echo_ok
             && aux_ok
-        {
+    }
+
+    /// Refuse a packet holding a non-finite value, or one beyond [`PACKET_MAX`], in `q`,
+    /// `qd`, `t_e`, `torque`, `sent` or its echo (and, with `aux`, in `aux`), or an
+    /// `impulse` beyond [`IMPULSE_MAX`]: an [`Error::Input`] for `"packet"`.
+    pub fn check(&self, aux: bool) -> Result<()> {
+        if self.plausible(aux) {
             Ok(())
         } else {
             Err(Error::input(

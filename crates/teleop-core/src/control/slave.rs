@@ -106,6 +106,7 @@ pub struct Slave {
     health_faults: u64,
     trip: EstimatorTrip,
     hold: Option<f64>,
+    entries_seen: u64,
 }
 
 impl Slave {
@@ -137,6 +138,7 @@ impl Slave {
             health_faults: 0,
             trip: EstimatorTrip::new(&settings.safety, dt),
             hold: None,
+            entries_seen: 0,
         })
     }
 
@@ -172,11 +174,18 @@ impl Slave {
         let (q_ref, qd_ref) = self.held.map_or((q, 0.0), |p| (p.q, p.qd));
         // (24b).
         let raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd) + t_e + f;
-        if !raw.is_finite() {
+        let safe = matches!(mode, Mode::Safe(_));
+        if !raw.is_finite() && !safe {
             return Err(Error::numerical("slave torque is not finite"));
         }
-        let law = clamp_torque(raw, self.torque_limit);
-        // The safe state: hold the position of entry with the PD, no T̂_e fed forward.
+        // (Not used in the safe state, where it may be non-finite.)
+        let law = clamp_torque(if raw.is_finite() { raw } else { 0.0 }, self.torque_limit);
+        // The safe state: hold the position of entry with the PD, no T̂_e fed forward; a
+        // new entry (even during a blend back) takes a new position.
+        if self.watchdog.entries() != self.entries_seen {
+            self.entries_seen = self.watchdog.entries();
+            self.hold = None;
+        }
         let q_hold = match (mode, self.hold) {
             (Mode::Safe(_), None) => *self.hold.insert(q),
             (Mode::Safe(_), Some(h)) => h,

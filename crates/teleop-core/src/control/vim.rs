@@ -260,6 +260,7 @@ pub struct Vim {
     qd_v: f64,
     t_ve: f64,
     truncated: u64,
+    health_faults: u64,
     out: VimOutputs,
 }
 
@@ -289,6 +290,7 @@ impl Vim {
             qd_v: 0.0,
             t_ve: 0.0,
             truncated: 0,
+            health_faults: 0,
             out: VimOutputs::default(),
         };
         vim.refresh_observer_outputs()?;
@@ -347,7 +349,9 @@ impl Vim {
         {
             self.ieaob.recover();
         }
-        self.ieaob.check_health();
+        if self.ieaob.check_health().is_some() {
+            self.health_faults += 1;
+        }
         self.last = Some((packet.seq, packet.impulse));
         self.last_torque = packet.torque;
         if contact && packet.t_e > 0.0 {
@@ -431,6 +435,11 @@ impl Vim {
     /// How many packets arrived after a silence longer than `max_catchup` ticks.
     pub fn truncated(&self) -> u64 {
         self.truncated
+    }
+
+    /// Packets after which IEAOB_v's health check failed (each followed by its recovery).
+    pub fn health_faults(&self) -> u64 {
+        self.health_faults
     }
 }
 

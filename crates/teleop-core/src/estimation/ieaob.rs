@@ -274,7 +274,7 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
 /// [`Ieaob::check_health`] calls the covariance unbounded.
 pub const HEALTH_GROWTH: f64 = 1e8;
 
-/// Largest relative asymmetry `max|P − Pᵀ| / max|P|` [`Ieaob::check_health`] accepts.
+/// Largest relative asymmetry `max|P − Pᵀ| / max P_ii` [`Ieaob::check_health`] accepts.
 pub const HEALTH_ASYMMETRY: f64 = 1e-9;
 
 /// What [`Ieaob::check_health`] found wrong with the covariance.
@@ -734,24 +734,31 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     }
 
     fn health(&self) -> Option<HealthFault> {
-        if self.x.iter().chain(self.p.iter()).any(|v| !v.is_finite()) {
+        // Any non-finite entry makes the sum non-finite (one pass, no branch per entry);
+        // a sum that overflows is looked at entry by entry.
+        let sum: f64 = self.x.iter().sum::<f64>() + self.p.iter().sum::<f64>();
+        if !sum.is_finite() && self.x.iter().chain(self.p.iter()).any(|v| !v.is_finite()) {
             return Some(HealthFault::NonFinite);
         }
+        // Column-major: entry (i, j) at i + S·j.
+        let (p, p0) = (self.p.as_slice(), self.p0.as_slice());
+        // The scale is the largest variance: in a covariance |P_ij| ≤ √(P_ii P_jj).
         let mut scale = 0.0_f64;
         let mut asym = 0.0_f64;
         for i in 0..S {
-            for j in 0..S {
-                scale = scale.max(self.p[(i, j)].abs());
-                asym = asym.max((self.p[(i, j)] - self.p[(j, i)]).abs());
-            }
-            if self.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
+            let d = p[i + S * i];
+            if d > HEALTH_GROWTH * p0[i + S * i] {
                 return Some(HealthFault::Unbounded);
+            }
+            scale = scale.max(d.abs());
+            for j in (i + 1)..S {
+                asym = asym.max((p[i + S * j] - p[j + S * i]).abs());
             }
         }
         if asym > HEALTH_ASYMMETRY * scale {
             return Some(HealthFault::Asymmetric);
         }
-        if self.p.cholesky().is_none() {
+        if !crate::linalg::is_positive_definite(&self.p) {
             return Some(HealthFault::Indefinite);
         }
         None
@@ -780,8 +787,9 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     /// Re-acquire after the measurement guard judged the observer lost (too many
     /// readings in a row failed its χ² gate): the position and velocity variances are
     /// re-opened to `P₀`'s plus the innovation `ν` squared (position) and `(ν/dt)²`
-    /// (velocity), with their correlations cleared, so that the next update believes
-    /// the reading. Counted in [`Ieaob::recoveries`].
+    /// (velocity), each at most `10⁻²·`[`HEALTH_GROWTH`] times its `P₀`, with their
+    /// correlations cleared, so that the next update believes the reading. Counted in
+    /// [`Ieaob::recoveries`].
     pub fn reacquire(&mut self, nu: &SVector<f64, N>) {
         for j in 0..N {
             for &i in &[j, Self::QD + j] {
@@ -792,10 +800,13 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
                     }
                 }
             }
+            // Each capped at a hundredth of the health bound, so that the check does not
+            // take the re-acquisition for a runaway covariance.
             let nu2 = nu[j] * nu[j];
-            self.p[(j, j)] = self.p0[(j, j)] + nu2;
+            let cap = |i: usize| 1e-2 * HEALTH_GROWTH * self.p0[(i, i)];
+            self.p[(j, j)] = (self.p0[(j, j)] + nu2).min(cap(j));
             let qd = Self::QD + j;
-            self.p[(qd, qd)] = self.p0[(qd, qd)] + nu2 / (self.dt * self.dt);
+            self.p[(qd, qd)] = (self.p0[(qd, qd)] + nu2 / (self.dt * self.dt)).min(cap(qd));
         }
         self.recoveries += 1;
     }
@@ -1181,6 +1192,10 @@ mod tests {
         obs.update(&y).unwrap();
         assert!((obs.x()[0] - 0.1).abs() < 1e-3, "{}", obs.x()[0]);
         assert!(obs.p().cholesky().is_some());
+        // The re-opened covariance is no health fault, then or after a propagation.
+        assert_eq!(obs.check_health(), None);
+        obs.propagate(&Vector1::new(0.0)).unwrap();
+        assert_eq!(obs.check_health(), None);
         assert_eq!(obs.recoveries(), 1);
     }
 

@@ -239,7 +239,7 @@ pub struct SoakReport {
     pub params: [Range; 9],
     /// The master's and the slave's device torque limit, N·m.
     pub torque_limit: [f64; 2],
-    /// Largest `|t_m|` and `|t_s|` applied, N·m.
+    /// Largest `|t_m|` and `|t_s|` commanded (before the device's saturation), N·m.
     pub max_abs_torque: [f64; 2],
     /// Ticks with `|t_m|`, `|t_s|` at the torque limit (saturated).
     pub saturated_ticks: [u64; 2],
@@ -377,7 +377,8 @@ pub fn soak(settings: &SystemSettings, ticks: u64, every: u64) -> Result<SoakRep
         for (r, &i) in params.iter_mut().zip(param_idx.iter()) {
             r.add(values[i]);
         }
-        for (side, t) in [rec.t_m, rec.t_s].into_iter().enumerate() {
+        // What the controllers commanded: the device would saturate anything above.
+        for (side, t) in [rec.t_m_cmd, rec.t_s_cmd].into_iter().enumerate() {
             let a = t.abs();
             raise(&mut max_abs_torque[side], a);
             if a >= torque_limit[side] {

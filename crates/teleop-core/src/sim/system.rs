@@ -18,6 +18,7 @@
 //! readings before the controllers see them.
 
 use crate::control::any::{AnyMaster, AnySlave, Baseline};
+use crate::control::clamp_torque;
 use crate::control::master::{MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::{SlaveOutputs, SlaveSettings};
@@ -286,6 +287,11 @@ record! {
     safe_m,
     /// The slave's safe state, coded as `safe_m`.
     safe_s,
+    /// The torque the master controller commanded (or the system in its fault state),
+    /// before the device's own saturation, N·m.
+    t_m_cmd,
+    /// The torque commanded to the slave, N·m.
+    t_s_cmd,
 }
 
 /// A run's signals, one column per [`TickRecord`] field, and its counters.
@@ -324,6 +330,12 @@ pub struct System {
     fault: Option<(u64, Error)>,
     safe_damping: f64,
     hold_gains: (f64, f64),
+    /// The controllers' torque limits (master, slave), N·m.
+    limits: (f64, f64),
+    /// Largest plausible |reading|, rad (the master's `safety.q_range`).
+    q_range: f64,
+    /// The last usable readings before this tick (NaN before any).
+    last_good: (f64, f64),
     /// Tests only: the tick at which the controllers report a fault.
     #[cfg(test)]
     inject_fault_at: Option<u64>,
@@ -393,6 +405,9 @@ impl System {
             frozen: (0.0, 0.0),
             fallback: None,
             fault: None,
+            limits: (s.master.torque_limit, s.slave.torque_limit),
+            q_range: s.master.safety.q_range,
+            last_good: (f64::NAN, f64::NAN),
             safe_damping: s.master.safety.damping,
             hold_gains: (s.slave.gains.k_p, s.slave.gains.k_v),
             #[cfg(test)]
@@ -432,11 +447,13 @@ impl System {
             None => match self.controllers(k, y_m, y_s, fb_in.as_ref()) {
                 Ok(tt) => tt,
                 Err(e) => {
-                    // The devices are held from this very tick.
+                    // The devices are held from this very tick, the slave where its
+                    // encoder last read.
+                    let (m0, s0) = self.last_good;
                     let f = Fallback {
-                        y_m,
-                        y_s,
-                        q_hold: if y_s.is_finite() { y_s } else { q_s },
+                        y_m: m0,
+                        y_s: s0,
+                        q_hold: self.usable(y_s).unwrap_or(s0),
                     };
                     self.fault = Some((k, e));
                     self.fallback_torques(f, y_m, y_s)
@@ -546,7 +563,15 @@ impl System {
             } else {
                 so.safe
             },
+            t_m_cmd,
+            t_s_cmd,
         };
+        if let Some(v) = self.usable(y_m) {
+            self.last_good.0 = v;
+        }
+        if let Some(v) = self.usable(y_s) {
+            self.last_good.1 = v;
+        }
         self.k += 1;
         Ok(rec)
     }
@@ -577,26 +602,34 @@ impl System {
     /// velocities from the difference of two readings (a non-finite reading: the last
     /// finite one).
     fn fallback_torques(&mut self, f: Fallback, y_m: f64, y_s: f64) -> (f64, f64) {
-        let y_m = if y_m.is_finite() { y_m } else { f.y_m };
-        let y_s = if y_s.is_finite() { y_s } else { f.y_s };
-        let v_m = if f.y_m.is_finite() {
-            (y_m - f.y_m) / self.dt
-        } else {
-            0.0
+        // A reading that is not usable (non-finite, beyond q_range) is replaced by the
+        // last one that was: no kick from a glitch.
+        let y_m = self.usable(y_m).unwrap_or(f.y_m);
+        let y_s = self.usable(y_s).unwrap_or(f.y_s);
+        let rate = |now: f64, before: f64| {
+            let v = (now - before) / self.dt;
+            if v.is_finite() {
+                v
+            } else {
+                0.0
+            }
         };
-        let v_s = if f.y_s.is_finite() {
-            (y_s - f.y_s) / self.dt
-        } else {
-            0.0
-        };
-        self.fallback = Some(Fallback { y_m, y_s, ..f });
+        let (v_m, v_s) = (rate(y_m, f.y_m), rate(y_s, f.y_s));
+        let q_hold = if f.q_hold.is_finite() { f.q_hold } else { y_s };
+        self.fallback = Some(Fallback { y_m, y_s, q_hold });
         let (k_p, k_v) = self.hold_gains;
         let t_m = -self.safe_damping * v_m;
-        let t_s = k_p * (f.q_hold - y_s) - k_v * v_s;
+        let t_s = k_p * (q_hold - y_s) - k_v * v_s;
+        let finite = |t: f64| if t.is_finite() { t } else { 0.0 };
         (
-            if t_m.is_finite() { t_m } else { 0.0 },
-            if t_s.is_finite() { t_s } else { 0.0 },
+            clamp_torque(finite(t_m), self.limits.0),
+            clamp_torque(finite(t_s), self.limits.1),
         )
+    }
+
+    /// `y` if the fallback may use it: finite and within `q_range`.
+    fn usable(&self, y: f64) -> Option<f64> {
+        (y.is_finite() && y.abs() <= self.q_range).then_some(y)
     }
 
     /// The tick and error of the controller fault that put the system in its own safe
@@ -635,6 +668,7 @@ impl System {
                 ("ieaob_v_recoveries", m.vim().observer().recoveries() as f64),
                 ("ieaob_m_health_faults", m.health_faults() as f64),
                 ("ieaob_s_health_faults", sl.health_faults() as f64),
+                ("ieaob_v_health_faults", m.vim().health_faults() as f64),
             ]);
             for (side, g, w, rejected) in [
                 ("master", m.guard().counts(), m.watchdog(), m.rejected()),
@@ -729,8 +763,11 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
             ("master", rec.safe_m, &mut last.0),
             ("slave", rec.safe_s, &mut last.1),
         ] {
-            // A baseline has no watchdog (NaN): no events.
-            if now.is_finite() && now != *before {
+            // A baseline has no watchdog (NaN): no events. An entry and an exit are
+            // events; a change of reason while safe is not (the entry's reason stands),
+            // but the system's fault state is.
+            let changed = (now == 0.0) != (*before == 0.0) || (now == 4.0 && *before != 4.0);
+            if now.is_finite() && changed {
                 if now == 4.0 {
                     if side == "master" {
                         events.push(Event {
@@ -746,6 +783,8 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
                         what: safe_event(now),
                     });
                 }
+            }
+            if now.is_finite() {
                 *before = now;
             }
         }
@@ -845,6 +884,11 @@ mod tests {
             .filter(|w| w[1].q_m_meas != w[0].q_m_meas)
             .collect();
         assert!(!moving.is_empty());
+        for w in &moving {
+            let dq = w[1].q_m_meas - w[0].q_m_meas;
+            assert!(w[1].t_m_cmd * dq < 0.0, "{} {dq}", w[1].t_m_cmd);
+        }
+        assert!(after.iter().all(|r| r.t_s_cmd.abs() <= 0.5));
         let log = {
             let mut s2 = s.clone();
             s2.duration = 0.01;
