@@ -49,6 +49,7 @@ from teleop_asp.scenario import (
     Observer,
     Operator,
     RbfnnCfg,
+    Safety,
     Scenario,
     Smc,
     TdpaCfg,
@@ -178,7 +179,7 @@ PARTS: list[tuple[type, str]] = [
     (Channel, "forward"), (Gains, "gains"), (Smc, "smc"), (Observer, "ieaob_s"),
     (Observer, "ieaob_v"), (DelayObserverCfg, "delay_observer"), (Vim, "vim"),
     (CdobCfg, "a2"), (RbfnnCfg, "a3"), (WaveCfg, "wave"), (WaveObserverCfg, "wave.observer"),
-    (TdpaCfg, "tdpa"),
+    (TdpaCfg, "tdpa"), (Safety, "safety"),
 ]  # fmt: skip
 SCENARIO_FIELDS = [f.name for f in dataclasses.fields(Scenario)]
 
@@ -1110,3 +1111,20 @@ def test_load_round_trip_still_works(short_run: ta.Run, tmp_path: Path) -> None:
     """The garbage above is refused, a saved run is not."""
     back = ta.load(short_run.save(tmp_path / "run.npz"))
     assert back.names == short_run.names and len(back) == len(short_run)
+
+
+@FEW
+@given(
+    ticks=st.integers(-3, 3000) | st.sampled_from([0, -(2**63), 2**64, 10**11, 10**400]),
+    every=st.none() | st.integers(-3, 5000) | st.sampled_from([0, 2**64, 10**400]),
+    scenario=valid_scenarios,
+)
+def test_soak_with_arbitrary_arguments(ticks: Any, every: Any, scenario: Scenario) -> None:
+    """``_core.soak`` on a valid scenario with arbitrary ``ticks`` and ``every``: a report
+    with no non-finite tick unless a fault stopped the controllers, or a TeleopError (a
+    plain TypeError for an argument of the wrong Python type)."""
+    out = call_t(_core.soak, scenario.to_dict(), ticks, every)
+    if refused(out):
+        return
+    assert isinstance(out, dict)
+    assert out["non_finite_ticks"] == 0 or out["fault"] is not None, out["fault"]
