@@ -9,7 +9,7 @@ use teleop_core::control::master::MasterOutputs;
 use teleop_core::control::packet::{
     Echo, FeedbackPacket as CoreFeedback, ForwardPacket as CoreForward, AUX,
 };
-use teleop_core::control::safety::{Guard, Watchdog};
+use teleop_core::control::safety::Supervisor;
 use teleop_core::control::slave::SlaveOutputs;
 use teleop_core::sim::system::{simulate as core_simulate, Event};
 
@@ -533,16 +533,15 @@ impl Master {
         let d = PyDict::new(py);
         d.set_item("packets_rejected", self.0.rejected())?;
         if let Some(m) = self.0.a1() {
-            fill_safety(&d, m.guard(), m.watchdog())?;
+            fill_safety(&d, m.supervisor())?;
             d.set_item("recoveries", m.observer().recoveries())?;
-            d.set_item("health_faults", m.health_faults())?;
         }
         Ok(d)
     }
 }
 
-fn fill_safety(d: &Bound<'_, PyDict>, g: &Guard, w: &Watchdog) -> PyResult<()> {
-    let c = g.counts();
+fn fill_safety(d: &Bound<'_, PyDict>, sup: &Supervisor) -> PyResult<()> {
+    let (c, w) = (sup.guard().counts(), sup.watchdog());
     d.set_item("non_finite", c.non_finite)?;
     d.set_item("out_of_range", c.out_of_range)?;
     d.set_item("frozen", c.frozen)?;
@@ -550,6 +549,7 @@ fn fill_safety(d: &Bound<'_, PyDict>, g: &Guard, w: &Watchdog) -> PyResult<()> {
     d.set_item("reacquired", c.reacquired)?;
     d.set_item("safe_entries", w.entries())?;
     d.set_item("safe_ticks", w.safe_ticks())?;
+    d.set_item("health_faults", sup.health_faults())?;
     Ok(())
 }
 
@@ -606,9 +606,8 @@ impl Slave {
         let d = PyDict::new(py);
         d.set_item("packets_rejected", self.0.rejected())?;
         if let Some(s) = self.0.a1() {
-            fill_safety(&d, s.guard(), s.watchdog())?;
+            fill_safety(&d, s.supervisor())?;
             d.set_item("recoveries", s.observer().recoveries())?;
-            d.set_item("health_faults", s.health_faults())?;
         }
         Ok(d)
     }

@@ -30,7 +30,7 @@ use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
 use crate::control::packet::{receive, FeedbackPacket, ForwardPacket, Receipt, AUX};
-use crate::control::safety::{EstimatorTrip, Guard, Mode, SafetySettings, Screened, Watchdog};
+use crate::control::safety::{tripped, Guard, Mode, SafetySettings, Screened, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
@@ -147,12 +147,7 @@ pub struct Master {
     torque: f64,
     tick: u64,
     out: MasterOutputs,
-    safety: SafetySettings,
-    guard: Guard,
-    watchdog: Watchdog,
-    rejected: u64,
-    health_faults: u64,
-    trip: EstimatorTrip,
+    sup: Supervisor,
 }
 
 impl Master {
@@ -202,12 +197,7 @@ impl Master {
             torque: 0.0,
             tick: 0,
             out: MasterOutputs::default(),
-            safety: settings.safety,
-            guard: Guard::new(&settings.safety),
-            watchdog: Watchdog::new(&settings.safety, dt),
-            rejected: 0,
-            health_faults: 0,
-            trip: EstimatorTrip::new(&settings.safety, dt),
+            sup: Supervisor::new(&settings.safety, dt),
         })
     }
 
@@ -222,30 +212,32 @@ impl Master {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if self.trip.tripped() {
+        if self.sup.trip.tripped() {
             return Err(tripped());
         }
         let mut fresh = false;
         if let Some(p) = packet {
-            let plausible = p.q.abs() <= self.safety.q_range
-                && p.echo.is_none_or(|e| e.q.abs() <= self.safety.q_range);
+            let plausible = p.q.abs() <= self.sup.settings.q_range
+                && p.echo
+                    .is_none_or(|e| e.q.abs() <= self.sup.settings.q_range);
             if !plausible {
-                self.rejected = self.rejected.saturating_add(1);
-            } else if receive(&mut self.held, p, false, &mut self.rejected) == Receipt::Fresh {
+                self.sup.rejected = self.sup.rejected.saturating_add(1);
+            } else if receive(&mut self.held, p, false, &mut self.sup.rejected) == Receipt::Fresh {
                 fresh = true;
                 self.vim.observe(p)?;
             }
         }
-        self.watchdog.heard(fresh);
+        self.sup.watchdog.heard(fresh);
 
         let u_prev = Vector1::new(self.torque);
-        let x = *fuse_guarded(&mut self.ieaob, &mut self.guard, y)?;
+        let x = *fuse_guarded(&mut self.ieaob, &mut self.sup.guard, y)?;
         let (q, qd, m, vv, vc, t_h) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let qdd = self.ieaob.acceleration(&u_prev)?[0];
         let peer_up = self.held.is_none_or(|p| p.link_up);
         let mode = self
+            .sup
             .watchdog
-            .decide(self.tick, peer_up, self.guard.unfused_run());
+            .decide(self.tick, peer_up, self.sup.guard.unfused_run());
         let safe = matches!(mode, Mode::Safe(_));
 
         // (19)–(20): the echo held is the master sample the round trip ago; in the safe
@@ -290,22 +282,15 @@ impl Master {
         // (Not used in the safe state, where it may be non-finite.)
         let law = clamp_torque(if raw.is_finite() { raw } else { 0.0 }, self.torque_limit);
         // The safe state: damping only, no force feedback.
-        let damp = clamp_torque(-self.safety.damping * qd, self.torque_limit);
+        let damp = clamp_torque(-self.sup.settings.damping * qd, self.torque_limit);
         let torque = match mode {
             Mode::Normal => law,
             Mode::Safe(_) => damp,
             Mode::Blend(a) => clamp_torque(a * law + (1.0 - a) * damp, self.torque_limit),
         };
         propagate_recovering(&mut self.ieaob, torque)?;
-        if self.ieaob.check_health().is_some() {
-            self.health_faults += 1;
-        }
-        // Recoveries other than the guard's re-acquisitions: failures.
-        let failures = self.ieaob.recoveries() - self.guard.counts().reacquired
-            + self.vim.observer().recoveries();
-        if self.trip.step(failures) {
-            return Err(tripped());
-        }
+        self.sup
+            .after_propagation(&mut self.ieaob, self.vim.observer().recoveries())?;
         self.torque = torque;
         self.out = MasterOutputs {
             q_hat: q,
@@ -323,7 +308,7 @@ impl Master {
             t_sliding,
             sigma: self.smc.as_ref().map_or(0.0, |s| s.sigma()),
             torque,
-            safe: self.watchdog.state().map_or(0.0, |r| r.code()),
+            safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
             vim: *self.vim.outputs(),
         };
         let out = ForwardPacket {
@@ -332,7 +317,7 @@ impl Master {
             q,
             qd,
             aux: [0.0; AUX],
-            link_up: self.watchdog.link_up(),
+            link_up: self.sup.watchdog.link_up(),
         };
         self.tick += 1;
         Ok((torque, out))
@@ -368,29 +353,14 @@ impl Master {
         self.tick
     }
 
-    /// The measurement guard (its counts).
-    pub fn guard(&self) -> &Guard {
-        &self.guard
-    }
-
-    /// The link watchdog (safe-state entries, ticks, the last entry).
-    pub fn watchdog(&self) -> &Watchdog {
-        &self.watchdog
+    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
     }
 
     /// Packets dropped as implausible.
     pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The estimator trip: once it has fired, every `step` is an error.
-    pub fn trip(&self) -> &EstimatorTrip {
-        &self.trip
-    }
-
-    /// Ticks on which IEAOB_m's health check failed (each followed by its recovery).
-    pub fn health_faults(&self) -> u64 {
-        self.health_faults
+        self.sup.rejected
     }
 }
 
@@ -415,14 +385,6 @@ pub(crate) fn fuse_guarded<'a>(
         ieaob.recover();
     }
     Ok(ieaob.x())
-}
-
-/// The error of a controller whose estimator trip has fired.
-pub(crate) fn tripped() -> Error {
-    Error::numerical(
-        "the controller has stopped: its observers failed repeatedly (docs/faults.md, \
-         the estimator trip); hold the device from its encoder",
-    )
 }
 
 /// Propagate `ieaob` with `torque`; on a numerical failure recover and try once more.

@@ -284,6 +284,91 @@ impl EstimatorTrip {
     }
 }
 
+/// What A1's master and slave each keep for their fault handling: the settings, the
+/// measurement guard, the link watchdog, the estimator trip and the counts of dropped
+/// packets and of health faults.
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    pub(crate) settings: SafetySettings,
+    pub(crate) guard: Guard,
+    pub(crate) watchdog: Watchdog,
+    pub(crate) trip: EstimatorTrip,
+    pub(crate) rejected: u64,
+    pub(crate) health_faults: u64,
+}
+
+impl Supervisor {
+    /// A supervisor with `settings` (validated by the caller) at the tick `dt`.
+    pub fn new(settings: &SafetySettings, dt: f64) -> Self {
+        Self {
+            settings: *settings,
+            guard: Guard::new(settings),
+            watchdog: Watchdog::new(settings, dt),
+            trip: EstimatorTrip::new(settings, dt),
+            rejected: 0,
+            health_faults: 0,
+        }
+    }
+
+    /// After the tick's propagation: check the observer's health (recovering it on a
+    /// fault, counted), then take its recoveries, plus `others` from observers it does
+    /// not own (the VIM's), into the estimator trip. An error once the trip has fired.
+    pub(crate) fn after_propagation(
+        &mut self,
+        ieaob: &mut crate::estimation::ieaob::PhantomJoint1Ieaob,
+        others: u64,
+    ) -> Result<()> {
+        if ieaob.check_health().is_some() {
+            self.health_faults += 1;
+        }
+        // Recoveries other than the guard's re-acquisitions: failures.
+        let failures = ieaob.recoveries() - self.guard.counts().reacquired + others;
+        if self.trip.step(failures) {
+            return Err(tripped());
+        }
+        Ok(())
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &SafetySettings {
+        &self.settings
+    }
+
+    /// The measurement guard (its counts).
+    pub fn guard(&self) -> &Guard {
+        &self.guard
+    }
+
+    /// The link watchdog (safe-state entries, ticks, the last entry).
+    pub fn watchdog(&self) -> &Watchdog {
+        &self.watchdog
+    }
+
+    /// The estimator trip: once it has fired, every `step` is an error.
+    pub fn trip(&self) -> &EstimatorTrip {
+        &self.trip
+    }
+
+    /// Packets dropped as implausible.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// Ticks on which the observer's health check failed (each followed by its
+    /// recovery).
+    pub fn health_faults(&self) -> u64 {
+        self.health_faults
+    }
+}
+
+/// The error of a controller whose estimator trip has fired.
+pub(crate) fn tripped() -> Error {
+    Error::numerical(
+        "the controller has stopped: its observers failed repeatedly (docs/faults.md, \
+         the estimator trip); hold the device from its encoder",
+    )
+}
+
 /// Why a side is in its safe state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SafeReason {

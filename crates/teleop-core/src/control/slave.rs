@@ -15,9 +15,9 @@
 
 use nalgebra::Vector1;
 
-use crate::control::master::{fuse_guarded, propagate_recovering, tripped};
+use crate::control::master::{fuse_guarded, propagate_recovering};
 use crate::control::packet::{receive, Echo, FeedbackPacket, ForwardPacket, Receipt, AUX};
-use crate::control::safety::{EstimatorTrip, Guard, Mode, SafetySettings, Watchdog};
+use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
@@ -99,12 +99,7 @@ pub struct Slave {
     impulse: f64,
     tick: u64,
     out: SlaveOutputs,
-    safety: SafetySettings,
-    guard: Guard,
-    watchdog: Watchdog,
-    rejected: u64,
-    health_faults: u64,
-    trip: EstimatorTrip,
+    sup: Supervisor,
     hold: Option<f64>,
     entries_seen: u64,
 }
@@ -131,12 +126,7 @@ impl Slave {
             impulse: 0.0,
             tick: 0,
             out: SlaveOutputs::default(),
-            safety: settings.safety,
-            guard: Guard::new(&settings.safety),
-            watchdog: Watchdog::new(&settings.safety, dt),
-            rejected: 0,
-            health_faults: 0,
-            trip: EstimatorTrip::new(&settings.safety, dt),
+            sup: Supervisor::new(&settings.safety, dt),
             hold: None,
             entries_seen: 0,
         })
@@ -151,24 +141,25 @@ impl Slave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if self.trip.tripped() {
+        if self.sup.trip.tripped() {
             return Err(tripped());
         }
         let mut fresh = false;
         if let Some(p) = packet {
-            if p.q.abs() > self.safety.q_range {
-                self.rejected = self.rejected.saturating_add(1);
+            if p.q.abs() > self.sup.settings.q_range {
+                self.sup.rejected = self.sup.rejected.saturating_add(1);
             } else {
-                fresh = receive(&mut self.held, p, false, &mut self.rejected) == Receipt::Fresh;
+                fresh = receive(&mut self.held, p, false, &mut self.sup.rejected) == Receipt::Fresh;
             }
         }
-        self.watchdog.heard(fresh);
-        let x = *fuse_guarded(&mut self.ieaob, &mut self.guard, y)?;
+        self.sup.watchdog.heard(fresh);
+        let x = *fuse_guarded(&mut self.ieaob, &mut self.sup.guard, y)?;
         let (q, qd, m, vv, vc, t_e) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let peer_up = self.held.is_none_or(|p| p.link_up);
         let mode = self
+            .sup
             .watchdog
-            .decide(self.tick, peer_up, self.guard.unfused_run());
+            .decide(self.tick, peer_up, self.sup.guard.unfused_run());
         let f = friction(vv, vc, qd, self.ieaob.eps());
         // Before the first master sample: hold the current position.
         let (q_ref, qd_ref) = self.held.map_or((q, 0.0), |p| (p.q, p.qd));
@@ -182,8 +173,8 @@ impl Slave {
         let law = clamp_torque(if raw.is_finite() { raw } else { 0.0 }, self.torque_limit);
         // The safe state: hold the position of entry with the PD, no T̂_e fed forward; a
         // new entry (even during a blend back) takes a new position.
-        if self.watchdog.entries() != self.entries_seen {
-            self.entries_seen = self.watchdog.entries();
+        if self.sup.watchdog.entries() != self.entries_seen {
+            self.entries_seen = self.sup.watchdog.entries();
             self.hold = None;
         }
         let q_hold = match (mode, self.hold) {
@@ -206,14 +197,7 @@ impl Slave {
         let u = Vector1::new(torque);
         let qdd = self.ieaob.acceleration(&u)?;
         propagate_recovering(&mut self.ieaob, torque)?;
-        if self.ieaob.check_health().is_some() {
-            self.health_faults += 1;
-        }
-        // Recoveries other than the guard's re-acquisitions: failures.
-        let failures = self.ieaob.recoveries() - self.guard.counts().reacquired;
-        if self.trip.step(failures) {
-            return Err(tripped());
-        }
+        self.sup.after_propagation(&mut self.ieaob, 0)?;
         self.out = SlaveOutputs {
             q_hat: q,
             qd_hat: qd,
@@ -226,7 +210,7 @@ impl Slave {
             q_ref: self.held.map_or(f64::NAN, |p| p.q),
             qd_ref: self.held.map_or(f64::NAN, |p| p.qd),
             torque,
-            safe: self.watchdog.state().map_or(0.0, |r| r.code()),
+            safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
         };
         let out = FeedbackPacket {
             seq: self.tick,
@@ -242,7 +226,7 @@ impl Slave {
                 q: p.q,
             }),
             aux: [0.0; AUX],
-            link_up: self.watchdog.link_up(),
+            link_up: self.sup.watchdog.link_up(),
         };
         self.impulse += torque * self.dt;
         self.tick += 1;
@@ -269,29 +253,14 @@ impl Slave {
         self.tick
     }
 
-    /// The measurement guard (its counts).
-    pub fn guard(&self) -> &Guard {
-        &self.guard
-    }
-
-    /// The link watchdog (safe-state entries, ticks, the last entry).
-    pub fn watchdog(&self) -> &Watchdog {
-        &self.watchdog
+    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
     }
 
     /// Packets dropped as implausible.
     pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The estimator trip: once it has fired, every `step` is an error.
-    pub fn trip(&self) -> &EstimatorTrip {
-        &self.trip
-    }
-
-    /// Ticks on which IEAOB_s's health check failed (each followed by its recovery).
-    pub fn health_faults(&self) -> u64 {
-        self.health_faults
+        self.sup.rejected
     }
 }
 

@@ -666,14 +666,17 @@ impl System {
                 ("ieaob_m_recoveries", m.observer().recoveries() as f64),
                 ("ieaob_s_recoveries", sl.observer().recoveries() as f64),
                 ("ieaob_v_recoveries", m.vim().observer().recoveries() as f64),
-                ("ieaob_m_health_faults", m.health_faults() as f64),
-                ("ieaob_s_health_faults", sl.health_faults() as f64),
+                (
+                    "ieaob_m_health_faults",
+                    m.supervisor().health_faults() as f64,
+                ),
+                (
+                    "ieaob_s_health_faults",
+                    sl.supervisor().health_faults() as f64,
+                ),
                 ("ieaob_v_health_faults", m.vim().health_faults() as f64),
             ]);
-            for (side, g, w, rejected) in [
-                ("master", m.guard().counts(), m.watchdog(), m.rejected()),
-                ("slave", sl.guard().counts(), sl.watchdog(), sl.rejected()),
-            ] {
+            for (side, sup) in [("master", m.supervisor()), ("slave", sl.supervisor())] {
                 let names: [&'static str; 8] = if side == "master" {
                     [
                         "master_non_finite",
@@ -697,13 +700,14 @@ impl System {
                         "slave_safe_ticks",
                     ]
                 };
+                let (g, w) = (sup.guard().counts(), sup.watchdog());
                 let values = [
                     g.non_finite,
                     g.out_of_range,
                     g.frozen,
                     g.gated,
                     g.reacquired,
-                    rejected,
+                    sup.rejected(),
                     w.entries(),
                     w.safe_ticks(),
                 ];
