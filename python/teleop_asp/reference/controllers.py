@@ -1227,13 +1227,13 @@ class Master:
         (:meth:`FeedbackPacket.valid`), is dropped and counted in ``rejected``; one
         fresher than the one held replaces it and is given to the VIM; the watchdog hears
         whether one did; 2. the guard screens ``y`` and IEAOB_m fuses it if it passes
-        (:func:`fuse_guarded`); the watchdog decides the mode (leaving the safe state
-        restarts the sliding term from ``σ = 0``); 3. the delay observer takes
-        ``u = q̂_m`` and the echo held; 4. the VIM advances, its history gives
-        ``T̂_ve(t − τ̂)``; 5. ``T_fb``; 6. the sliding term (paused in the safe state, its
-        torque held); 7. (24a), clamped; in the safe state ``−damping·q̂̇_m`` instead,
-        blended back over the ramp; IEAOB_m is propagated with it
-        (:func:`propagate_recovering`) and its health checked.
+        (:func:`fuse_guarded`); the watchdog decides the mode; 3. the delay observer
+        takes ``u = q̂_m`` and the echo held (none in the safe state); 4. the VIM
+        advances, its history gives ``T̂_ve(t − τ̂)``; 5. ``T_fb``; 6. the sliding term
+        (off, ``σ = 0``, in the safe state and the blend back); 7. (24a), clamped; in the
+        safe state ``−damping·q̂̇_m`` instead, blended back over the ramp; IEAOB_m is
+        propagated with it (:func:`propagate_recovering`), its health checked and its
+        recoveries taken into the estimator trip.
 
         Parameters
         ----------

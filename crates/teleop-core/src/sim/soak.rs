@@ -292,7 +292,8 @@ fn column(name: &str) -> Result<usize> {
 /// Run the system of `settings` for `ticks` ticks (its own `duration` is ignored),
 /// checking every tick and sampling every `every` ticks (see the [module
 /// documentation](self)). A fault mid-run does not fail the call: it is in
-/// [`SoakReport::fault`], and the controllers' NaN from that tick on count as non-finite.
+/// [`SoakReport::fault`], and the controllers' NaN columns from that tick on (the system's
+/// fault state) count as non-finite.
 ///
 /// Errors: `ticks` not in `1..=`[`MAX_TICKS`] or `every == 0` ([`Error::Input`]); a
 /// comparison controller in `settings` ([`Error::Input`] for `"settings"`); invalid
