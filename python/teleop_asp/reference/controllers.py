@@ -1022,7 +1022,7 @@ class Watchdog:
 
 def fuse_guarded(ieaob: Ieaob, guard: Guard, y: float) -> FloatArray:
     """Screen ``y`` with ``guard`` and fuse it into ``ieaob`` if it passes, re-acquiring
-    first if the guard says so (``master::fuse_guarded``); a numerical failure of the
+    first if the guard says so (``safety::Supervisor::fuse``); a numerical failure of the
     update is recovered from and the reading dropped. Returns the posterior."""
     q_prior = float(ieaob._x[0])
     var = float(ieaob._P[0, 0] + ieaob._R[0, 0])

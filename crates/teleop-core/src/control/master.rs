@@ -30,7 +30,7 @@ use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
 use crate::control::packet::{receive, FeedbackPacket, ForwardPacket, Receipt, AUX};
-use crate::control::safety::{tripped, Guard, Mode, SafetySettings, Screened, Supervisor};
+use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
@@ -230,7 +230,7 @@ impl Master {
         self.sup.watchdog.heard(fresh);
 
         let u_prev = Vector1::new(self.torque);
-        let x = *fuse_guarded(&mut self.ieaob, &mut self.sup.guard, y)?;
+        let x = self.sup.fuse(&mut self.ieaob, y);
         let (q, qd, m, vv, vc, t_h) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let qdd = self.ieaob.acceleration(&u_prev)?[0];
         let peer_up = self.held.is_none_or(|p| p.link_up);
@@ -362,29 +362,6 @@ impl Master {
     pub fn rejected(&self) -> u64 {
         self.sup.rejected
     }
-}
-
-/// Screen `y` with `guard` and fuse it into `ieaob` if it passes (re-acquiring first if
-/// the guard says so); a numerical failure of the update is recovered from
-/// ([`crate::estimation::ieaob::Ieaob::recover`]) and the reading dropped. Returns the
-/// posterior.
-pub(crate) fn fuse_guarded<'a>(
-    ieaob: &'a mut PhantomJoint1Ieaob,
-    guard: &mut Guard,
-    y: f64,
-) -> Result<&'a nalgebra::SVector<f64, 6>> {
-    let q_prior = ieaob.x()[0];
-    let var = ieaob.p()[(0, 0)] + ieaob.r()[(0, 0)];
-    let verdict = guard.screen(y, q_prior, var);
-    if verdict == Screened::Reacquire {
-        ieaob.reacquire(&Vector1::new(y - q_prior));
-    }
-    let fused = matches!(verdict, Screened::Fuse | Screened::Reacquire);
-    let y = Vector1::new(if fused { y } else { f64::NAN });
-    if ieaob.update(&y).is_err() {
-        ieaob.recover();
-    }
-    Ok(ieaob.x())
 }
 
 /// Propagate `ieaob` with `torque`; on a numerical failure recover and try once more.

@@ -310,6 +310,28 @@ impl Supervisor {
         }
     }
 
+    /// Screen the reading `y` with the guard and fuse it into `ieaob` if it passes
+    /// (re-acquiring first if the guard says so); a numerical failure of the update is
+    /// recovered from (`Ieaob::recover`) and the reading dropped. Returns the posterior.
+    pub(crate) fn fuse(
+        &mut self,
+        ieaob: &mut crate::estimation::ieaob::PhantomJoint1Ieaob,
+        y: f64,
+    ) -> nalgebra::SVector<f64, 6> {
+        let q_prior = ieaob.x()[0];
+        let var = ieaob.p()[(0, 0)] + ieaob.r()[(0, 0)];
+        let verdict = self.guard.screen(y, q_prior, var);
+        if verdict == Screened::Reacquire {
+            ieaob.reacquire(&nalgebra::Vector1::new(y - q_prior));
+        }
+        let fused = matches!(verdict, Screened::Fuse | Screened::Reacquire);
+        let y = nalgebra::Vector1::new(if fused { y } else { f64::NAN });
+        if ieaob.update(&y).is_err() {
+            ieaob.recover();
+        }
+        *ieaob.x()
+    }
+
     /// After the tick's propagation: check the observer's health (recovering it on a
     /// fault, counted), then take its recoveries, plus `others` from observers it does
     /// not own (the VIM's), into the estimator trip. An error once the trip has fired.

@@ -15,7 +15,7 @@
 
 use nalgebra::Vector1;
 
-use crate::control::master::{fuse_guarded, propagate_recovering};
+use crate::control::master::propagate_recovering;
 use crate::control::packet::{receive, Echo, FeedbackPacket, ForwardPacket, Receipt, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
@@ -153,7 +153,7 @@ impl Slave {
             }
         }
         self.sup.watchdog.heard(fresh);
-        let x = *fuse_guarded(&mut self.ieaob, &mut self.sup.guard, y)?;
+        let x = self.sup.fuse(&mut self.ieaob, y);
         let (q, qd, m, vv, vc, t_e) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let peer_up = self.held.is_none_or(|p| p.link_up);
         let mode = self
