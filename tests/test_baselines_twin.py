@@ -249,7 +249,12 @@ def quantise(x: float) -> float:
 
 
 def scenario_for(controller: str, variant: int) -> Scenario:
-    s = scenarios.paper_tuned().replace(controller=controller)
+    # The readings here are synthetic (they do not follow the torques), fast enough for the
+    # soft limits to stop a side: those are not twinned (control/limits.rs), so they are
+    # kept out of the comparison with a working range far beyond the motion.
+    s = scenarios.paper_tuned().replace(
+        controller=controller, **{"safety.q_range": 1e3, "safety.q_limit": 999.0}
+    )
     if variant == 1:
         # Not the defaults, to check every field of Common is taken from the scenario
         # (torque limits low enough that every baseline saturates on both sides).

@@ -155,7 +155,9 @@ def _compare(
     assert set(oa) == set(ob)
     # The safe state and what the fault handling counted are decisions: exact.
     assert oa["safe"] == ob["safe"], (k, oa["safe"], ob["safe"])
-    assert rust.counters() == twin.counters(), (k, rust.counters(), twin.counters())
+    # (The soft limits' count of inconsistent readings is not twinned: control/limits.rs.)
+    counts = {k: v for k, v in rust.counters().items() if k != "inconsistent"}
+    assert counts == twin.counters(), (k, counts, twin.counters())
     for key in oa:
         w.see(key, oa[key], ob[key], k, extra.get(key, 0.0))
     for i, (a, b) in enumerate(zip(np.asarray(rust.x), twin.x, strict=True)):
@@ -355,7 +357,7 @@ def safeties(draw: st.DrawFn) -> dict[str, Any]:
     """Half the time the defaults (which a run of 300 ticks hardly triggers); else a short
     ``t_max`` (5–40 ticks: the watchdog enters and leaves the safe state within the run,
     and each side tells the other with ``link_up``), a ramp, a damping, and now and then a
-    tight ``q_range``, a small ``chi2``/``gate_floor``/``reacquire`` and ``frozen_ticks``
+    small ``chi2``/``gate_floor``/``reacquire`` and ``frozen_ticks``
     (the guard refuses, re-acquires and freezes readings, and a sensor fault follows)."""
     if draw(st.booleans()):
         return {}
@@ -364,7 +366,10 @@ def safeties(draw: st.DrawFn) -> dict[str, Any]:
         "t_max": draw(st.floats(5e-3, 40e-3)),
         "damping": draw(st.sampled_from([0.0, 0.01, 0.05])),
         "ramp": draw(st.sampled_from([0.0, 3e-3, 0.02, 0.1])),
-        "q_range": draw(st.sampled_from([math.pi, math.pi, 0.15])),
+        # (A consistent reading beyond q_range now stops the side: the soft limits of
+        # control/limits.rs, not twinned. The guard's out-of-range refusals are left to
+        # glitches, tests/test_faults.py.)
+        "q_range": draw(st.sampled_from([math.pi, 2.0])),
         "chi2": draw(st.sampled_from([1.0, 4.0])) if tight else 25.0,
         "gate_floor": draw(st.sampled_from([0.0, 1e-4, 1e-3])) if tight else 0.05,
         "reacquire": draw(st.sampled_from([20, 5, 1])),

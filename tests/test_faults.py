@@ -206,11 +206,19 @@ def test_a_short_nan_dropout_is_skipped_without_a_safe_state() -> None:
 
 def test_a_long_sensor_loss_enters_the_sensor_safe_state() -> None:
     # 0.5 s of NaN from the slave's encoder while it presses on the wall: after t_max of
-    # readings not fused the slave holds, and resumes with the first good reading.
+    # readings not fused the slave applies no torque (it never drives the motor from the
+    # observer's prediction, docs/faults.md), so the wall pushes it back while the observer
+    # predicts it still pressing: the first good readings are gated until the observer
+    # re-acquires, `reacquire` ticks after the fault ends.
     r = run(**sensor("slave", "nan", 7.0, 7.5))
     assert_sound(r)
     (w,) = safe_windows(r, "slave")
-    assert w == (pytest.approx(7.25, abs=2 * DT), pytest.approx(7.5, abs=2 * DT), "safe:sensor")
+    reacquire = r.scenario.safety.reacquire
+    assert w[0] == pytest.approx(7.25, abs=2 * DT) and w[2] == "safe:sensor"
+    assert 7.5 - 2 * DT <= w[1] <= 7.5 + (reacquire + 2) * DT
+    t = np.asarray(r.t)
+    blind = (t >= 7.25 + 2 * DT) & (t < 7.5)
+    assert np.all(np.asarray(r.t_s_cmd)[blind] == 0.0)
     assert r.counters["slave_non_finite"] == 500
     assert not safe_windows(r, "master")
 

@@ -956,12 +956,17 @@ def test_huge_ints_as_floats_are_refused(
 
 
 def test_slave_far_beyond_the_wall() -> None:
-    """A valid scenario (``slave_device.q0 = 72.5``): no NaN before the fault tick.
+    """The slave's observer 72.5 rad from the joint: no NaN before the fault tick.
 
     On an earlier build ``m_sd_s`` was NaN one tick before the fault (the slave IEAOB's
-    ``P`` lost definiteness first); kept as a regression test.
+    ``P`` lost definiteness first), with the joint itself started at 72.5 rad, which the
+    validation now refuses (outside the working range, ``safety.q_limit``); the observer's
+    ``x0`` keeps the mismatch. Kept as a regression test.
     """
-    s = SHORT.replace(**{"slave_device.q0": 72.5})
+    with pytest.raises(ta.ConfigError) as e:
+        SHORT.replace(**{"slave_device.q0": 72.5})
+    assert e.value.field == "slave_device.q0"
+    s = SHORT.replace(**{"ieaob_s.x0": [-72.5, 0.0, 4e-3, -1.2e-3, 0.8e-3, 0.0]})
     _check_run(ta.Teleop(s).run())
 
 

@@ -226,7 +226,8 @@ def test_tau_errors_only_where_an_echo_is_held(s: Scenario, arrays: Arrays) -> N
 
 def test_parameter_errors_against_each_side() -> None:
     # binary-exact values, so the relative errors are exact
-    s = scenario(slave_device=Device(m=0.25, v_v=-0.5, v_c=0.125))
+    # (the safe states' damping must exceed the slave's negative viscous term)
+    s = scenario(slave_device=Device(m=0.25, v_v=-0.5, v_c=0.125), **{"safety.damping": 0.75})
     a = synthetic(s)
     a["m_hat_s"][-1] = 0.3125  # +25 %
     a["vv_hat_s"][-1] = -0.25  # -50 %

@@ -40,14 +40,40 @@ def test_defaults_validate_and_hold_the_stated_values() -> None:
     assert s.operator.intent.times == list(FIG4_TIMES)
     assert s.operator.intent.positions == list(FIG4_POSITIONS)
     assert len(FIG4_TIMES) == len(FIG4_POSITIONS) == 14
-    assert s.ieaob_s == Observer.tuned() and s.ieaob_s.x0 is None
-    assert s.delay_observer == DelayObserverCfg.tuned()
+    # the defaults are paper_tuned's, field by field, but for the name
+    assert dataclasses.replace(s, name="paper_tuned") == scenarios.paper_tuned()
+    for name in ("ieaob_m", "ieaob_s", "ieaob_v", "delay_observer", "smc"):
+        assert getattr(s, name) == getattr(scenarios.paper_tuned(), name), name
+    assert s.ieaob_s.x0 is None and s.ieaob_s.learn_gate == scenarios.TUNED_LEARN_GATE
+    assert s.delay_observer == dataclasses.replace(
+        DelayObserverCfg.tuned(), r=scenarios.TUNED_DELAY_R
+    )
+    assert s.smc.phi == scenarios.TUNED_PHI
     # defaults are not shared between instances
     a, b = Scenario(), Scenario()
     a.operator.intent.times.append(19.0)
     a.ieaob_m.q[0] = 1.0
     assert b.operator.intent.times == list(FIG4_TIMES)
     assert b.ieaob_m.q[0] == 1e-14
+
+
+def test_a_partial_file_is_a_change_of_paper_tuned() -> None:
+    # Issue 11: a partial file used a third set of observer settings, neither paper's nor
+    # paper_tuned's, which ran away against a stiffer wall. Every gap, at any depth, is
+    # filled from paper_tuned.
+    s = Scenario.from_toml('name = "partial"\n[wall]\nk_e = 4.0\n')
+    assert s == scenarios.paper_tuned().replace(name="partial", **{"wall.k_e": 4.0})
+    s = Scenario.from_toml("[ieaob_s]\nr = 1e-8\n[smc]\nk_l = 2.0\n")
+    tuned = scenarios.paper_tuned()
+    assert s.ieaob_s == dataclasses.replace(tuned.ieaob_s, r=1e-8)
+    assert s.ieaob_v == tuned.ieaob_v and s.smc == dataclasses.replace(tuned.smc, k_l=2.0)
+    assert Scenario.from_dict({"delay_observer": {"order": 2}}).delay_observer == (
+        tuned.delay_observer
+    )
+    # A part replaced by a dict fills its gaps from the defaults at that path too.
+    r = scenarios.paper().replace(ieaob_s={"r": 1e-8})
+    assert r.ieaob_s == dataclasses.replace(tuned.ieaob_s, r=1e-8)
+    assert r.ieaob_m == scenarios.paper().ieaob_m
 
 
 def test_printed_observer_settings() -> None:
@@ -227,6 +253,21 @@ BAD: list[tuple[dict[str, Any], str]] = [
     ({"vim.max_catchup": 2**32}, "vim.max_catchup"),
     ({"ieaob_s.refractory": 2**32}, "ieaob_s.refractory"),
     ({"vim.contact_threshold": NAN}, "vim.contact_threshold"),
+    # the soft limits and where the devices start (docs/faults.md)
+    ({"safety.q_limit": 0.0}, "safety.q_limit"),
+    ({"safety.q_limit": 4.0}, "safety.q_limit"),  # beyond q_range = π
+    ({"safety.q_limit": NAN}, "safety.q_limit"),
+    ({"slave_device.q0": 1.5}, "slave_device.q0"),
+    ({"master_device.q0": -1.01}, "master_device.q0"),
+    ({"master_device.qd0": 15.0}, "master_device.qd0"),  # 15²·5e-3/(2·0.5) = 1.125
+    ({"master_device.q0": 0.5, "master_device.qd0": 11.0}, "master_device.qd0"),
+    ({"slave_device.q0": 0.9, "wall.position": 0.2}, "slave_device.q0"),  # pressed in
+    ({"safety.damping": 1.5e-3}, "safety.damping"),  # not > -v_v = 1.5e-3
+    ({"slave_device.v_v": -0.02}, "safety.damping"),
+    ({"wall.k_e": 6e5}, "wall.k_e"),  # k h²/m = 6e5·1e-8/5e-3 = 1.2
+    ({"wall.b_e": 60.0}, "wall.b_e"),
+    ({"operator.k_h": 6e5}, "operator.k_h"),
+    ({"operator.b_h": 60.0}, "operator.b_h"),
 ]  # fmt: skip
 
 
@@ -405,9 +446,12 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
 @given(
-    k_e=st.floats(min_value=0.0, allow_infinity=False),
-    position=finite,
-    v_v=finite,
+    # within what the validation accepts: a wall the integrator resolves at every dt drawn,
+    # the slave (at 0) never starting pressed into it harder than its motor pushes, a
+    # viscous term the safe states' damping (0.01) outweighs
+    k_e=st.floats(min_value=0.0, max_value=1e3),
+    position=st.floats(min_value=-5e-4, allow_nan=False, allow_infinity=False),
+    v_v=st.floats(min_value=-5e-3, allow_nan=False, allow_infinity=False),
     dt=st.floats(min_value=1e-6, max_value=1e-2),
     seed=st.integers(min_value=0, max_value=2**63 - 1),
     positions=st.lists(finite, min_size=14, max_size=14),

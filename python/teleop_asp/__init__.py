@@ -23,7 +23,7 @@ from ._core import (
 )
 from .batch import monte_carlo, runs
 from .compare import Comparison, compare, delay_sweep, stiffness_sweep
-from .errors import ConfigError, InputError, NumericalError, TeleopError
+from .errors import ConfigError, InputError, NumericalError, SafetyError, TeleopError
 from .run import Run, Teleop, load
 from .scenario import (
     Channel,
@@ -65,6 +65,7 @@ __all__ = [
     "Operator",
     "Run",
     "Safety",
+    "SafetyError",
     "Scenario",
     "Slave",
     "Smc",

@@ -6,7 +6,7 @@ Every error the Rust core reports reaches Python as one of these; all derive fro
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "NumericalError", "TeleopError"]
+__all__ = ["ConfigError", "InputError", "NumericalError", "SafetyError", "TeleopError"]
 
 
 class TeleopError(Exception):
@@ -67,3 +67,36 @@ class InputError(TeleopError, ValueError):
 
 class NumericalError(TeleopError, ArithmeticError):
     """A numerical failure, e.g. a covariance that is not positive definite."""
+
+
+class SafetyError(TeleopError):
+    """A side stopped for good by its soft limits, or after its controller failed.
+
+    Raised by ``Master.step`` / ``Slave.step`` on the tick a side stops and on every tick
+    after; the device is then held with ``Master.hold(y)`` / ``Slave.hold(y)``
+    (``docs/faults.md``).
+
+    Parameters
+    ----------
+    message : str
+        Which side, why, the reading and the limit.
+    side : str or None, optional
+        ``"master"`` or ``"slave"``.
+    reason : str or None, optional
+        ``"soft_limit"`` (its braking distance would pass ``safety.q_limit``),
+        ``"out_of_range"`` (a consistent reading beyond ``safety.q_range``) or
+        ``"controller"``.
+
+    Attributes
+    ----------
+    side : str or None
+    reason : str or None
+    """
+
+    side: str | None
+    reason: str | None
+
+    def __init__(self, message: str, *, side: str | None = None, reason: str | None = None):
+        super().__init__(message)
+        self.side = side
+        self.reason = reason

@@ -478,7 +478,7 @@ class Observer:
     learn_gate : float or None
         Beyond the paper: learn ``M``, ``v_v``, ``v_c`` only while ``|T̂_ext|`` is below this
         (N·m, >= 0) and the detector rests; above it they are held (docs/ieaob.md).
-        ``None``: always learn (the paper's filter).
+        ``None``: always learn (the paper's filter; ``false`` in TOML, which has no null).
     contact_q_t : float or None
         Beyond the paper: the per-tick variance of ``T_ext`` while the parameters are held
         (>= 0), in place of ``q[5]``: against a wall the external torque moves with the
@@ -942,8 +942,8 @@ class TdpaCfg:
 
 @dataclass
 class Safety:
-    """A1's measurement guard and link watchdog (``docs/faults.md``), shared by the master
-    and the slave.
+    """A1's measurement guard and link watchdog, and every controller's soft limits
+    (``docs/faults.md``), shared by the master and the slave.
 
     Parameters
     ----------
@@ -951,11 +951,19 @@ class Safety:
         Silence (no fresh packet) after which a side enters its safe state (s, > 0;
         ``inf``: never).
     damping : float
-        The master's damping in the safe state (N·m·s/rad, >= 0).
+        The master's damping in the safe state, and either side's on the last consistent
+        velocity when no reading can be trusted (N·m·s/rad, > ``-v_v`` of both devices:
+        the printed plant's negative viscous term makes a joint left alone speed up).
     ramp : float
         Time to blend from the safe torque back to the law's on resuming (s, >= 0).
     q_range : float
         Largest plausible ``|position|`` of a reading or a packet (rad, > 0).
+    q_limit : float
+        The working range ``|q| <= q_limit`` of both joints (rad, ``0 < q_limit < q_range``),
+        for every controller: a side whose joint, braking at full torque, would not stop
+        inside it (``|q| + q̇²/(2 τ_lim/M) > q_limit`` moving outwards) stops for good and
+        its device is held; so does one whose joint is found beyond ``q_range``. 1 rad, about
+        the turn of a Phantom's base joint.
     chi2 : float
         χ² gate on a reading's normalised innovation (> 0; ``inf``: off).
     gate_floor : float
@@ -978,6 +986,7 @@ class Safety:
     damping: float = 0.01
     ramp: float = 0.1
     q_range: float = math.pi
+    q_limit: float = 1.0
     chi2: float = 25.0
     gate_floor: float = 0.05
     reacquire: int = 20
@@ -990,6 +999,11 @@ class Safety:
         _nonneg(_join(at, "damping"), self.damping)
         _nonneg(_join(at, "ramp"), self.ramp)
         _positive(_join(at, "q_range"), self.q_range)
+        _positive(_join(at, "q_limit"), self.q_limit)
+        if not self.q_limit < self.q_range:
+            raise _refuse(
+                _join(at, "q_limit"), self.q_limit, f"must be < q_range = {self.q_range!r}"
+            )
         if not self.chi2 > 0.0:
             raise _refuse(_join(at, "chi2"), self.chi2, "must be > 0 (inf allowed)")
         _nonneg(_join(at, "gate_floor"), self.gate_floor)
@@ -999,6 +1013,83 @@ class Safety:
             raise _refuse(
                 _join(at, "recovery_limit"), self.recovery_limit, "must be > 0 (inf allowed)"
             )
+
+
+# --- the defaults: the paper's experiment with the tuned observers ----------------------
+#
+# A Scenario's defaults are ``teleop_asp.scenarios.paper_tuned()`` (but for its name): the
+# paper's plant, operator, wall and channels, whose parts default to those values already,
+# and the observer and sliding-mode settings below, the one place they are stated. A file
+# or dict that leaves a setting out takes it from here, so a partial scenario is a change
+# of ``paper_tuned``, never a third set of settings (``docs/scenarios.md``).
+
+#: ``paper_tuned``: per-tick variance of ``T_e`` in the slave and VIM observers. The tuned
+#: default ``1e-12`` suits force *steps* (the jump detector re-opens the variance); a wall
+#: spring changes ``T_e`` with the joint's own motion, which a slower random walk cannot
+#: follow, and the velocity estimate then takes the difference (docs/scenarios.md).
+TUNED_Q_T = 1e-10
+#: ``paper_tuned``: learning gate of the slave and VIM observers, N·m (docs/ieaob.md).
+TUNED_LEARN_GATE = 5e-3
+#: ``paper_tuned``: initial variance of the master observer's parameters: the master's
+#: model is known exactly (section IV.A), and with ``T_h`` unknown its inertia is not
+#: identifiable (the operator's torque and ``M q̈`` cannot be told apart).
+TUNED_MASTER_P0_PARAMS = 1e-14
+#: ``paper_tuned``: the sliding term's boundary layer, N·m·s.
+TUNED_PHI = 0.01
+#: ``paper_tuned``: variance of the delay observer's echo (rad²), the paper's ``R_t``. The
+#: freshest-packet receiver makes the round trip jump by tens of ms from tick to tick, so
+#: the echo of a moving master misses the model by ``|q̇| δτ`` ≈ 0.5 rad/s × 20 ms = 0.01 rad;
+#: with the default 1e-6 (1 mrad) the change detector reads that jitter as delay jumps
+#: (~150 re-acquisitions a run instead of ~1, docs/scenarios.md).
+TUNED_DELAY_R = 1e-4
+#: ``paper_tuned``: the observers' measurement variance, that of the encoder's uniform
+#: quantisation ``Δ²/12`` (rad²), ``Δ`` the default encoder step (1.47e-8 for 4.2e-4 rad).
+TUNED_R = Device().encoder_resolution ** 2 / 12.0
+
+
+def tuned_observers() -> tuple[Observer, Observer, Observer]:
+    """The tuned IEAOB settings of the master, the slave and the VIM (the defaults).
+
+    The tuned defaults of :class:`teleop_asp.Ieaob` with, for the master, the parameters'
+    initial variance :data:`TUNED_MASTER_P0_PARAMS`, for all three the measurement
+    variance :data:`TUNED_R`, and for the slave and the VIM,
+    ``Q_T =`` :data:`TUNED_Q_T` and the learning gate :data:`TUNED_LEARN_GATE`.
+
+    Returns
+    -------
+    tuple of Observer
+        ``(ieaob_m, ieaob_s, ieaob_v)``, new objects on every call.
+    """
+    base = dataclasses.replace(Observer.tuned(), r=TUNED_R)
+    p0 = list(base.p0)
+    p0[2:5] = [TUNED_MASTER_P0_PARAMS] * 3
+    master = dataclasses.replace(base, p0=p0)
+    q = list(base.q)
+    q[5] = TUNED_Q_T
+    slave = dataclasses.replace(base, q=q, learn_gate=TUNED_LEARN_GATE)
+    return master, slave, dataclasses.replace(slave, q=list(q))
+
+
+def tuned_delay_observer() -> DelayObserverCfg:
+    """The tuned delay observer (the default): the defaults of
+    :class:`teleop_asp.DelayObserver` with the echo variance :data:`TUNED_DELAY_R`.
+
+    Returns
+    -------
+    DelayObserverCfg
+    """
+    return dataclasses.replace(DelayObserverCfg.tuned(), r=TUNED_DELAY_R)
+
+
+def tuned_smc() -> Smc:
+    """The tuned sliding mode (the default): the paper's gains, a boundary layer
+    :data:`TUNED_PHI`.
+
+    Returns
+    -------
+    Smc
+    """
+    return Smc(enabled=True, k_l=1.2, k_s=1.2, phi=TUNED_PHI)
 
 
 # --- the scenario -----------------------------------------------------------------------
@@ -1072,11 +1163,11 @@ class Scenario:
     forward: Channel = field(default_factory=Channel)
     feedback: Channel = field(default_factory=Channel)
     gains: Gains = field(default_factory=Gains)
-    smc: Smc = field(default_factory=Smc)
-    ieaob_m: Observer = field(default_factory=Observer)
-    ieaob_s: Observer = field(default_factory=Observer)
-    ieaob_v: Observer = field(default_factory=Observer)
-    delay_observer: DelayObserverCfg = field(default_factory=DelayObserverCfg)
+    smc: Smc = field(default_factory=lambda: tuned_smc())
+    ieaob_m: Observer = field(default_factory=lambda: tuned_observers()[0])
+    ieaob_s: Observer = field(default_factory=lambda: tuned_observers()[1])
+    ieaob_v: Observer = field(default_factory=lambda: tuned_observers()[2])
+    delay_observer: DelayObserverCfg = field(default_factory=lambda: tuned_delay_observer())
     vim: Vim = field(default_factory=Vim)
     a2: CdobCfg = field(default_factory=CdobCfg)
     a3: RbfnnCfg = field(default_factory=RbfnnCfg)
@@ -1138,6 +1229,65 @@ class Scenario:
             v = getattr(self.delay_observer, name)
             if v < self.dt:
                 raise _refuse(f"delay_observer.{name}", v, f"must be >= dt = {self.dt!r}")
+        self._check_start()
+
+    def _get(self, key: str) -> Any:
+        obj: Any = self
+        for part in key.split("."):
+            obj = getattr(obj, part)
+        return obj
+
+    def _check_start(self) -> None:
+        """The devices start inside the working range, the safe states are passive and the
+        integrator resolves the wall and the operator (the core checks the same)."""
+        for side in ("master_device", "slave_device"):
+            d: Device = getattr(self, side)
+            if not self.safety.damping > -d.v_v:
+                raise _refuse(
+                    "safety.damping",
+                    self.safety.damping,
+                    f"must be > -{side}.v_v = {-d.v_v!r}: with less, a safe state that "
+                    "damps leaves the active joint to speed up",
+                )
+            reach = abs(d.q0)
+            if d.q0 * d.qd0 >= 0.0:
+                reach += d.qd0**2 * d.m / (2.0 * d.torque_limit)
+            if reach > self.safety.q_limit:
+                name = "q0" if abs(d.q0) > self.safety.q_limit else "qd0"
+                raise _refuse(
+                    f"{side}.{name}",
+                    getattr(d, name),
+                    f"the joint must start where it can stop inside safety.q_limit = "
+                    f"{self.safety.q_limit!r} (it would stop at {reach!r} rad)",
+                )
+        # The devices' semi-implicit Euler resolves a spring k and a damper b on inertia m
+        # over a substep h while k h²/m <= 1 and b h/m <= 1 (stable to 4 and 2).
+        for spring, damper, side in (
+            ("wall.k_e", "wall.b_e", "slave_device"),
+            ("operator.k_h", "operator.b_h", "master_device"),
+        ):
+            d = getattr(self, side)
+            h = self.dt / d.substeps
+            for name, ratio, what in (
+                (spring, self._get(spring) * h * h / d.m, "k h²/m"),
+                (damper, self._get(damper) * h / d.m, "b h/m"),
+            ):
+                if ratio > 1.0:
+                    raise _refuse(
+                        name,
+                        self._get(name),
+                        f"too stiff for the simulation: {what} = {ratio!r} > 1 with h = dt / "
+                        f"{side}.substeps and m = {side}.m; raise {side}.substeps",
+                    )
+        s, w = self.slave_device, self.wall
+        if w.k_e * (s.q0 - w.position) > s.torque_limit:
+            raise _refuse(
+                "slave_device.q0",
+                s.q0,
+                f"the slave must not start pressed into the wall harder than its motor can "
+                f"push (k_e (q0 - position) = {w.k_e * (s.q0 - w.position)!r} N·m > "
+                f"torque_limit = {s.torque_limit!r})",
+            )
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a nested dict of builtins, keyed by the field names.
@@ -1161,7 +1311,8 @@ class Scenario:
         Parameters
         ----------
         d : mapping
-            As :meth:`to_dict` returns; missing keys (at any level) take their defaults.
+            As :meth:`to_dict` returns; missing keys (at any level) take the defaults of
+            ``Scenario()``, which are ``paper_tuned``'s.
 
         Returns
         -------
@@ -1182,14 +1333,16 @@ class Scenario:
         """The scenario as TOML text, one table per part.
 
         Floats are written with ``repr``, so :meth:`from_toml` gives back the same scenario
-        exactly; ``x0 = None`` is omitted (it is the default).
+        exactly. TOML has no null: a ``None`` is left out where it is the default
+        (``x0 = None``) and written as ``false`` where it is not (``learn_gate = false``,
+        the paper's filter, whose default is ``paper_tuned``'s gate).
 
         Returns
         -------
         str
         """
         lines = ["# teleop-asp scenario"]
-        _write_table(lines, "", self.to_dict())
+        _write_table(lines, "", self.to_dict(), Scenario().to_dict())
         return "\n".join(lines) + "\n"
 
     @classmethod
@@ -1199,7 +1352,7 @@ class Scenario:
         Parameters
         ----------
         text : str
-            TOML text; missing keys take their defaults.
+            TOML text; missing keys take the defaults of ``Scenario()`` (``paper_tuned``'s).
 
         Returns
         -------
@@ -1260,7 +1413,8 @@ class Scenario:
             Settings by name or dotted path, a list item by index in the last part:
             ``s.replace(seed=4)``, ``s.replace(**{"wall.k_e": 3.0, "ieaob_s.q[5]": 1e-10})``.
             A part may be replaced whole, by an instance or by a dict of its fields (the
-            fields the dict leaves out take their defaults, not their current values).
+            fields the dict leaves out take the defaults of ``Scenario()`` at that path, not
+            their current values).
 
         Returns
         -------
@@ -1395,15 +1549,22 @@ def _field_names(cls: type) -> list[str]:
 
 
 def _coerce(
-    tp: Any, value: Any, at: str, *, plain: bool = False, instances: bool = False
+    tp: Any,
+    value: Any,
+    at: str,
+    *,
+    plain: bool = False,
+    instances: bool = False,
+    default: Any = None,
 ) -> Any:
     """``value`` as type ``tp`` (a part class, float, int, bool, str, list[float] or
     ``list[float] | None``), or a ConfigError naming ``at``.
 
     A part is accepted as an instance (``plain=False``: returned as is after checking its
     fields; ``plain=True``: as a dict) or, unless ``instances``, as a mapping of its fields
-    (unknown keys refused, missing ones default). Integers are accepted for floats, never
-    bools for numbers.
+    (unknown keys refused, missing ones taken from ``default``, the part as the defaults of
+    a :class:`Scenario` hold it at ``at``; without one, from ``tp()``). Integers are
+    accepted for floats, never bools for numbers.
     """
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         hints = _hints(tp)
@@ -1425,8 +1586,9 @@ def _coerce(
                     field=_join(at, str(unknown[0])),
                     value=_text(value[unknown[0]]),
                 )
-            kw = {k: _coerce(hints[k], v, _join(at, k)) for k, v in value.items()}
-            obj = tp(**kw)
+            obj = copy.deepcopy(default) if isinstance(default, tp) else tp()
+            for k, v in value.items():
+                setattr(obj, k, _coerce(hints[k], v, _join(at, k), default=getattr(obj, k)))
             return _coerce(tp, obj, at, plain=True) if plain else obj
         raise _refuse(at, value, f"must be a table of {tp.__name__} settings")
     if tp is float:
@@ -1455,8 +1617,8 @@ def _coerce(
         if isinstance(value, (list, tuple)):
             return [_coerce(args[0], v, f"{at}[{i}]") for i, v in enumerate(value)]
         raise _refuse(at, value, "must be a list of numbers")
-    if type(None) in args:  # X | None
-        if value is None:
+    if type(None) in args:  # X | None; ``false`` is None too (TOML has no null)
+        if value is None or value is False:
             return None
         (inner,) = (a for a in args if a is not type(None))
         return _coerce(inner, value, at, plain=plain)
@@ -1464,6 +1626,14 @@ def _coerce(
 
 
 _KEY = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
+
+
+def _default_at(parts: Sequence[str]) -> Any:
+    """The part a default :class:`Scenario` holds at the dotted path ``parts`` (valid)."""
+    obj: Any = Scenario()
+    for part in parts:
+        obj = getattr(obj, part)
+    return obj
 
 
 def _set_path(root: Scenario, key: str, value: Any) -> None:
@@ -1494,8 +1664,10 @@ def _set_path(root: Scenario, key: str, value: Any) -> None:
             obj = getattr(obj, name)
         elif index is None:
             # checked first, copied after: a value that cannot be copied (a generator, say)
-            # is refused as of the wrong type, not a TypeError of deepcopy
-            setattr(obj, name, copy.deepcopy(_coerce(tp, value, key)))
+            # is refused as of the wrong type, not a TypeError of deepcopy. A part given as a
+            # dict fills its gaps from the defaults of a Scenario at this path.
+            default = _default_at(parts) if dataclasses.is_dataclass(tp) else None
+            setattr(obj, name, copy.deepcopy(_coerce(tp, value, key, default=default)))
         else:
             items = getattr(obj, name)
             i = int(index)
@@ -1573,13 +1745,21 @@ def _toml_value(v: Any) -> str:
     raise TypeError(f"cannot write {v!r} to TOML")
 
 
-def _write_table(lines: list[str], at: str, d: Mapping[str, Any]) -> None:
-    """Append ``d`` as the table ``at``: its values first, then its sub-tables."""
+def _write_table(
+    lines: list[str], at: str, d: Mapping[str, Any], defaults: Mapping[str, Any]
+) -> None:
+    """Append ``d`` as the table ``at``: its values first, then its sub-tables. TOML has no
+    null: a ``None`` is written as ``false`` where the default (``defaults``, the same
+    table of ``Scenario().to_dict()``) is not ``None``, and left out where it is."""
     if at:
         lines.extend(("", f"[{at}]"))
     for k, v in d.items():
-        if v is not None and not isinstance(v, Mapping):
+        if isinstance(v, Mapping):
+            continue
+        if v is not None:
             lines.append(f"{k} = {_toml_value(v)}")
+        elif defaults.get(k) is not None:
+            lines.append(f"{k} = false")
     for k, v in d.items():
         if isinstance(v, Mapping):
-            _write_table(lines, _join(at, k), v)
+            _write_table(lines, _join(at, k), v, defaults.get(k, {}))

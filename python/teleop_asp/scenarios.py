@@ -2,29 +2,52 @@
 
 ``paper`` runs section IV.A's settings as printed (DESIGN §5); ``paper_tuned`` runs the same
 plant, operator, wall and channels with the observer settings that work. Both are reported,
-neither hidden. The tuned settings live in one place, :func:`tuned_observers` and the two
-functions below it.
+neither hidden. The tuned settings live in one place, :mod:`teleop_asp.scenario`
+(``tuned_observers`` and the two functions below it, re-exported here), because they are the
+defaults of every :class:`~teleop_asp.scenario.Scenario`: ``Scenario()`` is ``paper_tuned()``
+but for its name, and a scenario file that leaves settings out takes them from it.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 from .errors import ConfigError
 from .scenario import (
+    TUNED_DELAY_R,
+    TUNED_LEARN_GATE,
+    TUNED_MASTER_P0_PARAMS,
+    TUNED_PHI,
+    TUNED_Q_T,
+    TUNED_R,
     Channel,
     Delay,
     DelayObserverCfg,
-    Device,
     Gains,
     Observer,
     Scenario,
     Smc,
     Wall,
+    tuned_delay_observer,
+    tuned_observers,
+    tuned_smc,
 )
 
-__all__ = ["available", "get", "paper", "paper_tuned"]
+__all__ = [
+    "TUNED_DELAY_R",
+    "TUNED_LEARN_GATE",
+    "TUNED_MASTER_P0_PARAMS",
+    "TUNED_PHI",
+    "TUNED_Q_T",
+    "TUNED_R",
+    "available",
+    "get",
+    "paper",
+    "paper_tuned",
+    "tuned_delay_observer",
+    "tuned_observers",
+    "tuned_smc",
+]
 
 
 def _paper_channel() -> Channel:
@@ -75,80 +98,6 @@ def paper(seed: int = 0) -> Scenario:
     s.smc = Smc(enabled=True, k_l=1.2, k_s=1.2, phi=0.0)
     s.validate()
     return s
-
-
-# --- the tuned settings: the one place to adjust them -----------------------------------
-
-
-#: ``paper_tuned``: per-tick variance of ``T_e`` in the slave and VIM observers. The tuned
-#: default ``1e-12`` suits force *steps* (the jump detector re-opens the variance); a wall
-#: spring changes ``T_e`` with the joint's own motion, which a slower random walk cannot
-#: follow, and the velocity estimate then takes the difference (docs/scenarios.md).
-TUNED_Q_T = 1e-10
-#: ``paper_tuned``: learning gate of the slave and VIM observers, N·m (docs/ieaob.md).
-TUNED_LEARN_GATE = 5e-3
-#: ``paper_tuned``: initial variance of the master observer's parameters: the master's
-#: model is known exactly (section IV.A), and with ``T_h`` unknown its inertia is not
-#: identifiable (the operator's torque and ``M q̈`` cannot be told apart).
-TUNED_MASTER_P0_PARAMS = 1e-14
-#: ``paper_tuned``: the sliding term's boundary layer, N·m·s.
-TUNED_PHI = 0.01
-#: ``paper_tuned``: variance of the delay observer's echo (rad²), the paper's ``R_t``. The
-#: freshest-packet receiver makes the round trip jump by tens of ms from tick to tick, so
-#: the echo of a moving master misses the model by ``|q̇| δτ`` ≈ 0.5 rad/s × 20 ms = 0.01 rad;
-#: with the default 1e-6 (1 mrad) the change detector reads that jitter as delay jumps
-#: (~150 re-acquisitions a run instead of ~1, docs/scenarios.md).
-TUNED_DELAY_R = 1e-4
-#: ``paper_tuned``: the observers' measurement variance, that of the encoder's uniform
-#: quantisation ``Δ²/12`` (rad²), ``Δ`` the default encoder step (1.47e-8 for 4.2e-4 rad).
-TUNED_R = Device().encoder_resolution ** 2 / 12.0
-
-
-def tuned_observers() -> tuple[Observer, Observer, Observer]:
-    """The tuned IEAOB settings of the master, the slave and the VIM.
-
-    The tuned defaults of :class:`teleop_asp.Ieaob` with, for the master, the parameters'
-    initial variance :data:`TUNED_MASTER_P0_PARAMS`, for all three the measurement
-    variance :data:`TUNED_R`, and for the slave and the VIM,
-    ``Q_T =`` :data:`TUNED_Q_T` and the learning gate :data:`TUNED_LEARN_GATE`.
-
-    Returns
-    -------
-    tuple of Observer
-        ``(ieaob_m, ieaob_s, ieaob_v)``.
-    """
-    base = dataclasses.replace(Observer.tuned(), r=TUNED_R)
-    p0 = list(base.p0)
-    p0[2:5] = [TUNED_MASTER_P0_PARAMS] * 3
-    master = dataclasses.replace(base, p0=p0)
-    q = list(base.q)
-    q[5] = TUNED_Q_T
-    slave = dataclasses.replace(base, q=q, learn_gate=TUNED_LEARN_GATE)
-    return master, slave, dataclasses.replace(slave, q=list(q))
-
-
-def tuned_delay_observer() -> DelayObserverCfg:
-    """The tuned delay observer: the defaults of :class:`teleop_asp.DelayObserver` with the
-    echo variance :data:`TUNED_DELAY_R`.
-
-    Returns
-    -------
-    DelayObserverCfg
-    """
-    return dataclasses.replace(DelayObserverCfg.tuned(), r=TUNED_DELAY_R)
-
-
-def tuned_smc() -> Smc:
-    """The tuned sliding mode: the paper's gains, a boundary layer :data:`TUNED_PHI`.
-
-    Returns
-    -------
-    Smc
-    """
-    return Smc(enabled=True, k_l=1.2, k_s=1.2, phi=TUNED_PHI)
-
-
-# ----------------------------------------------------------------------------------------
 
 
 def paper_tuned(seed: int = 0) -> Scenario:

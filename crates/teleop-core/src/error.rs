@@ -26,6 +26,41 @@ pub enum Error {
         /// What failed.
         reason: String,
     },
+    /// A safety stop: a side stopped for good and its device is to be held
+    /// (`crate::control::limits`). Built without allocating, on the tick it happens.
+    Safety {
+        /// `"master"` or `"slave"`.
+        side: &'static str,
+        /// Why: [`Safety::SoftLimit`] or [`Safety::OutOfRange`].
+        why: Safety,
+    },
+}
+
+/// Why a side stopped ([`Error::Safety`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Safety {
+    /// At `q` (rad) moving at `qd` (rad/s) the joint cannot stop, braking at full torque,
+    /// before `reach` (rad), past the working range `q_limit` (rad).
+    SoftLimit {
+        /// Position, rad.
+        q: f64,
+        /// Velocity, rad/s.
+        qd: f64,
+        /// Where it would stop, rad.
+        reach: f64,
+        /// The working range, rad.
+        q_limit: f64,
+    },
+    /// A reading `q` (rad) consistent with the joint's motion lies beyond `q_range` (rad):
+    /// the joint is out of range.
+    OutOfRange {
+        /// The reading, rad.
+        q: f64,
+        /// The plausible range, rad.
+        q_range: f64,
+    },
+    /// The side's controller failed (the run's fault says how).
+    Controller,
 }
 
 /// Result type of the core.
@@ -92,6 +127,28 @@ impl fmt::Display for Error {
             } => write!(f, "invalid setting {field} = {value}: {reason}"),
             Error::Input { field, reason } => write!(f, "invalid input {field}: {reason}"),
             Error::Numerical { reason } => write!(f, "numerical failure: {reason}"),
+            Error::Safety { side, why } => {
+                write!(f, "safety stop: {side} ")?;
+                match why {
+                    Safety::SoftLimit {
+                        q,
+                        qd,
+                        reach,
+                        q_limit,
+                    } => write!(
+                        f,
+                        "soft limit: at q = {q:.4} rad, q̇ = {qd:.3} rad/s it cannot stop before \
+                         {reach:.4} rad, past q_limit = {q_limit} rad"
+                    )?,
+                    Safety::OutOfRange { q, q_range } => write!(
+                        f,
+                        "joint out of range: a reading of {q:.4} rad, consistent with the \
+                         joint's motion, lies beyond q_range = {q_range} rad"
+                    )?,
+                    Safety::Controller => write!(f, "stopped: its controller failed")?,
+                }
+                write!(f, "; the device is held (docs/faults.md)")
+            }
         }
     }
 }

@@ -69,12 +69,30 @@ fn direct_force_reflection_fails_where_a1_holds() {
     let a1 = simulate(&s).unwrap();
     let dfr = simulate(&direct(s)).unwrap();
     assert!(max_abs(col(&a1, "q_m")) < 0.6);
+    assert!(a1.fault.is_none());
+    // Direct reflection oscillates until a joint would leave the working range (1 rad):
+    // the soft limits stop both sides, and the devices are held within 0.3 rad past it.
     assert!(
-        max_abs(col(&dfr, "q_m")) > 1.0 || max_abs(col(&dfr, "q_s")) > 1.0,
-        "direct reflection stayed bounded: {} {}",
-        max_abs(col(&dfr, "q_m")),
-        max_abs(col(&dfr, "q_s"))
+        matches!(
+            dfr.fault,
+            Some((
+                _,
+                teleop_core::Error::Safety {
+                    why: teleop_core::error::Safety::SoftLimit { .. },
+                    ..
+                }
+            ))
+        ),
+        "{:?}",
+        dfr.fault
     );
+    for name in ["q_m", "q_s"] {
+        assert!(
+            max_abs(col(&dfr, name)) < 1.3,
+            "{name}: {}",
+            max_abs(col(&dfr, name))
+        );
+    }
 }
 
 #[test]

@@ -16,6 +16,7 @@ const ERRORS_MODULE: &str = "teleop_asp.errors";
 static CONFIG_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static INPUT_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 static NUMERICAL_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static SAFETY_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
 
 /// Nothing to add to the module: the classes live in `teleop_asp.errors`. Kept so that
 /// every family registers the same way.
@@ -44,7 +45,8 @@ fn build(
 }
 
 /// The Python exception for a core error: `Config` → `ConfigError(msg, field=, value=)`,
-/// `Input` → `InputError(msg, field=)`, `Numerical` → `NumericalError(msg)`.
+/// `Input` → `InputError(msg, field=)`, `Numerical` → `NumericalError(msg)`, `Safety` →
+/// `SafetyError(msg, side=, reason=)`.
 pub fn core_err(py: Python<'_>, e: Error) -> PyErr {
     let msg = e.to_string();
     match &e {
@@ -59,7 +61,28 @@ pub fn core_err(py: Python<'_>, e: Error) -> PyErr {
             build(py, &INPUT_ERROR, "InputError", msg, &[("field", field)])
         }
         Error::Numerical { .. } => build(py, &NUMERICAL_ERROR, "NumericalError", msg, &[]),
+        Error::Safety { side, why } => build(
+            py,
+            &SAFETY_ERROR,
+            "SafetyError",
+            msg,
+            &[
+                ("side", side),
+                ("reason", stop_reason(Some(*why)).unwrap_or("")),
+            ],
+        ),
     }
+}
+
+/// The name of a stop reason: `"soft_limit"`, `"out_of_range"`, `"controller"`; `None` for
+/// a side that runs.
+pub fn stop_reason(why: Option<teleop_core::error::Safety>) -> Option<&'static str> {
+    use teleop_core::error::Safety;
+    why.map(|w| match w {
+        Safety::SoftLimit { .. } => "soft_limit",
+        Safety::OutOfRange { .. } => "out_of_range",
+        Safety::Controller => "controller",
+    })
 }
 
 /// An `InputError` for argument `field`.

@@ -512,6 +512,20 @@ impl Master {
         master_outputs(py, self.0.outputs())
     }
 
+    /// The torque that holds the master once its controller has stopped (step raised
+    /// SafetyError, or any error): damping from consistent readings, the brake at the
+    /// working range, nothing when no reading can be trusted (docs/faults.md). Calling it
+    /// stops the controller for good.
+    fn hold(&mut self, #[pyo3(from_py_with = y_arg)] y: f64) -> f64 {
+        self.0.hold(y)
+    }
+
+    /// Why the master stopped ("soft_limit", "out_of_range", "controller"), or None.
+    #[getter]
+    fn stopped(&self) -> Option<&'static str> {
+        crate::errors::stop_reason(self.0.stopped())
+    }
+
     /// IEAOB_m's state estimate [q, qd, M, v_v, v_c, T_h], shape (6,); None for a
     /// comparison controller (it has no IEAOB).
     #[getter]
@@ -527,11 +541,12 @@ impl Master {
     }
 
     /// What the controller's fault handling counted (docs/faults.md): packets_rejected,
-    /// and for A1 non_finite, out_of_range, frozen, gated, reacquired, safe_entries,
+    /// inconsistent (readings the soft limits did not trust), and for A1 non_finite, out_of_range, frozen, gated, reacquired, safe_entries,
     /// safe_ticks, recoveries, health_faults.
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("packets_rejected", self.0.rejected())?;
+        d.set_item("inconsistent", self.0.limits().inconsistent())?;
         if let Some(m) = self.0.a1() {
             fill_safety(&d, m.supervisor())?;
             d.set_item("recoveries", m.observer().recoveries())?;
@@ -587,6 +602,19 @@ impl Slave {
         slave_outputs(py, self.0.outputs())
     }
 
+    /// The torque that holds the slave once its controller has stopped: its position at
+    /// the stop from consistent readings, the brake at the working range, nothing when no
+    /// reading can be trusted (docs/faults.md). Calling it stops the controller for good.
+    fn hold(&mut self, #[pyo3(from_py_with = y_arg)] y: f64) -> f64 {
+        self.0.hold(y)
+    }
+
+    /// Why the slave stopped ("soft_limit", "out_of_range", "controller"), or None.
+    #[getter]
+    fn stopped(&self) -> Option<&'static str> {
+        crate::errors::stop_reason(self.0.stopped())
+    }
+
     /// IEAOB_s's state estimate [q, qd, M, v_v, v_c, T_e], shape (6,); None for a
     /// comparison controller.
     #[getter]
@@ -605,6 +633,7 @@ impl Slave {
     fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
         d.set_item("packets_rejected", self.0.rejected())?;
+        d.set_item("inconsistent", self.0.limits().inconsistent())?;
         if let Some(s) = self.0.a1() {
             fill_safety(&d, s.supervisor())?;
             d.set_item("recoveries", s.observer().recoveries())?;

@@ -48,6 +48,7 @@ from .ieaob import Ieaob
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
+    "BLIND",
     "IMPULSE_MAX",
     "K_IDENTIFIED",
     "MASTER_OUTPUTS",
@@ -71,6 +72,7 @@ __all__ = [
     "Vim",
     "VimSettings",
     "Watchdog",
+    "blind_torque",
     "clamp_torque",
     "friction",
     "fuse_guarded",
@@ -236,8 +238,10 @@ Packet = TypeVar("Packet", ForwardPacket, FeedbackPacket)
 
 
 def hold_freshest(held: Packet | None, p: Packet) -> tuple[Packet | None, bool]:
-    """``packet::hold_freshest``: ``(p, True)`` if ``p`` is fresher (a higher sequence
-    number) than ``held``, else ``(held, False)``."""
+    """``packet::Held::receive`` for a plausible packet of the same stream: ``(p, True)``
+    if ``p`` is fresher (a higher sequence number) than ``held``, else ``(held, False)``.
+    The sequence window and the resynchronisation on foreign packets are not twinned: they
+    are bookkeeping, tested in Rust (``packet.rs``)."""
     if held is None or p.seq > held.seq:
         return p, True
     return held, False
@@ -755,6 +759,9 @@ class SafetySettings:
         Time to blend back from the safe torque to the law's, s (>= 0).
     q_range : float
         Largest plausible ``|position|`` of a reading or a packet, rad (> 0).
+    q_limit : float
+        The working range of the soft limits, rad (``0 < q_limit < q_range``; the limits
+        themselves, ``control/limits.rs``, are bookkeeping tested in Rust, not twinned).
     chi2 : float
         χ² gate on a reading's normalised innovation (> 0; ``inf`` turns it off).
     gate_floor : float
@@ -772,6 +779,7 @@ class SafetySettings:
     damping: float = 0.01
     ramp: float = 0.1
     q_range: float = math.pi
+    q_limit: float = 1.0
     chi2: float = 25.0
     gate_floor: float = 0.05
     reacquire: int = 20
@@ -785,6 +793,11 @@ class SafetySettings:
         _checks.nonnegative(f"{prefix}.damping", self.damping)
         _checks.nonnegative(f"{prefix}.ramp", self.ramp)
         _checks.positive(f"{prefix}.q_range", self.q_range)
+        _checks.positive(f"{prefix}.q_limit", self.q_limit)
+        if not self.q_limit < self.q_range:
+            raise _checks._refuse(
+                f"{prefix}.q_limit", self.q_limit, f"must be < q_range = {self.q_range}"
+            )
         if not self.chi2 > 0.0:
             raise _checks._refuse(f"{prefix}.chi2", self.chi2, "must be > 0")
         _checks.nonnegative(f"{prefix}.gate_floor", self.gate_floor)
@@ -1037,6 +1050,23 @@ def fuse_guarded(ieaob: Ieaob, guard: Guard, y: float) -> FloatArray:
     return ieaob.x
 
 
+#: Longest time, s, a safe state damps the last fused velocity (``limits::BLIND``).
+BLIND = 1.0
+
+
+def blind_torque(
+    safety: SafetySettings, dt: float, unfused_run: int, qd_last: float
+) -> float | None:
+    """``Supervisor::blind``: ``None`` when this tick's reading was fused; else the safe
+    torque without one, ``−damping·qd_last`` for up to ``min(t_max, BLIND)`` of unfused
+    readings, then 0."""
+    if unfused_run == 0:
+        return None
+    if float(unfused_run) <= min(safety.t_max, BLIND) / dt:
+        return -safety.damping * qd_last
+    return 0.0
+
+
 def propagate_recovering(ieaob: Ieaob, torque: float) -> None:
     """Propagate ``ieaob`` with ``torque``; on a failure recover and try once more
     (``master::propagate_recovering``)."""
@@ -1203,6 +1233,7 @@ class Master:
         self.held: FeedbackPacket | None = None
         self.torque = 0.0
         self.tick = 0
+        self.last_fused_qd = 0.0
         self.guard = Guard(self.safety)
         self.watchdog = Watchdog(self.safety, dt)
         self.trip = EstimatorTrip(self.safety, dt)
@@ -1274,6 +1305,8 @@ class Master:
         u_prev = self.torque
         x = fuse_guarded(self.ieaob, self.guard, y)
         q, qd, m, vv, vc, t_h = (float(v) for v in x)
+        if self.guard.unfused_run == 0:
+            self.last_fused_qd = qd
         qdd = self.ieaob.acceleration(u_prev)
         held = self.held
         peer_up = held is None or held.link_up
@@ -1314,8 +1347,12 @@ class Master:
         if not math.isfinite(raw) and not safe:
             raise NumericalError("master torque is not finite")
         law = clamp_torque(raw if math.isfinite(raw) else 0.0, self.torque_limit)
-        # The safe state: damping only, no force feedback.
-        damp = clamp_torque(-self.safety.damping * qd, self.torque_limit)
+        # The safe state: damping only, no force feedback; without a fused reading, no
+        # torque from the prediction.
+        blind = blind_torque(self.safety, self.dt, self.guard.unfused_run, self.last_fused_qd)
+        damp = clamp_torque(
+            -self.safety.damping * qd if blind is None else blind, self.torque_limit
+        )
         if mode.kind == "normal":
             torque = law
         elif mode.kind == "safe":
@@ -1405,6 +1442,7 @@ class Slave:
         self.held: ForwardPacket | None = None
         self.impulse = 0.0
         self.tick = 0
+        self.last_fused_qd = 0.0
         self.guard = Guard(self.safety)
         self.watchdog = Watchdog(self.safety, dt)
         self.trip = EstimatorTrip(self.safety, dt)
@@ -1464,6 +1502,8 @@ class Slave:
         self.watchdog.heard(fresh)
         x = fuse_guarded(self.ieaob, self.guard, y)
         q, qd, m, vv, vc, t_e = (float(v) for v in x)
+        if self.guard.unfused_run == 0:
+            self.last_fused_qd = qd
         held = self.held
         peer_up = held is None or held.link_up
         mode = self.watchdog.decide(self.tick, peer_up, self.guard.unfused_run)
@@ -1486,8 +1526,10 @@ class Slave:
             q_hold = self.hold
         else:
             q_hold = q if self.hold is None else self.hold
+        blind = blind_torque(self.safety, self.dt, self.guard.unfused_run, self.last_fused_qd)
         hold = clamp_torque(
-            self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f, self.torque_limit
+            self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f if blind is None else blind,
+            self.torque_limit,
         )
         if mode.kind == "normal":
             torque = law

@@ -1,11 +1,15 @@
 //! Any controller pair behind one per-tick interface: A1 (or direct force reflection) and
-//! the comparison controllers of [`crate::control::baselines`], chosen at run time.
+//! the comparison controllers of [`crate::control::baselines`], chosen at run time, each
+//! behind the soft limits of [`crate::control::limits`], which watch the encoder readings
+//! independently of the controller and stop it for good when its joint would leave the
+//! working range; the stopped side is then held with `hold`.
 
 use crate::control::baselines::cdob::{CdobMaster, CdobSettings, CdobSlave};
 use crate::control::baselines::rbfnn::{RbfnnMaster, RbfnnSettings, RbfnnSlave};
 use crate::control::baselines::tdpa::{TdpaMaster, TdpaSettings, TdpaSlave};
 use crate::control::baselines::wave::{WaveMaster, WaveSettings, WaveSlave};
 use crate::control::baselines::Common;
+use crate::control::limits::{HoldKind, Limits, Stop};
 use crate::control::master::{Master, MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::{Slave, SlaveOutputs, SlaveSettings};
@@ -36,21 +40,28 @@ pub struct Baseline {
 }
 
 macro_rules! dispatch {
-    ($self:expr, $c:ident => $body:expr) => {
+    ($ty:ident, $self:expr, $c:ident => $body:expr) => {
         match $self {
-            Self::A1($c) => $body,
-            Self::Cdob($c) => $body,
-            Self::Rbfnn($c) => $body,
-            Self::Wave($c) => $body,
-            Self::Tdpa($c) => $body,
+            $ty::A1($c) => $body,
+            $ty::Cdob($c) => $body,
+            $ty::Rbfnn($c) => $body,
+            $ty::Wave($c) => $body,
+            $ty::Tdpa($c) => $body,
         }
     };
 }
 
-/// The master side of any controller.
+/// The master side of any controller, behind its soft limits.
+#[derive(Debug, Clone)]
+pub struct AnyMaster {
+    ctl: MasterCtl,
+    limits: Limits,
+}
+
+/// The master controller itself.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
-pub enum AnyMaster {
+enum MasterCtl {
     /// A1 or direct force reflection.
     A1(Master),
     /// A2.
@@ -64,61 +75,110 @@ pub enum AnyMaster {
 }
 
 impl AnyMaster {
-    /// A1's master from its settings, or the baseline's if `baseline` is given.
+    /// A1's master from its settings, or the baseline's if `baseline` is given; the soft
+    /// limits from A1's `safety`, model inertia (`ieaob.x0[2]`) and torque limit, which
+    /// every controller shares.
     pub fn new(a1: MasterSettings, baseline: Option<&Baseline>) -> Result<Self> {
-        Ok(match baseline {
-            None => Self::A1(Master::new(a1)?),
+        // Checked after the controller, which names its own settings (the limits share
+        // them).
+        let limits = Limits::new(
+            "master",
+            HoldKind::Damp,
+            &a1.safety,
+            a1.ieaob.x0[2],
+            a1.torque_limit,
+            0.0,
+            a1.ieaob.dt,
+        )
+        .map_err(|e| e.prefixed("master"));
+        let ctl = match baseline {
+            None => MasterCtl::A1(Master::new(a1)?),
             Some(b) => match &b.kind {
-                BaselineKind::Cdob(s) => Self::Cdob(CdobMaster::new(s, &b.common)?),
-                BaselineKind::Rbfnn(s) => Self::Rbfnn(RbfnnMaster::new(s, &b.common)?),
-                BaselineKind::Wave(s) => Self::Wave(WaveMaster::new(s, &b.common)?),
-                BaselineKind::Tdpa(s) => Self::Tdpa(TdpaMaster::new(s, &b.common)?),
+                BaselineKind::Cdob(s) => MasterCtl::Cdob(CdobMaster::new(s, &b.common)?),
+                BaselineKind::Rbfnn(s) => MasterCtl::Rbfnn(RbfnnMaster::new(s, &b.common)?),
+                BaselineKind::Wave(s) => MasterCtl::Wave(WaveMaster::new(s, &b.common)?),
+                BaselineKind::Tdpa(s) => MasterCtl::Tdpa(TdpaMaster::new(s, &b.common)?),
             },
+        };
+        Ok(Self {
+            ctl,
+            limits: limits?,
         })
     }
 
-    /// One tick (see [`Master::step`]).
+    /// One tick (see [`Master::step`]), behind the soft limits: once they stop the side
+    /// (an [`crate::Error::Safety`]) or the controller fails, every later tick is an error too, and
+    /// the device is to be held with [`AnyMaster::hold`].
     pub fn step(
         &mut self,
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        dispatch!(self, c => c.step(y, packet))
+        self.limits.check(y)?;
+        let r = dispatch!(MasterCtl, &mut self.ctl, c => c.step(y, packet));
+        if r.is_err() {
+            self.limits.stop_for_controller();
+        }
+        r
+    }
+
+    /// The torque that holds a stopped master from reading `y` (damping, the brake at
+    /// the working range; [`crate::control::limits`]).
+    pub fn hold(&mut self, y: f64) -> f64 {
+        self.limits.stop_for_controller();
+        self.limits.hold(y)
+    }
+
+    /// Why the side stopped, `None` while it runs.
+    pub fn stopped(&self) -> Option<Stop> {
+        self.limits.stopped()
+    }
+
+    /// The soft limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
     }
 
     /// This tick's outputs (NaN where the controller has no such value).
     pub fn outputs(&self) -> &MasterOutputs {
-        dispatch!(self, c => c.outputs())
+        dispatch!(MasterCtl, &self.ctl, c => c.outputs())
     }
 
     /// The freshest slave packet held.
     pub fn held(&self) -> Option<&FeedbackPacket> {
-        dispatch!(self, c => c.held())
+        dispatch!(MasterCtl, &self.ctl, c => c.held())
     }
 
     /// Ticks done.
     pub fn tick(&self) -> u64 {
-        dispatch!(self, c => c.tick())
+        dispatch!(MasterCtl, &self.ctl, c => c.tick())
     }
 
     /// Packets dropped as implausible.
     pub fn rejected(&self) -> u64 {
-        dispatch!(self, c => c.rejected())
+        dispatch!(MasterCtl, &self.ctl, c => c.rejected())
     }
 
     /// A1's master, if this is A1.
     pub fn a1(&self) -> Option<&Master> {
-        match self {
-            Self::A1(m) => Some(m),
+        match &self.ctl {
+            MasterCtl::A1(m) => Some(m),
             _ => None,
         }
     }
 }
 
-/// The slave side of any controller.
+/// The slave side of any controller, behind its soft limits.
+#[derive(Debug, Clone)]
+pub struct AnySlave {
+    ctl: SlaveCtl,
+    limits: Limits,
+}
+
+/// The slave controller itself.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
-pub enum AnySlave {
+enum SlaveCtl {
     /// A1's slave (also direct force reflection's).
     A1(Slave),
     /// A2.
@@ -132,52 +192,91 @@ pub enum AnySlave {
 }
 
 impl AnySlave {
-    /// A1's slave from its settings, or the baseline's if `baseline` is given.
+    /// A1's slave from its settings, or the baseline's if `baseline` is given; the soft
+    /// limits as [`AnyMaster::new`], the hold's position gain the slave's `K_p`.
     pub fn new(a1: SlaveSettings, baseline: Option<&Baseline>) -> Result<Self> {
-        Ok(match baseline {
-            None => Self::A1(Slave::new(a1)?),
+        // Checked after the controller, which names its own settings (the limits share
+        // them).
+        let limits = Limits::new(
+            "slave",
+            HoldKind::Position,
+            &a1.safety,
+            a1.ieaob.x0[2],
+            a1.torque_limit,
+            a1.gains.k_p,
+            a1.ieaob.dt,
+        )
+        .map_err(|e| e.prefixed("slave"));
+        let ctl = match baseline {
+            None => SlaveCtl::A1(Slave::new(a1)?),
             Some(b) => match &b.kind {
-                BaselineKind::Cdob(s) => Self::Cdob(CdobSlave::new(s, &b.common)?),
-                BaselineKind::Rbfnn(s) => Self::Rbfnn(RbfnnSlave::new(s, &b.common)?),
-                BaselineKind::Wave(s) => Self::Wave(WaveSlave::new(s, &b.common)?),
-                BaselineKind::Tdpa(s) => Self::Tdpa(TdpaSlave::new(s, &b.common)?),
+                BaselineKind::Cdob(s) => SlaveCtl::Cdob(CdobSlave::new(s, &b.common)?),
+                BaselineKind::Rbfnn(s) => SlaveCtl::Rbfnn(RbfnnSlave::new(s, &b.common)?),
+                BaselineKind::Wave(s) => SlaveCtl::Wave(WaveSlave::new(s, &b.common)?),
+                BaselineKind::Tdpa(s) => SlaveCtl::Tdpa(TdpaSlave::new(s, &b.common)?),
             },
+        };
+        Ok(Self {
+            ctl,
+            limits: limits?,
         })
     }
 
-    /// One tick (see [`Slave::step`]).
+    /// One tick (see [`Slave::step`]), behind the soft limits (see [`AnyMaster::step`]).
     pub fn step(
         &mut self,
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        dispatch!(self, c => c.step(y, packet))
+        self.limits.check(y)?;
+        let r = dispatch!(SlaveCtl, &mut self.ctl, c => c.step(y, packet));
+        if r.is_err() {
+            self.limits.stop_for_controller();
+        }
+        r
+    }
+
+    /// The torque that holds a stopped slave from reading `y` (its position at the stop,
+    /// the brake at the working range; [`crate::control::limits`]).
+    pub fn hold(&mut self, y: f64) -> f64 {
+        self.limits.stop_for_controller();
+        self.limits.hold(y)
+    }
+
+    /// Why the side stopped, `None` while it runs.
+    pub fn stopped(&self) -> Option<Stop> {
+        self.limits.stopped()
+    }
+
+    /// The soft limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
     }
 
     /// This tick's outputs (NaN where the controller has no such value).
     pub fn outputs(&self) -> &SlaveOutputs {
-        dispatch!(self, c => c.outputs())
+        dispatch!(SlaveCtl, &self.ctl, c => c.outputs())
     }
 
     /// The freshest master packet held.
     pub fn held(&self) -> Option<&ForwardPacket> {
-        dispatch!(self, c => c.held())
+        dispatch!(SlaveCtl, &self.ctl, c => c.held())
     }
 
     /// Ticks done.
     pub fn tick(&self) -> u64 {
-        dispatch!(self, c => c.tick())
+        dispatch!(SlaveCtl, &self.ctl, c => c.tick())
     }
 
     /// Packets dropped as implausible.
     pub fn rejected(&self) -> u64 {
-        dispatch!(self, c => c.rejected())
+        dispatch!(SlaveCtl, &self.ctl, c => c.rejected())
     }
 
     /// A1's slave, if this is A1.
     pub fn a1(&self) -> Option<&Slave> {
-        match self {
-            Self::A1(s) => Some(s),
+        match &self.ctl {
+            SlaveCtl::A1(s) => Some(s),
             _ => None,
         }
     }

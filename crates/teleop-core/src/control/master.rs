@@ -29,7 +29,7 @@
 use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
-use crate::control::packet::{receive, FeedbackPacket, ForwardPacket, Receipt, AUX};
+use crate::control::packet::{FeedbackPacket, ForwardPacket, Held, Receipt, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
@@ -143,7 +143,7 @@ pub struct Master {
     vim: Vim,
     smc: Option<SlidingMode>,
     line: DelayLine,
-    held: Option<FeedbackPacket>,
+    held: Held<FeedbackPacket>,
     torque: f64,
     tick: u64,
     out: MasterOutputs,
@@ -193,7 +193,7 @@ impl Master {
             vim,
             smc,
             line,
-            held: None,
+            held: Held::new(),
             torque: 0.0,
             tick: 0,
             out: MasterOutputs::default(),
@@ -222,7 +222,7 @@ impl Master {
                     .is_none_or(|e| e.q.abs() <= self.sup.settings.q_range);
             if !plausible {
                 self.sup.rejected = self.sup.rejected.saturating_add(1);
-            } else if receive(&mut self.held, p, false, &mut self.sup.rejected) == Receipt::Fresh {
+            } else if self.held.receive(p, false, &mut self.sup.rejected) == Receipt::Fresh {
                 fresh = true;
                 self.vim.observe(p)?;
             }
@@ -281,8 +281,12 @@ impl Master {
         }
         // (Not used in the safe state, where it may be non-finite.)
         let law = clamp_torque(if raw.is_finite() { raw } else { 0.0 }, self.torque_limit);
-        // The safe state: damping only, no force feedback.
-        let damp = clamp_torque(-self.sup.settings.damping * qd, self.torque_limit);
+        // The safe state: damping only, no force feedback; without a fused reading, no
+        // torque from the prediction (`Supervisor::blind`).
+        let damp = clamp_torque(
+            self.sup.blind().unwrap_or(-self.sup.settings.damping * qd),
+            self.torque_limit,
+        );
         let torque = match mode {
             Mode::Normal => law,
             Mode::Safe(_) => damp,

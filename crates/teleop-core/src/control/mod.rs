@@ -10,6 +10,7 @@
 pub mod any;
 pub mod asp;
 pub mod baselines;
+pub mod limits;
 pub mod master;
 pub mod packet;
 pub mod safety;

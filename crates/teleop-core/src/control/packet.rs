@@ -37,59 +37,116 @@ pub const PACKET_MAX: f64 = 1e6;
 /// a torque of 0.5 N·m (the impulse grows with the run, so [`PACKET_MAX`] would not do).
 pub const IMPULSE_MAX: f64 = 1e9;
 
-/// Keep `p` in `held` if it is fresher (a higher sequence number) than what is held, as
-/// every controller's receiver does. Returns whether it was kept.
-pub fn hold_freshest<P: Sequenced>(held: &mut Option<P>, p: &P) -> bool {
-    let fresher = held.is_none_or(|h| p.seq() > h.seq());
-    if fresher {
-        *held = Some(*p);
-    }
-    fresher
-}
+/// Largest step of sequence number, either way, between a packet and the one held that a
+/// receiver takes as part of the same stream: `1000` packets, one second at 1 kHz. A packet
+/// further ahead is not taken as fresher (one forged or damaged sequence number would
+/// otherwise stand above every genuine packet for good), one further behind not as a
+/// stale duplicate: both are *foreign*, dropped and counted, until [`RESYNC_RUN`] of them
+/// in a row agree with each other ([`Held`]).
+pub const SEQ_WINDOW: u64 = 1000;
 
-/// What a receiver did with a packet ([`receive`]).
+/// Consecutive foreign packets, each within [`SEQ_WINDOW`] ahead of the one before, after
+/// which a receiver resynchronises on them: a peer that restarted (its sequence from 0),
+/// or a stream back after an outage longer than the window (`10`, 10 ms at 1 kHz).
+pub const RESYNC_RUN: u32 = 10;
+
+/// What a receiver did with a packet ([`Held::receive`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Receipt {
     /// Fresher than the one held: it is held now.
     Fresh,
-    /// No fresher than the one held: ignored.
+    /// No fresher than the one held (a duplicate, or overtaken): ignored.
     Old,
-    /// Implausible ([`Sequenced::valid`]): dropped and counted.
+    /// Implausible ([`Sequenced::valid`]), or its sequence number out of the window of
+    /// the one held ([`SEQ_WINDOW`]): dropped and counted.
     Rejected,
 }
 
-/// The receiver of every controller: drop `p` if it is not [`Sequenced::valid`]
-/// (counting it in `rejected`), else [`hold_freshest`]. A corrupted packet never stops a
-/// controller; it is as if it had been lost.
-pub fn receive<P: Sequenced>(
-    held: &mut Option<P>,
-    p: &P,
-    aux: bool,
-    rejected: &mut u64,
-) -> Receipt {
-    if !p.valid(aux) {
-        *rejected = rejected.saturating_add(1);
-        Receipt::Rejected
-    } else if hold_freshest(held, p) {
-        Receipt::Fresh
-    } else {
-        Receipt::Old
+/// The freshest packet a receiver holds, every controller's: a packet replaces it when
+/// its sequence number is higher, by at most [`SEQ_WINDOW`]; an implausible one is dropped
+/// as if lost; a *foreign* one (beyond the window either way) is dropped too, and a run
+/// of [`RESYNC_RUN`] consistent foreign packets resynchronises the receiver on them. It
+/// dereferences to the `Option<P>` held. Allocates nothing.
+#[derive(Debug, Clone, Copy)]
+pub struct Held<P> {
+    packet: Option<P>,
+    /// The last foreign sequence number and the run of consistent ones ending with it.
+    candidate: Option<(u64, u32)>,
+    foreign: u64,
+    resyncs: u64,
+}
+
+impl<P> Default for Held<P> {
+    fn default() -> Self {
+        Self {
+            packet: None,
+            candidate: None,
+            foreign: 0,
+            resyncs: 0,
+        }
     }
 }
 
-/// `packet` if it is plausible ([`Sequenced::valid`]); an implausible one is counted in
-/// `rejected` and dropped, as if it had been lost.
-pub fn screen<'a, P: Sequenced>(
-    packet: Option<&'a P>,
-    aux: bool,
-    rejected: &mut u64,
-) -> Option<&'a P> {
-    let p = packet?;
-    if p.valid(aux) {
-        Some(p)
-    } else {
+impl<P> core::ops::Deref for Held<P> {
+    type Target = Option<P>;
+
+    fn deref(&self) -> &Option<P> {
+        &self.packet
+    }
+}
+
+impl<P: Sequenced> Held<P> {
+    /// Nothing held yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Take `p` (see the type's documentation): an implausible packet (with `aux`, its
+    /// controller-specific values checked too) or a foreign one is counted in `rejected`.
+    pub fn receive(&mut self, p: &P, aux: bool, rejected: &mut u64) -> Receipt {
+        if !p.valid(aux) {
+            *rejected = rejected.saturating_add(1);
+            return Receipt::Rejected;
+        }
+        let Some(h) = &self.packet else {
+            self.packet = Some(*p);
+            return Receipt::Fresh;
+        };
+        let (s, held) = (p.seq(), h.seq());
+        if s > held && s - held <= SEQ_WINDOW {
+            self.packet = Some(*p);
+            self.candidate = None;
+            return Receipt::Fresh;
+        }
+        if s <= held && held - s <= SEQ_WINDOW {
+            return Receipt::Old;
+        }
+        // Foreign: beyond the window of the stream held.
+        self.foreign = self.foreign.saturating_add(1);
+        let run = match self.candidate {
+            Some((c, n)) if s > c && s - c <= SEQ_WINDOW => n + 1,
+            _ => 1,
+        };
+        if run >= RESYNC_RUN {
+            self.packet = Some(*p);
+            self.candidate = None;
+            self.resyncs += 1;
+            return Receipt::Fresh;
+        }
+        self.candidate = Some((s, run));
         *rejected = rejected.saturating_add(1);
-        None
+        Receipt::Rejected
+    }
+
+    /// Packets dropped for a sequence number beyond the window (each also counted in the
+    /// receiver's `rejected`).
+    pub fn foreign(&self) -> u64 {
+        self.foreign
+    }
+
+    /// Times the receiver resynchronised on a run of foreign packets.
+    pub fn resyncs(&self) -> u64 {
+        self.resyncs
     }
 }
 

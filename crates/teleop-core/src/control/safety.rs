@@ -32,6 +32,14 @@
 //!   K_v q̂̇_s + T̂_f`, and no `T̂_e` fed forward (nothing pushes on the environment on
 //!   the strength of an estimate no one is commanding).
 //!
+//! Both laws act on the observer's posterior only on a tick whose reading was fused. On a
+//! tick without one, the posterior is the observer's open-loop prediction, which a safe
+//! state never drives the motor from: it damps the last fused velocity, `−b q̂̇_last`, for
+//! up to `t_max` (at most [`crate::control::limits::BLIND`]) and then applies no torque
+//! (the sensor safe state, entered after `t_max` without a fused reading, applies none).
+//! `b` must exceed the model's negative viscous coefficient, `b > −v_v` (the printed plant
+//! is active): the scenario's validation says so.
+//!
 //! The observers keep running with the torque applied. When the cause clears, the side
 //! leaves the safe state and blends from the safe torque to its law's over `ramp`.
 //!
@@ -59,6 +67,10 @@ pub struct SafetySettings {
     /// Largest plausible `|position|`, rad (`> 0`): a reading or a packet position beyond
     /// it is out of range.
     pub q_range: f64,
+    /// The working range `|q| ≤ q_limit`, rad (`0 < q_limit < q_range`): a joint whose
+    /// braking distance would take it past it stops its side for good
+    /// ([`crate::control::limits`]).
+    pub q_limit: f64,
     /// χ² gate on the normalised innovation of a reading (`> 0`; `∞` turns it off).
     pub chi2: f64,
     /// Smallest `|ν|` the gate refuses, rad (`≥ 0`).
@@ -76,14 +88,15 @@ pub struct SafetySettings {
 pub const RECOVERY_TAU: f64 = 1.0;
 
 impl Default for SafetySettings {
-    /// `t_max 0.25 s`, `damping 0.01`, `ramp 0.1 s`, `q_range π`, `chi2 25`, `gate_floor 0.05 rad`,
-    /// `reacquire 20`, `frozen_ticks 0`, `recovery_limit 5`.
+    /// `t_max 0.25 s`, `damping 0.01`, `ramp 0.1 s`, `q_range π`, `q_limit 1 rad`, `chi2 25`,
+    /// `gate_floor 0.05 rad`, `reacquire 20`, `frozen_ticks 0`, `recovery_limit 5`.
     fn default() -> Self {
         Self {
             t_max: 0.25,
             damping: 0.01,
             ramp: 0.1,
             q_range: core::f64::consts::PI,
+            q_limit: 1.0,
             chi2: 25.0,
             gate_floor: 0.05,
             reacquire: 20,
@@ -104,6 +117,14 @@ impl SafetySettings {
         validate::nonnegative(&f("damping"), self.damping)?;
         validate::nonnegative(&f("ramp"), self.ramp)?;
         validate::positive(&f("q_range"), self.q_range)?;
+        validate::positive(&f("q_limit"), self.q_limit)?;
+        if self.q_limit >= self.q_range {
+            return Err(Error::config(
+                f("q_limit"),
+                self.q_limit,
+                format!("must be < q_range = {}", self.q_range),
+            ));
+        }
         if self.chi2.is_nan() || self.chi2 <= 0.0 {
             return Err(Error::config(f("chi2"), self.chi2, "must be > 0"));
         }
@@ -295,6 +316,10 @@ pub struct Supervisor {
     pub(crate) trip: EstimatorTrip,
     pub(crate) rejected: u64,
     pub(crate) health_faults: u64,
+    /// The posterior velocity of the last tick whose reading was fused, rad/s.
+    last_fused_qd: f64,
+    /// Ticks without a fused reading during which [`Supervisor::blind`] still damps.
+    blind_ticks: f64,
 }
 
 impl Supervisor {
@@ -307,6 +332,24 @@ impl Supervisor {
             trip: EstimatorTrip::new(settings, dt),
             rejected: 0,
             health_faults: 0,
+            last_fused_qd: 0.0,
+            blind_ticks: settings.t_max.min(crate::control::limits::BLIND) / dt,
+        }
+    }
+
+    /// The safe torque when this tick's reading was not fused, `None` when it was: a safe
+    /// state never drives the motor from the observer's open-loop prediction, so it damps
+    /// the last fused velocity, `−b q̂̇_last`, for up to `t_max` (at most
+    /// [`crate::control::limits::BLIND`]) without a fused reading, then applies nothing
+    /// (`docs/faults.md`).
+    pub(crate) fn blind(&self) -> Option<f64> {
+        let run = self.guard.unfused_run();
+        if run == 0 {
+            None
+        } else if run as f64 <= self.blind_ticks {
+            Some(-self.settings.damping * self.last_fused_qd)
+        } else {
+            Some(0.0)
         }
     }
 
@@ -328,6 +371,9 @@ impl Supervisor {
         let y = nalgebra::Vector1::new(if fused { y } else { f64::NAN });
         if ieaob.update(&y).is_err() {
             ieaob.recover();
+        }
+        if fused {
+            self.last_fused_qd = ieaob.x()[1];
         }
         *ieaob.x()
     }

@@ -16,7 +16,7 @@
 use nalgebra::Vector1;
 
 use crate::control::master::propagate_recovering;
-use crate::control::packet::{receive, Echo, FeedbackPacket, ForwardPacket, Receipt, AUX};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
@@ -95,7 +95,7 @@ pub struct Slave {
     torque_limit: f64,
     dt: f64,
     ieaob: PhantomJoint1Ieaob,
-    held: Option<ForwardPacket>,
+    held: Held<ForwardPacket>,
     impulse: f64,
     tick: u64,
     out: SlaveOutputs,
@@ -122,7 +122,7 @@ impl Slave {
             torque_limit: settings.torque_limit,
             dt,
             ieaob,
-            held: None,
+            held: Held::new(),
             impulse: 0.0,
             tick: 0,
             out: SlaveOutputs::default(),
@@ -149,7 +149,7 @@ impl Slave {
             if p.q.abs() > self.sup.settings.q_range {
                 self.sup.rejected = self.sup.rejected.saturating_add(1);
             } else {
-                fresh = receive(&mut self.held, p, false, &mut self.sup.rejected) == Receipt::Fresh;
+                fresh = self.held.receive(p, false, &mut self.sup.rejected) == Receipt::Fresh;
             }
         }
         self.sup.watchdog.heard(fresh);
@@ -182,8 +182,11 @@ impl Slave {
             (Mode::Safe(_), Some(h)) => h,
             (_, h) => h.unwrap_or(q),
         };
+        // Without a fused reading, no torque from the prediction (`Supervisor::blind`).
         let hold = clamp_torque(
-            self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f,
+            self.sup
+                .blind()
+                .unwrap_or(self.gains.k_p * (q_hold - q) - self.gains.k_v * qd + f),
             self.torque_limit,
         );
         let torque = match mode {

@@ -10,15 +10,15 @@
 //!    the wall evaluated at every substep;
 //! 5. one [`TickRecord`] is stored.
 //!
-//! A fault (a controller's error that its own recoveries could not mend) stops the
-//! controllers: from that tick both devices are held in the safe state by the system
-//! itself (the master damped, the slave holding its position, from the encoder
-//! readings; `docs/faults.md`), the controllers' columns are NaN, and [`RunLog::fault`]
-//! says when and why. Sensor faults ([`SensorFault`]) are injected into the encoder
+//! A fault (a controller's error that its own recoveries could not mend, or a soft limit
+//! of [`crate::control::limits`]: a joint that would leave its working range) stops both
+//! controllers: from that tick both devices are held (`AnyMaster::hold`, `AnySlave::hold`:
+//! the master damped, the slave holding its position, either braking at the working range,
+//! from consistent encoder readings only; `docs/faults.md`), the controllers' columns are
+//! NaN, and [`RunLog::fault`] says when and why. Sensor faults ([`SensorFault`]) are injected into the encoder
 //! readings before the controllers see them.
 
 use crate::control::any::{AnyMaster, AnySlave, Baseline};
-use crate::control::clamp_torque;
 use crate::control::master::{MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::{SlaveOutputs, SlaveSettings};
@@ -325,28 +325,12 @@ pub struct System {
     master_sensor: Vec<SensorFault>,
     slave_sensor: Vec<SensorFault>,
     frozen: (f64, f64),
-    /// After a fault: the safe state the system holds the devices in.
-    fallback: Option<Fallback>,
+    /// The tick and error that stopped the controllers: from then on both devices are
+    /// held (`AnyMaster::hold`, `AnySlave::hold`).
     fault: Option<(u64, Error)>,
-    safe_damping: f64,
-    hold_gains: (f64, f64),
-    /// The controllers' torque limits (master, slave), N·m.
-    limits: (f64, f64),
-    /// Largest plausible |reading|, rad (the master's `safety.q_range`).
-    q_range: f64,
-    /// The last usable readings before this tick (NaN before any).
-    last_good: (f64, f64),
     /// Tests only: the tick at which the controllers report a fault.
     #[cfg(test)]
     inject_fault_at: Option<u64>,
-}
-
-/// The system's own safe state after a controller fault, from the encoder readings.
-#[derive(Debug, Clone, Copy)]
-struct Fallback {
-    y_m: f64,
-    y_s: f64,
-    q_hold: f64,
 }
 
 impl System {
@@ -370,7 +354,7 @@ impl System {
         for (i, f) in s.slave_sensor.iter().enumerate() {
             f.validate(&format!("slave_sensor[{i}]"))?;
         }
-        Ok(Self {
+        let sys = Self {
             dt: s.dt,
             ticks: ticks as u64,
             k: 0,
@@ -403,16 +387,12 @@ impl System {
             master_sensor: s.master_sensor.clone(),
             slave_sensor: s.slave_sensor.clone(),
             frozen: (0.0, 0.0),
-            fallback: None,
             fault: None,
-            limits: (s.master.torque_limit, s.slave.torque_limit),
-            q_range: s.master.safety.q_range,
-            last_good: (f64::NAN, f64::NAN),
-            safe_damping: s.master.safety.damping,
-            hold_gains: (s.slave.gains.k_p, s.slave.gains.k_v),
             #[cfg(test)]
             inject_fault_at: None,
-        })
+        };
+        check_start(s)?;
+        Ok(sys)
     }
 
     /// Number of ticks of the run.
@@ -442,23 +422,17 @@ impl System {
         );
 
         let fb_in = self.feedback.receive(k);
-        let (t_m_cmd, t_s_cmd) = match self.fallback {
-            Some(f) => self.fallback_torques(f, y_m, y_s),
-            None => match self.controllers(k, y_m, y_s, fb_in.as_ref()) {
+        let (t_m_cmd, t_s_cmd) = if self.fault.is_some() {
+            (self.master.hold(y_m), self.slave.hold(y_s))
+        } else {
+            match self.controllers(k, y_m, y_s, fb_in.as_ref()) {
                 Ok(tt) => tt,
                 Err(e) => {
-                    // The devices are held from this very tick, the slave where its
-                    // encoder last read.
-                    let (m0, s0) = self.last_good;
-                    let f = Fallback {
-                        y_m: m0,
-                        y_s: s0,
-                        q_hold: self.usable(y_s).unwrap_or(s0),
-                    };
+                    // Both devices are held from this very tick.
                     self.fault = Some((k, e));
-                    self.fallback_torques(f, y_m, y_s)
+                    (self.master.hold(y_m), self.slave.hold(y_s))
                 }
-            },
+            }
         };
 
         let t_h = self.operator.torque(t, q_m, qd_m);
@@ -474,13 +448,13 @@ impl System {
 
         let nan_m = MasterOutputs::nan();
         let nan_s = SlaveOutputs::nan();
-        let (mo, so) = if self.fallback.is_some() {
+        let (mo, so) = if self.fault.is_some() {
             (&nan_m, &nan_s)
         } else {
             (self.master.outputs(), self.slave.outputs())
         };
         let v = &mo.vim;
-        let held_fb = if self.fallback.is_some() {
+        let held_fb = if self.fault.is_some() {
             None
         } else {
             self.master.held()
@@ -514,7 +488,7 @@ impl System {
             t_s,
             t1_true: self.forward.last_true_delay(),
             t2_true: self.feedback.last_true_delay(),
-            t1_eff: if self.fallback.is_some() {
+            t1_eff: if self.fault.is_some() {
                 None
             } else {
                 self.slave.held()
@@ -553,25 +527,11 @@ impl System {
             xc_hat: v.xc_hat,
             be_hat: v.be_hat,
             contact: if self.wall.in_contact(q_s) { 1.0 } else { 0.0 },
-            safe_m: if self.fallback.is_some() {
-                4.0
-            } else {
-                mo.safe
-            },
-            safe_s: if self.fallback.is_some() {
-                4.0
-            } else {
-                so.safe
-            },
+            safe_m: if self.fault.is_some() { 4.0 } else { mo.safe },
+            safe_s: if self.fault.is_some() { 4.0 } else { so.safe },
             t_m_cmd,
             t_s_cmd,
         };
-        if let Some(v) = self.usable(y_m) {
-            self.last_good.0 = v;
-        }
-        if let Some(v) = self.usable(y_s) {
-            self.last_good.1 = v;
-        }
         self.k += 1;
         Ok(rec)
     }
@@ -595,41 +555,6 @@ impl System {
         let (t_s_cmd, fb) = self.slave.step(y_s, fwd_in.as_ref())?;
         self.feedback.send(k, fb);
         Ok((t_m_cmd, t_s_cmd))
-    }
-
-    /// The system's safe state after a fault: the master damped with the master's safe
-    /// damping, the slave held at its position of the fault with the slave's PD gains,
-    /// velocities from the difference of two readings (a non-finite reading: the last
-    /// finite one).
-    fn fallback_torques(&mut self, f: Fallback, y_m: f64, y_s: f64) -> (f64, f64) {
-        // A reading that is not usable (non-finite, beyond q_range) is replaced by the
-        // last one that was: no kick from a glitch.
-        let y_m = self.usable(y_m).unwrap_or(f.y_m);
-        let y_s = self.usable(y_s).unwrap_or(f.y_s);
-        let rate = |now: f64, before: f64| {
-            let v = (now - before) / self.dt;
-            if v.is_finite() {
-                v
-            } else {
-                0.0
-            }
-        };
-        let (v_m, v_s) = (rate(y_m, f.y_m), rate(y_s, f.y_s));
-        let q_hold = if f.q_hold.is_finite() { f.q_hold } else { y_s };
-        self.fallback = Some(Fallback { y_m, y_s, q_hold });
-        let (k_p, k_v) = self.hold_gains;
-        let t_m = -self.safe_damping * v_m;
-        let t_s = k_p * (q_hold - y_s) - k_v * v_s;
-        let finite = |t: f64| if t.is_finite() { t } else { 0.0 };
-        (
-            clamp_torque(finite(t_m), self.limits.0),
-            clamp_torque(finite(t_s), self.limits.1),
-        )
-    }
-
-    /// `y` if the fallback may use it: finite and within `q_range`.
-    fn usable(&self, y: f64) -> Option<f64> {
-        (y.is_finite() && y.abs() <= self.q_range).then_some(y)
     }
 
     /// The tick and error of the controller fault that put the system in its own safe
@@ -737,6 +662,105 @@ impl System {
         ]);
         out
     }
+}
+
+/// The devices start inside the working range (`safety.q_limit`, where a joint braking at
+/// full torque would stop), the slave not pressed into the wall harder than its motor can
+/// push, the safe states' damping exceeds each device's negative viscous term, and the
+/// integrator can resolve the wall and the operator (the devices' settings validated
+/// first).
+fn check_start(s: &SystemSettings) -> Result<()> {
+    s.master.safety.validate("safety")?;
+    let safety = &s.master.safety;
+    for (name, d) in [
+        ("master_device", &s.master_device),
+        ("slave_device", &s.slave_device),
+    ] {
+        if safety.damping <= -d.v_v {
+            return Err(Error::config(
+                "safety.damping",
+                safety.damping,
+                format!("must be > -{name}.v_v = {}", -d.v_v),
+            ));
+        }
+        let mut reach = d.q0.abs();
+        if d.q0 * d.qd0 >= 0.0 {
+            reach += d.qd0 * d.qd0 * d.m / (2.0 * d.torque_limit);
+        }
+        if reach > safety.q_limit {
+            let (field, v) = if d.q0.abs() > safety.q_limit {
+                ("q0", d.q0)
+            } else {
+                ("qd0", d.qd0)
+            };
+            return Err(Error::config(
+                format!("{name}.{field}"),
+                v,
+                format!(
+                    "the joint must start where it can stop inside safety.q_limit = {} \
+                     (it would stop at {reach} rad)",
+                    safety.q_limit
+                ),
+            ));
+        }
+    }
+    resolvable(
+        ("wall.k_e", s.wall.k_e),
+        ("wall.b_e", s.wall.b_e),
+        "slave_device",
+        &s.slave_device,
+        s.dt,
+    )?;
+    resolvable(
+        ("operator.k_h", s.operator.k_h),
+        ("operator.b_h", s.operator.b_h),
+        "master_device",
+        &s.master_device,
+        s.dt,
+    )?;
+    let (d, w) = (&s.slave_device, &s.wall);
+    let push = w.k_e * (d.q0 - w.position);
+    if push > d.torque_limit {
+        return Err(Error::config(
+            "slave_device.q0",
+            d.q0,
+            format!(
+                "the slave must not start pressed into the wall harder than its motor can \
+                 push (k_e (q0 - position) = {push} N·m > torque_limit = {})",
+                d.torque_limit
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The devices' semi-implicit Euler over a substep `h = dt/substeps` resolves a spring `k`
+/// and a damper `b` on the device's inertia `m` while `k h²/m ≤ 1` and `b h/m ≤ 1`
+/// (stable up to 4 and 2): a stiffer world is not simulated but made up by the integrator.
+fn resolvable(
+    spring: (&str, f64),
+    damper: (&str, f64),
+    device: &str,
+    d: &DeviceSettings,
+    dt: f64,
+) -> Result<()> {
+    let h = dt / f64::from(d.substeps.max(1));
+    for ((field, v), ratio, what) in [
+        (spring, spring.1 * h * h / d.m, "k h²/m"),
+        (damper, damper.1 * h / d.m, "b h/m"),
+    ] {
+        if ratio > 1.0 {
+            return Err(Error::config(
+                field,
+                v,
+                format!(
+                    "too stiff for the simulation: {what} = {ratio} > 1 with h = dt / \
+                     {device}.substeps and m = {device}.m; raise {device}.substeps"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What a change of a safe-state code means.

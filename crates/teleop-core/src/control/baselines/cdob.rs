@@ -33,9 +33,7 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{
-    hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket, AUX, PACKET_MAX,
-};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction, Gains};
 use crate::{validate, Error, Result};
@@ -408,7 +406,7 @@ pub struct CdobMaster {
     dt: f64,
     joint: AccelerationJoint,
     cdob: NetworkDisturbanceObserver,
-    held: Option<FeedbackPacket>,
+    held: Held<FeedbackPacket>,
     rejected: u64,
     tick: u64,
     out: MasterOutputs,
@@ -433,7 +431,7 @@ impl CdobMaster {
                 common.dt,
             )?,
             cdob: NetworkDisturbanceObserver::new(settings.g_c, common.dt)?,
-            held: None,
+            held: Held::new(),
             rejected: 0,
             tick: 0,
             out: MasterOutputs::nan(),
@@ -449,8 +447,8 @@ impl CdobMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = screen(packet, false, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, false, &mut self.rejected);
         }
         let g = self.gains;
         let (q, v, dis, reac) = self.joint.observe(y);
@@ -544,7 +542,7 @@ pub struct CdobSlave {
     p_scale: f64,
     dt: f64,
     joint: AccelerationJoint,
-    held: Option<ForwardPacket>,
+    held: Held<ForwardPacket>,
     rejected: u64,
     impulse: f64,
     tick: u64,
@@ -568,7 +566,7 @@ impl CdobSlave {
                 common.slave_torque_limit,
                 common.dt,
             )?,
-            held: None,
+            held: Held::new(),
             rejected: 0,
             impulse: 0.0,
             tick: 0,
@@ -592,8 +590,8 @@ impl CdobSlave {
             }
             ok
         });
-        if let Some(p) = screen(packet, false, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, false, &mut self.rejected);
         }
         let g = self.gains;
         let (q, v, dis, t_e) = self.joint.observe(y);

@@ -43,7 +43,7 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -411,7 +411,7 @@ pub struct RbfnnMaster {
     law: LewisLaw,
     vel: DirtyDerivative,
     dob: ExternalTorqueObserver,
-    held: Option<FeedbackPacket>,
+    held: Held<FeedbackPacket>,
     rejected: u64,
     primed: bool,
     q: f64,
@@ -449,7 +449,7 @@ impl RbfnnMaster {
                 settings.friction_eps,
                 dt,
             ),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             primed: false,
             q: 0.0,
@@ -473,8 +473,8 @@ impl RbfnnMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = screen(packet, false, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, false, &mut self.rejected);
         }
         if super::wave::plausible_reading(y) {
             if !self.primed {
@@ -570,7 +570,7 @@ pub struct RbfnnSlave {
     ref_v: DirtyDerivative,
     ref_a: DirtyDerivative,
     dob: ExternalTorqueObserver,
-    held: Option<ForwardPacket>,
+    held: Held<ForwardPacket>,
     rejected: u64,
     primed: bool,
     q: f64,
@@ -606,7 +606,7 @@ impl RbfnnSlave {
                 settings.friction_eps,
                 dt,
             ),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             primed: false,
             q: 0.0,
@@ -631,13 +631,13 @@ impl RbfnnSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = screen(packet, false, &mut self.rejected) {
-            if self.held.is_none() {
+        if let Some(p) = packet {
+            let first = self.held.is_none();
+            if self.held.receive(p, false, &mut self.rejected) == Receipt::Fresh && first {
                 // No spike from the jump to the first reference.
                 self.ref_v.reset(p.q);
                 self.ref_a.reset(0.0);
             }
-            hold_freshest(&mut self.held, p);
         }
         if super::wave::plausible_reading(y) {
             if !self.primed {
@@ -649,7 +649,7 @@ impl RbfnnSlave {
             // d = −T_e on the slave (DESIGN §2).
             self.t_e = -self.dob.update(self.qd, self.torque);
         }
-        let (q_d, qd_d, qdd_d) = match self.held {
+        let (q_d, qd_d, qdd_d) = match *self.held {
             None => (self.q, 0.0, 0.0),
             Some(p) => {
                 // q_d = q̂_m(t − t1), held between packets; its derivatives by filtered

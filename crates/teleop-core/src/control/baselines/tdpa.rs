@@ -44,7 +44,7 @@
 use super::wave::{drift_gain_for_tick, JointObserver, ObserverSettings};
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, Gains};
 use crate::{validate, Error, Result};
@@ -160,7 +160,7 @@ pub struct TdpaMaster {
     torque_limit: f64,
     observer: JointObserver,
     port: PortEnergy,
-    held: Option<FeedbackPacket>,
+    held: Held<FeedbackPacket>,
     rejected: u64,
     tick: u64,
     out: MasterOutputs,
@@ -186,7 +186,7 @@ impl TdpaMaster {
                 "tdpa.observer",
             )?,
             port: PortEnergy::default(),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             tick: 0,
             out: MasterOutputs::nan(),
@@ -201,13 +201,13 @@ impl TdpaMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = screen(packet, true, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, true, &mut self.rejected);
         }
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
         let f = self.held.map_or(0.0, |h| h.t_e);
-        if let Some(h) = self.held {
+        if let Some(h) = *self.held {
             self.port.e_remote_in = h.aux[0];
         }
         let (f_pc, alpha) = impedance_pc(&mut self.port, f, qd, self.dt, self.control);
@@ -280,7 +280,7 @@ pub struct TdpaSlave {
     torque_limit: f64,
     observer: JointObserver,
     port: PortEnergy,
-    held: Option<ForwardPacket>,
+    held: Held<ForwardPacket>,
     rejected: u64,
     hold_q: f64,
     delta: f64,
@@ -311,7 +311,7 @@ impl TdpaSlave {
                 "tdpa.observer",
             )?,
             port: PortEnergy::default(),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             hold_q: f64::NAN,
             delta: 0.0,
@@ -330,13 +330,13 @@ impl TdpaSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = screen(packet, true, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, true, &mut self.rejected);
         }
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
         let t_e = -d;
-        let (q_ref, qd_ref, beta) = match self.held {
+        let (q_ref, qd_ref, beta) = match *self.held {
             None => {
                 if self.hold_q.is_nan() {
                     self.hold_q = q;

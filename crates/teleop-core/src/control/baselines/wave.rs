@@ -29,9 +29,7 @@
 
 use crate::control::baselines::Common;
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{
-    hold_freshest, screen, Echo, FeedbackPacket, ForwardPacket, PACKET_MAX,
-};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -484,7 +482,7 @@ pub struct WaveMaster {
     observer: JointObserver,
     sender: WaveSender,
     receiver: WaveReceiver,
-    held: Option<FeedbackPacket>,
+    held: Held<FeedbackPacket>,
     rejected: u64,
     q0: f64,
     impulse: f64,
@@ -511,7 +509,7 @@ impl WaveMaster {
             )?,
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             q0: f64::NAN,
             impulse: 0.0,
@@ -534,8 +532,8 @@ impl WaveMaster {
         y: f64,
         packet: Option<&FeedbackPacket>,
     ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = screen(packet, true, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, true, &mut self.rejected);
         }
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
@@ -625,7 +623,7 @@ pub struct WaveSlave {
     observer: JointObserver,
     sender: WaveSender,
     receiver: WaveReceiver,
-    held: Option<ForwardPacket>,
+    held: Held<ForwardPacket>,
     rejected: u64,
     q_sd: f64,
     impulse: f64,
@@ -655,7 +653,7 @@ impl WaveSlave {
             )?,
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
-            held: None,
+            held: Held::new(),
             rejected: 0,
             q_sd: f64::NAN,
             impulse: 0.0,
@@ -672,8 +670,8 @@ impl WaveSlave {
         y: f64,
         packet: Option<&ForwardPacket>,
     ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = screen(packet, true, &mut self.rejected) {
-            hold_freshest(&mut self.held, p);
+        if let Some(p) = packet {
+            self.held.receive(p, true, &mut self.rejected);
         }
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
