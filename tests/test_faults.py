@@ -326,3 +326,21 @@ def test_events_survive_save_and_load(tmp_path: Any) -> None:
     back = load(r.save(tmp_path / "run.npz"))
     assert back.events == r.events
     assert back.counters == r.counters
+
+
+def test_one_forged_sequence_number_does_not_stop_the_link() -> None:
+    # Issue 11: a packet with seq = 2^64 − 1 stood above every genuine packet, so the master
+    # heard nothing fresh for the rest of the run and stayed in its safe state. A receiver
+    # now takes sequence numbers within a window of the stream it holds (packet::Held).
+    import teleop_asp as ta
+
+    master = ta.Master(scenarios.paper_tuned().to_dict())
+
+    def packet(seq: int) -> ta.FeedbackPacket:
+        return ta.FeedbackPacket(seq, seq * DT, 0.0, 0.0, 0.0, 0.0, 0.0, seq, seq * DT, 0.0)
+
+    for k in range(2000):
+        p = packet(2**64 - 1) if k == 500 else packet(k)
+        master.step(0.0, p)
+        assert master.outputs()["safe"] == 0.0, k
+    assert master.counters()["packets_rejected"] == 1

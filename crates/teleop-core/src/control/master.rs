@@ -439,6 +439,30 @@ mod tests {
     }
 
     #[test]
+    fn a_safe_state_never_drives_the_motor_from_the_prediction() {
+        // No packet ever: silent from the start, the master is safe from tick 251 and
+        // damps the fused velocity. Then the encoder fails: the posterior is the observer's
+        // prediction, so the master damps the last fused velocity for t_max of readings,
+        // then applies nothing.
+        let mut m = Master::new(paper_tuned(0).master).unwrap();
+        let mut v_last = 0.0;
+        for k in 0..300 {
+            let (t, _) = m.step(0.5 * k as f64 * 1e-3, None).unwrap();
+            v_last = m.outputs().qd_hat;
+            if k > 260 {
+                assert_eq!(m.outputs().safe, 1.0);
+                assert!((t + 0.01 * v_last).abs() < 1e-15, "{k}: {t}");
+            }
+        }
+        assert!((v_last - 0.5).abs() < 0.05, "{v_last}");
+        for k in 0..400 {
+            let (t, _) = m.step(f64::NAN, None).unwrap();
+            let want = if k < 250 { -0.01 * v_last } else { 0.0 };
+            assert_eq!(t, want, "{k}");
+        }
+    }
+
+    #[test]
     fn mismatched_ticks_are_refused() {
         let mut s = paper_tuned(0).master;
         s.delay.dt = 2e-3;

@@ -330,3 +330,77 @@ impl FeedbackPacket {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fwd(seq: u64) -> ForwardPacket {
+        ForwardPacket {
+            seq,
+            sent: seq as f64 * 1e-3,
+            q: 0.0,
+            qd: 0.0,
+            aux: [0.0; AUX],
+            link_up: true,
+        }
+    }
+
+    #[test]
+    fn the_freshest_packet_of_the_stream_is_held() {
+        let (mut h, mut rejected) = (Held::new(), 0);
+        assert_eq!(h.receive(&fwd(5), false, &mut rejected), Receipt::Fresh);
+        assert_eq!(h.receive(&fwd(3), false, &mut rejected), Receipt::Old);
+        assert_eq!(h.receive(&fwd(5), false, &mut rejected), Receipt::Old);
+        assert_eq!(h.receive(&fwd(5 + SEQ_WINDOW), false, &mut rejected), Receipt::Fresh);
+        let mut bad = fwd(2000);
+        bad.q = f64::NAN;
+        assert_eq!(h.receive(&bad, false, &mut rejected), Receipt::Rejected);
+        assert_eq!((h.map(|p| p.seq), rejected, h.foreign()), (Some(1005), 1, 0));
+    }
+
+    #[test]
+    fn one_forged_sequence_number_does_not_stop_the_stream() {
+        // Issue 11: a packet with seq 2^64 − 1 stood above every genuine packet for good.
+        let (mut h, mut rejected) = (Held::new(), 0);
+        h.receive(&fwd(10), false, &mut rejected);
+        assert_eq!(h.receive(&fwd(u64::MAX), false, &mut rejected), Receipt::Rejected);
+        for s in 11..100 {
+            assert_eq!(h.receive(&fwd(s), false, &mut rejected), Receipt::Fresh);
+        }
+        assert_eq!((h.foreign(), h.resyncs(), rejected), (1, 0, 1));
+        // Forged first: the genuine stream resynchronises after RESYNC_RUN packets.
+        let (mut h, mut rejected) = (Held::new(), 0);
+        h.receive(&fwd(u64::MAX - 7), false, &mut rejected);
+        for s in 0..u64::from(RESYNC_RUN) {
+            let r = h.receive(&fwd(s), false, &mut rejected);
+            let last = s + 1 == u64::from(RESYNC_RUN);
+            assert_eq!(r, if last { Receipt::Fresh } else { Receipt::Rejected }, "{s}");
+        }
+        assert_eq!((h.map(|p| p.seq), h.resyncs()), (Some(9), 1));
+        assert_eq!(h.receive(&fwd(10), false, &mut rejected), Receipt::Fresh);
+    }
+
+    #[test]
+    fn a_restarted_peer_or_a_long_outage_resynchronises() {
+        let (mut h, mut rejected) = (Held::new(), 0);
+        h.receive(&fwd(50_000), false, &mut rejected);
+        // The peer restarts from 0, interleaved with a stale packet of the old stream:
+        // the run of consistent foreign packets is unbroken by it (it is Old).
+        for s in 0..u64::from(RESYNC_RUN) - 1 {
+            assert_eq!(h.receive(&fwd(s), false, &mut rejected), Receipt::Rejected);
+            assert_eq!(h.receive(&fwd(49_990), false, &mut rejected), Receipt::Old);
+        }
+        assert_eq!(h.receive(&fwd(9), false, &mut rejected), Receipt::Fresh);
+        // Back after 5 s of silence (5000 packets lost): resynchronised after 10 packets.
+        let start = 5009;
+        for s in start..start + u64::from(RESYNC_RUN) {
+            h.receive(&fwd(s), false, &mut rejected);
+        }
+        assert_eq!((h.map(|p| p.seq), h.resyncs()), (Some(start + 9), 2));
+        // Two forged packets far apart are no run.
+        h.receive(&fwd(1 << 40), false, &mut rejected);
+        h.receive(&fwd(1 << 50), false, &mut rejected);
+        assert_eq!(h.resyncs(), 2);
+    }
+}
