@@ -1,4 +1,5 @@
-"""Controllers side by side on the same scenario and seeds; the stiffness sweep; the CLI."""
+"""Controllers side by side on the same scenario and seeds; the stiffness sweep; the CLI;
+the Student's t intervals."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from teleop_asp import (
@@ -17,7 +19,10 @@ from teleop_asp import (
     scenarios,
     stiffness_sweep,
 )
+from teleop_asp._stats import t_cdf, t_ppf
 from teleop_asp.cli import main
+from teleop_asp.compare import SUMMARY_METRICS, Comparison
+from teleop_asp.experiment import _delay_range
 
 
 def _short() -> Scenario:
@@ -73,8 +78,9 @@ def test_cli_compare_and_sweep_write_their_tables(tmp_path: Path) -> None:
     assert main([*args, "--delays", "0:0.001", "0.04:0.2", "--out", str(out)]) == 0
     sws = json.loads((out / "sweep.json").read_text())
     assert [s["delay"] for s in sws] == [[0.0, 0.001], [0.04, 0.2]]
+    assert main(["sweep", "--delays", "0.2:0.1", "--out", str(out)]) == 2  # one line
     with pytest.raises(ConfigError) as e:
-        main(["sweep", "--delays", "0.2:0.1", "--out", str(out)])
+        _delay_range("0.2:0.1")
     assert e.value.field == "delays"
 
 
@@ -85,3 +91,35 @@ def test_plot_sweep_writes_the_figure(tmp_path: Path) -> None:
     sw = {"stiffnesses": [0.5, 1.0], "seeds": 2, "stable": {"a1": [2, 2], "direct": [2, 0]}}
     p = plot_sweep(sw, tmp_path / "sweep.png")
     assert p.exists() and p.stat().st_size > 5_000
+
+
+def test_t_quantile_matches_scipy() -> None:
+    stats = pytest.importorskip("scipy.stats")
+    for df in range(1, 201):
+        for p in (0.6, 0.9, 0.95, 0.975, 0.99, 0.995, 0.9995, 0.025, 0.1):
+            assert t_ppf(p, df) == pytest.approx(stats.t.ppf(p, df), rel=1e-6), (p, df)
+        assert t_cdf(1.7, df) == pytest.approx(stats.t.cdf(1.7, df), rel=1e-9)
+    for df in (500, 1000, 1001, 5000, 10**6):  # the expansion beyond df = 1000
+        assert t_ppf(0.975, df) == pytest.approx(stats.t.ppf(0.975, df), rel=1e-9)
+    assert t_ppf(0.975, 19) == pytest.approx(2.093024, abs=1e-6)
+    assert t_ppf(0.5, 7) == 0.0
+    with pytest.raises(ValueError):
+        t_ppf(1.0, 3)
+    with pytest.raises(ValueError):
+        t_ppf(0.9, 0)
+
+
+@pytest.mark.parametrize("n", [2, 3, 5, 20])
+def test_intervals_are_students_t(n: int) -> None:
+    """20 seeds: the mean ± 2.093 standard errors (1.96 is the normal approximation)."""
+    rng = np.random.default_rng(n)
+    vals = rng.normal(1.0, 0.3, n)
+    c = Comparison(_short(), [{"controller": "a1", "seed": k, **{m: float(v) for m, _ in
+                                SUMMARY_METRICS}} for k, v in enumerate(vals)])  # fmt: skip
+    mean, lo, hi = c.summary()["a1"]["pos_rmse"]
+    se = float(np.std(vals, ddof=1)) / math.sqrt(n)
+    assert mean == pytest.approx(float(np.mean(vals)))
+    assert (hi - mean) / se == pytest.approx(t_ppf(0.975, n - 1), rel=1e-12)
+    assert (mean - lo) / se == pytest.approx(t_ppf(0.975, n - 1), rel=1e-12)
+    if n == 20:
+        assert (hi - lo) / (2 * se) == pytest.approx(2.093, abs=5e-4)

@@ -15,15 +15,19 @@ controllers :data:`teleop_asp.metrics.A1_ONLY`) may.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import io
 import math
 import os
+import struct
 import subprocess
 import sys
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Callable
+from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +39,13 @@ from hypothesis.extra import numpy as hnp
 
 import teleop_asp as ta
 from teleop_asp import _core, metrics
+from teleop_asp._stats import t_cdf, t_ppf
+from teleop_asp.cli import main
 from teleop_asp.errors import TeleopError
+from teleop_asp.experiment import seed_range
 from teleop_asp.run import ARRAYS as RUN_ARRAYS
 from teleop_asp.scenario import (
+    SEED_MAX,
     CdobCfg,
     Channel,
     Delay,
@@ -1070,12 +1078,19 @@ def _npz(entries: dict[str, Any]) -> bytes:
     return buf.getvalue()
 
 
+# JSON and TOML that is hostile: nested thousands deep, numbers beyond every range
+HOSTILE_TEXT = ["[" * 5000, "{" + '"a": {' * 3000, '[[1e400, "master", "resume"]]',
+                '[[-3, "slave", "x"]]', '{"n": ' + "9" * 5000 + "}", '{"n": 1e400}',
+                '{"n": "x"}', "a = " + "[" * 5000, 'name = "../x"']  # fmt: skip
+
 npz_entries = st.dictionaries(
-    st.sampled_from(["t", "q_m", "__scenario__", "__counters__", "__version__", "__fault__"]),
+    st.sampled_from(
+        ["t", "q_m", "__scenario__", "__counters__", "__version__", "__fault__", "__events__"]
+    ),
     st.one_of(
         st.text(max_size=20).map(np.array),
         st.sampled_from(['{"a": 1}', "[1]", "null", "3", "{", 'seed = 1\nduration = 0.01',
-                         "duration = -1"]).map(np.array),
+                         "duration = -1", *HOSTILE_TEXT]).map(np.array),
         hnp.arrays(np.float64, st.integers(0, 4)),
         hnp.arrays(np.float64, (2, 2)),
         hnp.arrays(np.int8, st.integers(0, 4)),
@@ -1128,3 +1143,135 @@ def test_soak_with_arbitrary_arguments(ticks: Any, every: Any, scenario: Scenari
         return
     assert isinstance(out, dict)
     assert out["non_finite_ticks"] == 0 or out["fault"] is not None, out["fault"]
+
+
+# --- hostile or careless files, and the command line ------------------------------------
+
+
+@FAST
+@given(name=st.text(max_size=70) | st.sampled_from(["../x", "/abs", "a/../b", "..", "a" * 64]))
+def test_scenario_names_are_slugs_or_refused(name: str) -> None:
+    """Any name: a ConfigError naming ``name``, or a slug that stays inside a directory."""
+    s = call(SHORT.replace, name=name)
+    if refused(s):
+        assert isinstance(s.exc, ta.ConfigError) and s.exc.field == "name"
+        return
+    root = Path("/nonexistent/out")
+    assert (root / s.name).resolve().parent == root and ".." not in s.name
+
+
+@FEW
+@given(depth=st.integers(1, 20_000), opener=st.sampled_from(["[", "{x = "]))
+def test_from_toml_of_deep_nesting(depth: int, opener: str) -> None:
+    """TOML nested to any depth: a ConfigError, never a RecursionError."""
+    r = call(Scenario.from_toml, "a = " + opener * depth)
+    assert refused(r) and isinstance(r.exc, ta.ConfigError)
+
+
+def _hand_zip(members: list[tuple[str, bytes, int]]) -> bytes:
+    """A stored (uncompressed) zip whose directory declares the given sizes, true or not."""
+    local, central = io.BytesIO(), io.BytesIO()
+    for name, data, size in members:
+        off, n, crc = local.tell(), name.encode(), zlib.crc32(data)
+        local.write(struct.pack("<4s5H3L2H", b"PK\x03\x04", 20, 0, 0, 0, 0x21, crc,
+                                len(data), size, len(n), 0) + n + data)  # fmt: skip
+        central.write(struct.pack("<4s6H3L5H2L", b"PK\x01\x02", 20, 20, 0, 0, 0, 0x21, crc,
+                                  len(data), size, len(n), 0, 0, 0, 0, 0, off) + n)  # fmt: skip
+    cd = central.getvalue()
+    return local.getvalue() + cd + struct.pack(
+        "<4s4H2LH", b"PK\x05\x06", 0, 0, len(members), len(members), len(cd), local.tell(), 0
+    )
+
+
+def _npy_bytes(a: Any) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, a)
+    return buf.getvalue()
+
+
+@FEW
+@given(
+    sizes=st.lists(st.integers(0, 2**32 - 1) | st.sampled_from([0, 1, 127, 128, 200]),
+                   min_size=5, max_size=5),
+    t=hnp.arrays(np.float64, st.integers(0, 30)),
+    events=st.sampled_from(["[]", *HOSTILE_TEXT]),
+    honest=st.lists(st.booleans(), min_size=5, max_size=5),
+)  # fmt: skip
+def test_load_of_zips_that_lie_about_sizes(
+    sizes: list[int], t: np.ndarray[Any, Any], events: str, honest: list[bool]
+) -> None:
+    """Members declaring any size (a bomb, a truncation): a run or an InputError, never a
+    gigabyte inflated, a MemoryError or an EOFError."""
+    entries = [("__scenario__", np.array(SHORT.to_toml())), ("__counters__", np.array("{}")),
+               ("__version__", np.array("0")), ("__events__", np.array(events)),
+               ("t", t)]  # fmt: skip
+    members = []
+    for (k, v), size, true in zip(entries, sizes, honest, strict=True):
+        data = _npy_bytes(v)
+        members.append((f"{k}.npy", data, len(data) if true else size))
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "run.npz"
+        p.write_bytes(_hand_zip(members))
+        r = call(ta.load, p)
+        if refused(r):
+            assert isinstance(r.exc, ta.InputError) and r.exc.field == "path"
+        else:
+            assert len(r) == t.size <= SHORT.n_ticks
+
+
+@FEW
+@given(text=st.text(max_size=12) | st.from_regex(r"-?[0-9]{1,25}(:-?[0-9]{1,25})?", fullmatch=True))
+def test_seeds_option(text: str) -> None:
+    """``--seeds TEXT``: a non-empty range of valid seeds, or an argparse error."""
+    try:
+        r = seed_range(text)
+    except argparse.ArgumentTypeError as exc:
+        assert str(exc)
+        return
+    assert len(r) >= 1 and r[0] >= 0 and r[-1] <= SEED_MAX
+
+
+# Each fails before any simulation starts, whatever else is on the line.
+_BAD_ARGS = [["--seeds", "0"], ["--seeds", "5:5"], ["--seeds", "-3"], ["--seeds", "x"],
+             ["--seed", "-1"], ["--out", "/dev/null/x"], ["papr"], ["../x"], ["nope.toml"],
+             ["--controllers", "zz"], ["--stiffness", "2", "1"], ["--delays", "1:0"],
+             ["--bogus"], ["--seed", "1e400"]]  # fmt: skip
+_OTHER_ARGS = [["--no-plots"], ["--out", "o"], ["--controllers", "a1"], ["paper"]]
+
+
+@FEW
+@given(
+    command=st.sampled_from(["run", "compare", "sweep", "reproduce"]),
+    parts=st.lists(st.sampled_from(_BAD_ARGS + _OTHER_ARGS), max_size=3),
+    bad=st.sampled_from(_BAD_ARGS),
+    at=st.integers(0, 3),
+)
+def test_cli_errors_are_one_line(
+    command: str, parts: list[list[str]], bad: list[str], at: int
+) -> None:
+    """Command lines with at least one error: exit status 2 and one line on stderr, never
+    a traceback."""
+    parts.insert(min(at, len(parts)), bad)
+    args = [command, *(a for part in parts for a in part)]
+    err, out = io.StringIO(), io.StringIO()
+    with redirect_stderr(err), redirect_stdout(out), tempfile.TemporaryDirectory() as d:
+        cwd = os.getcwd()
+        os.chdir(d)
+        try:
+            code: Any = main(args)
+        except SystemExit as exc:
+            code = exc.code
+        finally:
+            os.chdir(cwd)
+    assert code == 2, (args, err.getvalue())
+    assert err.getvalue().count("\n") == 1 and "Traceback" not in err.getvalue(), err.getvalue()
+
+
+@FAST
+@given(p=st.floats(1e-12, 1 - 1e-12), df=st.integers(1, 10**6))
+def test_t_quantile_inverts_the_cdf(p: float, df: int) -> None:
+    """``t_ppf``: finite, odd about 0.5, and ``t_cdf(t_ppf(p)) = p``."""
+    t = t_ppf(p, df)
+    assert math.isfinite(t) and t_ppf(1 - p, df) == pytest.approx(-t, rel=1e-9, abs=1e-12)
+    if df <= 1000:
+        assert t_cdf(t, df) == pytest.approx(p, rel=1e-9, abs=1e-15)

@@ -23,7 +23,13 @@ from teleop_asp import (
     Wall,
     scenarios,
 )
-from teleop_asp.scenario import FIG4_POSITIONS, FIG4_TIMES
+from teleop_asp.scenario import (
+    FIG4_POSITIONS,
+    FIG4_TIMES,
+    NAME_PATTERN,
+    _parse_toml,
+    _toml_string,
+)
 
 INF, NAN = math.inf, math.nan
 
@@ -369,7 +375,7 @@ def test_toml_round_trip_exact(s: Scenario) -> None:
 def test_toml_round_trip_of_awkward_values(tmp_path: Path) -> None:
     s = Scenario().replace(
         **{
-            "name": 'a "quoted"\\ name\twith\nnewlines, é, \x7f and \x01',
+            "name": "a-Name_with.dots",
             "wall.k_e": 0.1 + 0.2,
             "wall.position": -0.0,
             "master_device.v_v": -1e-300,
@@ -389,6 +395,12 @@ def test_toml_round_trip_of_awkward_values(tmp_path: Path) -> None:
     assert back.wall.k_e == 0.30000000000000004
     path = s.save(tmp_path / "s.toml")
     assert Scenario.load(path) == s
+
+
+def test_toml_strings_escape_awkward_text() -> None:
+    # The name, the one free-text setting, is a slug now; the writer still escapes any text.
+    awkward = 'a "quoted"\\ name\twith\nnewlines, é, \x7f and \x01'
+    assert _parse_toml(f"x = {_toml_string(awkward)}\n") == {"x": awkward}
 
 
 def test_from_toml_refuses_bad_text() -> None:
@@ -411,7 +423,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
     dt=st.floats(min_value=1e-6, max_value=1e-2),
     seed=st.integers(min_value=0, max_value=2**63 - 1),
     positions=st.lists(finite, min_size=14, max_size=14),
-    name=st.text(max_size=20),
+    name=st.from_regex(NAME_PATTERN, fullmatch=True).filter(lambda n: ".." not in n),
 )
 def test_toml_round_trip_property(
     k_e: float, position: float, v_v: float, dt: float, seed: int, positions: list[float],

@@ -9,11 +9,11 @@ chunks, keeping only each run's metrics, so that memory stays bounded however ma
 from __future__ import annotations
 
 import os
-import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from ._core import simulate_many
+from ._progress import Progress
 from .errors import InputError
 from .run import Run
 from .scenario import Scenario
@@ -86,7 +86,8 @@ def monte_carlo(
         Runs simulated at once (default ``4 × threads``); their arrays are dropped once
         scored.
     progress : bool, optional
-        Print ``done/total`` to standard error as chunks finish.
+        Show ``done/total`` on standard error as chunks finish (a bar on a terminal, whole
+        lines elsewhere).
     **metrics_options
         Passed to :meth:`teleop_asp.Run.metrics`.
 
@@ -96,20 +97,37 @@ def monte_carlo(
         One :meth:`~teleop_asp.Run.metrics` per seed, in order, each with its ``"seed"``.
     """
     _scenario(scenario, "scenario")
+    plan = _plan(threads, chunk)
+    all_seeds = list(seeds)
+    with Progress(len(all_seeds), "runs", enabled=progress) as bar:
+        return _monte_carlo(scenario, all_seeds, plan, bar.update, metrics_options)
+
+
+def _plan(threads: int | None, chunk: int | None) -> tuple[int, int]:
+    """Threads and runs per chunk of a Monte-Carlo, checked."""
     n_threads = _threads(threads)
     size = 4 * n_threads if chunk is None else chunk
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise InputError(f"chunk must be an integer >= 1, got {chunk!r}", field="chunk")
-    all_seeds = list(seeds)
+    return n_threads, size
+
+
+def _monte_carlo(
+    scenario: Scenario,
+    seeds: list[int],
+    plan: tuple[int, int],
+    done: Callable[[int], None],
+    metrics_options: dict[str, Any],
+) -> list[dict[str, Any]]:
+    """:func:`monte_carlo` with a :func:`_plan`, calling ``done(n)`` as each chunk of ``n``
+    runs is scored."""
+    n_threads, size = plan
     out: list[dict[str, Any]] = []
-    for start in range(0, len(all_seeds), size):
-        batch = [scenario.replace(seed=s) for s in all_seeds[start : start + size]]
+    for start in range(0, len(seeds), size):
+        batch = [scenario.replace(seed=s) for s in seeds[start : start + size]]
         for s, run in zip(batch, runs(batch, n_threads), strict=True):
             m = run.metrics(**metrics_options)
             m["seed"] = s.seed
             out.append(m)
-        if progress:
-            print(f"\r{len(out)}/{len(all_seeds)} runs", end="", file=sys.stderr, flush=True)
-    if progress:
-        print(file=sys.stderr)
+        done(len(batch))
     return out

@@ -2,8 +2,8 @@
 
 :func:`compare` runs every controller over every seed (on the core's threads) and returns a
 :class:`Comparison`: one row of :meth:`teleop_asp.Run.metrics` per controller and seed,
-and a summary of mean and 95 % interval per controller. :func:`stiffness_sweep` finds,
-per controller, the stiffest wall it keeps stable on every seed.
+and a summary of mean and 95 % interval (Student's t) per controller. :func:`stiffness_sweep`
+finds, per controller, the stiffest wall it keeps stable on every seed.
 """
 
 from __future__ import annotations
@@ -11,15 +11,16 @@ from __future__ import annotations
 import csv
 import itertools
 import math
-import sys
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .batch import _scenario, monte_carlo
+from ._progress import Progress
+from ._stats import t_ppf
+from .batch import _monte_carlo, _plan, _scenario
 from .errors import InputError
 from .scenario import CONTROLLERS, Scenario
 
@@ -42,13 +43,16 @@ ALL_CONTROLLERS: tuple[str, ...] = ("a1", "a2", "a3", "wave", "tdpa", "direct")
 
 
 def _interval(x: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and the 95 % interval of the mean (normal approximation, ``1.96 s/√n``);
-    NaN values are left out; all NaN gives NaN."""
+    """Mean and the 95 % interval of the mean, Student's ``t(0.975, n − 1) · s/√n`` (2.093
+    standard errors for 20 seeds); NaN values are left out; all NaN gives NaN, one value
+    an interval of zero width."""
     a = np.asarray([v for v in x if not math.isnan(v)], dtype=np.float64)
     if a.size == 0:
         return math.nan, math.nan, math.nan
     m = float(a.mean())
-    half = 1.96 * float(a.std(ddof=1)) / math.sqrt(a.size) if a.size > 1 else 0.0
+    if a.size == 1:
+        return m, m, m
+    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
     return m, m - half, m + half
 
 
@@ -178,7 +182,8 @@ def compare(
     threads : int or None, optional
         Worker threads of the core (default: the machine's cores).
     progress : bool, optional
-        Print progress to standard error.
+        Show ``done/total`` runs on standard error (a bar on a terminal, whole lines
+        elsewhere).
 
     Returns
     -------
@@ -186,16 +191,16 @@ def compare(
     """
     _scenario(scenario, "scenario")
     cs = _check_controllers(controllers)
+    plan = _plan(threads, None)
     seed_list = list(seeds)
     result = Comparison(scenario)
-    for c in cs:
-        ms = monte_carlo(
-            scenario.replace(controller=c), seed_list, threads=threads, progress=progress
-        )
-        for m in ms:
-            row = {"controller": c, "seed": m["seed"]}
-            row.update(_scalar_scores(m))
-            result.rows.append(row)
+    with Progress(len(cs) * len(seed_list), "runs", enabled=progress) as bar:
+        for c in cs:
+            ms = _monte_carlo(scenario.replace(controller=c), seed_list, plan, bar.update, {})
+            for m in ms:
+                row = {"controller": c, "seed": m["seed"]}
+                row.update(_scalar_scores(m))
+                result.rows.append(row)
     return result
 
 
@@ -222,7 +227,8 @@ def stiffness_sweep(
         Default ``range(5)``.
     threads : int or None, optional
     progress : bool, optional
-        Print ``done/total`` to standard error.
+        Show ``done/total`` sweep points on standard error (a bar on a terminal, whole
+        lines elsewhere).
 
     Returns
     -------
@@ -232,25 +238,41 @@ def stiffness_sweep(
     """
     cs = _check_controllers(controllers)
     _scenario(scenario, "scenario")
+    ks = _stiffnesses(stiffnesses)
+    plan = _plan(threads, None)
+    seed_list = list(seeds)
+    with Progress(len(cs) * len(ks), "sweep points", enabled=progress) as bar:
+        return _sweep(scenario, ks, cs, seed_list, plan, bar.update)
+
+
+def _stiffnesses(stiffnesses: Sequence[float]) -> list[float]:
     try:
         ks = [float(k) for k in stiffnesses]
     except (TypeError, ValueError) as exc:
         raise InputError(f"stiffnesses must be numbers: {exc}", field="stiffnesses") from exc
     if any(b <= a for a, b in itertools.pairwise(ks)) or not ks:
         raise InputError("stiffnesses must be non-empty and increasing", field="stiffnesses")
-    seed_list = list(seeds)
+    return ks
+
+
+def _sweep(
+    scenario: Scenario,
+    ks: list[float],
+    cs: list[str],
+    seed_list: list[int],
+    plan: tuple[int, int],
+    done: Callable[[int], None],
+) -> dict[str, Any]:
+    """:func:`stiffness_sweep` of checked arguments, calling ``done(1)`` per point."""
     stable: dict[str, list[int]] = {}
     stiffest: dict[str, float | None] = {}
-    total, done = len(cs) * len(ks), 0
     for c in cs:
         counts = []
         for k in ks:
             s = scenario.replace(controller=c, **{"wall.k_e": k})
-            ms = monte_carlo(s, seed_list, threads=threads)
+            ms = _monte_carlo(s, seed_list, plan, lambda _n: None, {})
             counts.append(sum(bool(m["stable"]) for m in ms))
-            done += 1
-            if progress:
-                print(f"\r{done}/{total} sweep points", end="", file=sys.stderr, flush=True)
+            done(1)
         stable[c] = counts
         best: float | None = None
         for k, n in zip(ks, counts, strict=True):
@@ -258,8 +280,6 @@ def stiffness_sweep(
                 break
             best = k
         stiffest[c] = best
-    if progress:
-        print(file=sys.stderr)
     return {"stiffnesses": ks, "seeds": len(seed_list), "stable": stable, "stiffest": stiffest}
 
 
@@ -300,18 +320,20 @@ def delay_sweep(
                 f"each delay range must be (low, high), got {d!r}", field="delays"
             ) from exc
         ranges.append((lo, hi))
+    cs = _check_controllers(controllers)
+    ks = _stiffnesses(stiffnesses)
+    plan = _plan(threads, None)
     out = []
-    for lo, hi in ranges:
-        s = scenario.replace(
-            **{
-                "forward.delay.kind": "uniform", "forward.delay.low": lo,
-                "forward.delay.high": hi, "feedback.delay.kind": "uniform",
-                "feedback.delay.low": lo, "feedback.delay.high": hi,
-            }
-        )  # fmt: skip
-        sw = stiffness_sweep(
-            s, stiffnesses, controllers, seed_list, threads=threads, progress=progress
-        )
-        sw["delay"] = [lo, hi]
-        out.append(sw)
+    with Progress(len(ranges) * len(cs) * len(ks), "sweep points", enabled=progress) as bar:
+        for lo, hi in ranges:
+            s = scenario.replace(
+                **{
+                    "forward.delay.kind": "uniform", "forward.delay.low": lo,
+                    "forward.delay.high": hi, "feedback.delay.kind": "uniform",
+                    "feedback.delay.low": lo, "feedback.delay.high": hi,
+                }
+            )  # fmt: skip
+            sw = _sweep(s, ks, cs, seed_list, plan, bar.update)
+            sw["delay"] = [lo, hi]
+            out.append(sw)
     return out

@@ -9,6 +9,7 @@ and ``results/metrics.md``, a table of both, and prints that table.
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import math
 from collections.abc import Sequence
@@ -16,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from . import scenarios
-from .errors import ConfigError
+from .errors import ConfigError, InputError
 from .run import Run, Teleop
-from .scenario import Scenario
+from .scenario import SEED_MAX, Scenario
 
 __all__ = [
     "SWEEP_STIFFNESSES",
@@ -29,6 +30,7 @@ __all__ = [
     "metrics_table",
     "reproduce_command",
     "run_command",
+    "seed_range",
     "sweep_command",
     "sweep_markdown",
 ]
@@ -73,20 +75,84 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
     Raises
     ------
     ConfigError
-        For an unknown name or an invalid file.
+        For an unknown name (suggesting the closest known one) or an invalid file.
+    OSError
+        If the file cannot be read (``FileNotFoundError``, ...).
     """
-    if name_or_path in scenarios.available():
+    known = scenarios.available()
+    if name_or_path in known:
         s = scenarios.get(name_or_path)
     elif name_or_path.endswith(".toml"):
         s = Scenario.load(name_or_path)
     else:
+        close = difflib.get_close_matches(name_or_path, known, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ConfigError(
-            f"unknown scenario {name_or_path!r}: give one of {scenarios.available()} "
+            f"unknown scenario {name_or_path!r}{hint}: give one of {', '.join(known)} "
             "or a .toml file",
             field="scenario",
             value=name_or_path,
         )
     return s if seed is None else s.replace(seed=seed)
+
+
+def seed_range(text: str) -> range:
+    """The seeds of ``--seeds``: a count (``20``: seeds 0 to 19) or a half-open range
+    (``100:120``: seeds 100 to 119).
+
+    Parameters
+    ----------
+    text : str
+
+    Returns
+    -------
+    range
+        Non-empty, within ``0 .. 2**63 - 1``.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        For anything else: 0 or a negative count, an empty or reversed range, a negative
+        seed, text that is neither.
+    """
+    try:
+        if ":" in text:
+            a, b = (int(x) for x in text.split(":"))
+            r = range(a, b)
+        else:
+            r = range(int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"give a count (20) or a half-open range A:B (100:120), not {text!r}"
+        ) from None
+    if ":" not in text and len(r) == 0:
+        raise argparse.ArgumentTypeError(f"a count of seeds must be >= 1, not {text!r}")
+    if len(r) == 0:
+        raise argparse.ArgumentTypeError(f"the range {text!r} is empty: A:B needs A < B")
+    if r.start < 0 or r[-1] > SEED_MAX:
+        raise argparse.ArgumentTypeError(f"seeds must lie in 0 .. 2**63 - 1, not {text!r}")
+    return r
+
+
+def _out_dir(path: str) -> Path:
+    """``--out``, created (an OSError if it cannot be)."""
+    out = Path(path)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _inside(out: Path, name: str) -> Path:
+    """``out / name``, refused if it resolves outside ``out`` (a name such as ``../x``, which
+    :meth:`Scenario.validate` already refuses, or a symbolic link that leads elsewhere)."""
+    d = out / name
+    root, target = out.resolve(), d.resolve()
+    if target == root or not target.is_relative_to(root):
+        raise InputError(
+            f"refusing to write {d}: it resolves to {target}, which is not inside --out "
+            f"{root}",
+            field="out",
+        )
+    return d
 
 
 def _flat(m: dict[str, Any]) -> dict[str, Any]:
@@ -151,16 +217,22 @@ def run_command(args: argparse.Namespace) -> int:
     -------
     int
         Exit status: 0.
+
+    Raises
+    ------
+    TeleopError
+        For an invalid scenario, or one whose directory would not be inside ``OUT``.
+    OSError
+        If a file cannot be read or written.
     """
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _out_dir(args.out)
+    todo = [load_scenario(item, args.seed) for item in args.scenarios]  # all checked first
     results: list[tuple[str, dict[str, Any]]] = []
-    for item in args.scenarios:
-        s = load_scenario(item, args.seed)
+    for s in todo:
+        d = _inside(out, s.name)
         run: Run = Teleop(s).run()
         m = run.metrics()
         m["dt"] = s.dt
-        d = out / s.name
         d.mkdir(parents=True, exist_ok=True)
         s.save(d / "scenario.toml")
         run.save(d / "run.npz")
@@ -202,8 +274,11 @@ def add_parser(sub: Any) -> None:
         default=["paper", "paper_tuned"],
         help="scenario names or .toml files (default: paper paper_tuned)",
     )
-    p.add_argument("--seed", type=int, default=None, help="override every scenario's seed")
-    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument(
+        "--seed", type=int, default=None,
+        help="seed of every scenario, 0 .. 2**63 - 1 (default: each scenario's own)",
+    )  # fmt: skip
+    p.add_argument("--out", default="results", help="output directory")
     p.add_argument(
         "--no-plots", action="store_true", help="skip the figures (no matplotlib needed)"
     )
@@ -255,10 +330,9 @@ def compare_command(args: argparse.Namespace) -> int:
     """
     from .compare import compare
 
+    out = _out_dir(args.out)
     s = load_scenario(args.scenario)
-    c = compare(s, args.controllers, range(args.seeds), progress=True)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    c = compare(s, args.controllers, args.seeds, progress=True)
     table = c.to_markdown()
     (out / "compare.md").write_text(table + "\n")
     c.to_csv(out / "compare.csv")
@@ -279,18 +353,13 @@ def sweep_command(args: argparse.Namespace) -> int:
     """
     from .compare import delay_sweep, stiffness_sweep
 
+    out = _out_dir(args.out)
     s = load_scenario(args.scenario)
     if args.delays:
         ranges = [_delay_range(r) for r in args.delays]
-        sweeps = delay_sweep(
-            s, ranges, args.stiffness, args.controllers, range(args.seeds), progress=True
-        )
+        sweeps = delay_sweep(s, ranges, args.stiffness, args.controllers, args.seeds, progress=True)
     else:
-        sweeps = [
-            stiffness_sweep(s, args.stiffness, args.controllers, range(args.seeds), progress=True)
-        ]
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+        sweeps = [stiffness_sweep(s, args.stiffness, args.controllers, args.seeds, progress=True)]
     parts = []
     for sw in sweeps:
         head = ""
@@ -333,18 +402,15 @@ def reproduce_command(args: argparse.Namespace) -> int:
     """
     from .compare import ALL_CONTROLLERS, compare, stiffness_sweep
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _out_dir(args.out)
     base = load_scenario(args.scenario)
     for c in ALL_CONTROLLERS:
         run = Teleop(base.replace(controller=c, seed=0)).run()
         figs = [] if args.no_plots else run.plot(out / c)
         print(f"{c}: {len(figs)} figures -> {out / c}/")
-    comp = compare(base, ALL_CONTROLLERS, range(args.seeds), progress=True)
+    comp = compare(base, ALL_CONTROLLERS, args.seeds, progress=True)
     comp.to_csv(out / "compare.csv")
-    sw = stiffness_sweep(
-        base, SWEEP_STIFFNESSES, ALL_CONTROLLERS, range(args.sweep_seeds), progress=True
-    )
+    sw = stiffness_sweep(base, SWEEP_STIFFNESSES, ALL_CONTROLLERS, args.sweep_seeds, progress=True)
     text = (
         f"# {base.name}: every controller\n\n"
         + comp.to_markdown()
@@ -371,42 +437,61 @@ def add_compare_parsers(sub: Any) -> None:
     """
     from .compare import ALL_CONTROLLERS
 
+    every = " ".join(ALL_CONTROLLERS)
+    seeds_help = "seeds: a count N (seeds 0 to N-1) or a half-open range A:B (A to B-1)"
     p = sub.add_parser(
         "compare",
         help="every controller on one scenario over seeds: a table with 95 %% intervals",
         description="Run each controller on the scenario (name or .toml) over the same seeds "
-        "and write OUT/compare.md (mean [95 %% interval] per score) and OUT/compare.csv.",
+        "and write OUT/compare.md (mean [95 % interval, Student's t] per score) and "
+        "OUT/compare.csv.",
     )
-    p.add_argument("scenario", nargs="?", default="paper_tuned")
-    p.add_argument("--controllers", nargs="+", default=list(ALL_CONTROLLERS))
-    p.add_argument("--seeds", type=int, default=20)
-    p.add_argument("--out", default="results")
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument(
+        "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
+        help=f"controllers to compare (default: {every})",
+    )  # fmt: skip
+    p.add_argument("--seeds", type=seed_range, default="20", metavar="N|A:B", help=seeds_help)
+    p.add_argument("--out", default="results", help="output directory")
     p = sub.add_parser(
         "sweep",
         help="the stiffest wall each controller keeps stable",
         description="For each controller, count the seeds that stay stable at each wall "
         "stiffness; write OUT/sweep.md and OUT/sweep.json.",
     )
-    p.add_argument("scenario", nargs="?", default="paper_tuned")
-    p.add_argument("--controllers", nargs="+", default=list(ALL_CONTROLLERS))
-    p.add_argument("--stiffness", nargs="+", type=float, default=list(SWEEP_STIFFNESSES))
-    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument(
+        "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
+        help=f"controllers to sweep (default: {every})",
+    )  # fmt: skip
+    p.add_argument(
+        "--stiffness", nargs="+", type=float, default=list(SWEEP_STIFFNESSES), metavar="K_E",
+        help="wall stiffnesses, N·m/rad, increasing (default: "
+        + " ".join(f"{k:g}" for k in SWEEP_STIFFNESSES) + ")",
+    )  # fmt: skip
+    p.add_argument("--seeds", type=seed_range, default="5", metavar="N|A:B", help=seeds_help)
     p.add_argument(
         "--delays", nargs="+", metavar="LOW:HIGH", default=None,
         help="sweep each range of uniform per-packet delays each way, s "
         "(default: the scenario's delays)",
     )  # fmt: skip
-    p.add_argument("--out", default="results")
+    p.add_argument("--out", default="results", help="output directory")
     p = sub.add_parser(
         "reproduce",
         help="the paper's experiment with every controller: figures, table, sweep",
         description="Run A1, A2, A3, wave variables, TDPA and direct force reflection on the "
         "scenario; write per controller the figures of seed 0 (Figs. 4, 7, 8 for A1, A2, "
-        "A3), OUT/compare.csv, and OUT/reproduce.md with the 20-seed table and the "
-        "stiffness sweep.",
+        "A3), OUT/compare.csv, and OUT/reproduce.md with the table over the seeds "
+        "(mean [95 % interval]) and the stiffness sweep.",
     )
-    p.add_argument("scenario", nargs="?", default="paper_tuned")
-    p.add_argument("--out", default="results")
-    p.add_argument("--seeds", type=int, default=20)
-    p.add_argument("--sweep-seeds", type=int, default=5)
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument("--out", default="results", help="output directory")
+    p.add_argument(
+        "--seeds", type=seed_range, default="20", metavar="N|A:B",
+        help=seeds_help + " of the table",
+    )  # fmt: skip
+    p.add_argument(
+        "--sweep-seeds", type=seed_range, default="5", metavar="N|A:B",
+        help=seeds_help + " of the stiffness sweep",
+    )  # fmt: skip
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import copy
 import json
-import zipfile
-from collections.abc import Iterable, Iterator, Mapping
+import re
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,10 +20,11 @@ import numpy as np
 import numpy.typing as npt
 
 from . import metrics as _metrics
+from ._npz import NPY_HEADER_MAX, Archive, BadArchiveError
 from .errors import ConfigError, InputError, TeleopError
 from .scenario import Scenario
 
-__all__ = ["ARRAYS", "Run", "Teleop", "load"]
+__all__ = ["ARRAYS", "MAX_LOAD_BYTES", "MAX_TEXT_CHARS", "Run", "Teleop", "load"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -192,7 +193,7 @@ class Run:
                     {"tick": int(tick), "t": int(tick) * scenario.dt, "side": str(side),
                      "what": str(what)}
                 )
-            except (TypeError, ValueError) as exc:
+            except (TypeError, ValueError, OverflowError) as exc:  # int(inf) overflows
                 raise InputError(
                     f"an event must be (tick, side, what), not {e!r}", field="events"
                 ) from exc
@@ -365,9 +366,21 @@ class Run:
         Returns
         -------
         Path
+
+        Raises
+        ------
+        InputError
+            If the run has more ticks than its scenario (``n_ticks``), which :func:`load`
+            would refuse.
         """
         from . import __version__
 
+        if len(self) > self._scenario.n_ticks:
+            raise InputError(
+                f"this run has {len(self)} ticks, its scenario only {self._scenario.n_ticks}: "
+                "load() reads no more ticks than the scenario holds; lengthen its duration",
+                field="t",
+            )
         p = Path(path)
         payload: dict[str, Any] = dict(self._arrays)
         payload["__scenario__"] = np.array(self._scenario.to_toml())
@@ -382,12 +395,35 @@ class Run:
         return p
 
 
-def load(path: str | Path) -> Run:
+#: Largest total size of a saved run's members, uncompressed, that :func:`load` reads by
+#: default (1 GiB: some 2·10⁶ ticks, 34 min at 1 kHz, of every array of :data:`ARRAYS`).
+MAX_LOAD_BYTES = 2**30
+#: Longest text entry of a saved run (the scenario's TOML, JSON), characters; NumPy
+#: stores them as UTF-32, four bytes a character.
+MAX_TEXT_CHARS = 2**24
+#: Deepest nesting of the JSON entries (the events are a list of lists).
+_MAX_JSON_DEPTH = 4
+# Counts the core keeps as 64-bit integers; hand-built runs may give ints.
+_COUNTER_INT_RANGE = (-(2**63), 2**64)
+
+_Refuse = Callable[[str], InputError]
+
+
+def load(path: str | Path, *, max_bytes: int = MAX_LOAD_BYTES) -> Run:
     """Read a run written by :meth:`Run.save`.
+
+    The file is read as a file that may be hostile: only a regular file; each member's
+    uncompressed size is checked against the zip's directory before it is inflated (the
+    text entries against :data:`MAX_TEXT_CHARS`, each array against what a run of its
+    scenario's ``n_ticks`` can hold), and all of them against ``max_bytes``; JSON is
+    bounded in size and depth, and what it holds checked for type and range.
 
     Parameters
     ----------
     path : str or Path
+    max_bytes : int, optional
+        Largest total the archive's members may take uncompressed, bytes (default
+        :data:`MAX_LOAD_BYTES`, 1 GiB).
 
     Returns
     -------
@@ -397,69 +433,103 @@ def load(path: str | Path) -> Run:
     Raises
     ------
     InputError
-        If the file is not a saved run (``.field == "path"``).
+        If the file is not a saved run (``.field == "path"``): not a regular file, not an
+        ``.npz`` archive, larger than the limits, damaged, or holding entries of the wrong
+        kind, type or range.
     FileNotFoundError
-        If there is no such file.
+        If there is no such file (and other ``OSError`` s of opening it).
     """
     p = Path(path)
 
     def refuse(why: str) -> InputError:
         return InputError(f"{p} is not a saved teleop-asp run: {why}", field="path")
 
-    # Opened here, not by np.load, so that the file is closed on every path (np.load leaks
-    # its handle when the zip is corrupt), and read whole before it is.
-    with p.open("rb") as f:
-        try:
-            data = np.load(f, allow_pickle=False)
-        except (ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise refuse(str(exc) or type(exc).__name__) from exc
-        if not isinstance(data, np.lib.npyio.NpzFile):
-            raise refuse("a single .npy array, not an .npz archive")
-        with data:
-            missing = [k for k in _META if k not in data.files]
+    try:
+        with Archive(p, max_bytes) as z:
+            missing = [k for k in _META if k not in z.names]
             if missing:
                 raise refuse(f"no {', '.join(missing)}")
+            meta = {
+                k: _text_entry(z, k, refuse) for k in (*_META, *_OPTIONAL_META) if k in z.names
+            }
+            version = meta["__version__"]
             try:
-                meta = {k: data[k] for k in (*_META, *_OPTIONAL_META) if k in data.files}
-                arrays = {
-                    k: data[k] for k in data.files if k not in _META and k not in _OPTIONAL_META
-                }
-            except (ValueError, OSError, zipfile.BadZipFile, EOFError) as exc:
-                raise refuse(f"unreadable member: {exc}") from exc
-    for k, v in meta.items():
-        if v.shape != () or v.dtype.kind != "U":
-            raise refuse(f"{k} is not a text entry")
-    version = str(meta["__version__"][()])
-    try:
-        scenario = Scenario.from_toml(str(meta["__scenario__"][()]))
-    except ConfigError as exc:
-        raise refuse(f"its scenario (written by teleop-asp {version}) is invalid: {exc}") from exc
-    try:
-        counters = json.loads(str(meta["__counters__"][()]))
-    except json.JSONDecodeError as exc:
-        raise refuse(f"its counters are not JSON: {exc}") from exc
-    if not isinstance(counters, dict):
-        raise refuse("its counters are not a JSON object")
+                scenario = Scenario.from_toml(meta["__scenario__"])
+            except ConfigError as exc:
+                raise refuse(
+                    f"its scenario (written by teleop-asp {version}) is invalid: {exc}"
+                ) from exc
+            # a run holds at most n_ticks ticks of float64 (Run.save refuses longer ones)
+            limit = NPY_HEADER_MAX + 8 * scenario.n_ticks
+            arrays = {k: z.read(k, limit) for k in z.names if k not in meta}
+    except BadArchiveError as exc:
+        raise refuse(str(exc)) from exc
+    counters = _counters(_json_entry(meta["__counters__"], "counters", refuse), refuse)
     fault = None
     if "__fault__" in meta:
-        try:
-            fault = json.loads(str(meta["__fault__"][()]))
-        except json.JSONDecodeError as exc:
-            raise refuse(f"its fault is not JSON: {exc}") from exc
+        fault = _json_entry(meta["__fault__"], "fault", refuse)
         if fault is not None and not isinstance(fault, str):
             raise refuse("its fault is neither a string nor null")
     events: Any = []
     if "__events__" in meta:
-        try:
-            events = json.loads(str(meta["__events__"][()]))
-        except json.JSONDecodeError as exc:
-            raise refuse(f"its events are not JSON: {exc}") from exc
-        if not isinstance(events, list):
-            raise refuse("its events are not a JSON list")
+        events = _events(_json_entry(meta["__events__"], "events", refuse), scenario, refuse)
     try:
         return Run(scenario, arrays, counters, fault=fault, events=events)
     except InputError as exc:  # a 2-D array, say: named as the file, as documented
         raise refuse(str(exc)) from exc
+
+
+def _text_entry(z: Archive, key: str, refuse: _Refuse) -> str:
+    a = z.read(key, NPY_HEADER_MAX + 4 * MAX_TEXT_CHARS)
+    if a.shape != () or a.dtype.kind != "U":
+        raise refuse(f"{key} is not a text entry")
+    return str(a[()])
+
+
+def _json_entry(text: str, what: str, refuse: _Refuse) -> Any:
+    depth = 0
+    # brackets outside strings: strings first removed (escapes included)
+    for m in re.finditer(r"[\[\]{}]", re.sub(r'"(?:[^"\\]|\\.)*"', "", text)):
+        if m.group() in "[{":
+            depth += 1
+            if depth > _MAX_JSON_DEPTH:
+                raise refuse(f"its {what} are nested deeper than {_MAX_JSON_DEPTH}")
+        else:
+            depth -= 1
+    try:
+        return json.loads(text)
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError; an int of 4300 digits
+        raise refuse(f"its {what} are not JSON: {exc}") from exc
+
+
+def _counters(counters: Any, refuse: _Refuse) -> dict[str, float]:
+    if not isinstance(counters, dict):
+        raise refuse("its counters are not a JSON object")
+    lo, hi = _COUNTER_INT_RANGE
+    for k, v in counters.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise refuse(f"its counter {k!r} is not a number: {v!r}")
+        if isinstance(v, int) and not lo <= v < hi:
+            raise refuse(f"its counter {k!r} is out of range")
+    return counters
+
+
+def _events(events: Any, scenario: Scenario, refuse: _Refuse) -> list[tuple[int, str, str]]:
+    if not isinstance(events, list):
+        raise refuse("its events are not a JSON list")
+    out = []
+    for e in events:
+        if not (isinstance(e, list) and len(e) == 3):
+            raise refuse(f"an event is not [tick, side, what]: {e!r}"[:200])
+        tick, side, what = e
+        if isinstance(tick, bool) or not isinstance(tick, int):
+            raise refuse(f"an event's tick is not an integer: {tick!r}"[:200])
+        if not 0 <= tick <= scenario.n_ticks:
+            raise refuse(f"an event's tick {tick} is outside the run (0 .. {scenario.n_ticks})")
+        if not (isinstance(side, str) and isinstance(what, str)):
+            raise refuse(f"an event's side and what are not text: {e!r}"[:200])
+        out.append((tick, side, what))
+    return out
 
 
 class Teleop:

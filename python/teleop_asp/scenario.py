@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from ._files import UnsafeFileError, read_bounded
 from .errors import ConfigError
 
 __all__ = [
@@ -89,6 +90,12 @@ U32_MAX = 2**32 - 1
 MAX_TICKS = 10**10
 #: Most models in the delay observer's re-acquisition bank (as the NumPy twin).
 MAX_BANK_SIZE = 10_000
+#: What a scenario's name may be: a slug, safe as one component of a path (it names the
+#: directory ``teleop-asp run`` writes), 1 to 64 characters; ``..`` is refused besides.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+#: Largest scenario file :meth:`Scenario.load` reads, bytes (1 MiB: a delay trace of
+#: some 45 000 samples).
+MAX_FILE_BYTES = 2**20
 
 
 # --- the parts --------------------------------------------------------------------------
@@ -1011,7 +1018,9 @@ class Scenario:
     Parameters
     ----------
     name : str
-        A label (``"paper"``, ``"custom"``, ...).
+        A label (``"paper"``, ``"custom"``, ...), also the name of the directory that
+        ``teleop-asp run`` writes: 1 to 64 letters, digits, ``.``, ``_`` or ``-``, starting
+        with a letter or a digit, without ``..`` (:data:`NAME_PATTERN`).
     controller : {"a1", "direct", "a2", "a3", "wave", "tdpa"}
         ``"a1"``: the paper's controller (ASP + IEAOB + SMC); ``"direct"``: direct force
         reflection, the baseline; ``"a2"`` (communication disturbance observer), ``"a3"``
@@ -1102,6 +1111,7 @@ class Scenario:
             ``"forward.delay.low"`` or ``"ieaob_s.q[5]"``) and its value (``.value``).
         """
         _coerce(Scenario, self, "", instances=True)  # types
+        _safe_name("name", self.name)
         _one_of("controller", self.controller, CONTROLLERS)
         _positive("duration", self.duration)
         _positive("dt", self.dt)
@@ -1229,12 +1239,17 @@ class Scenario:
         return p
 
     @classmethod
-    def load(cls, path: str | Path) -> Scenario:
+    def load(cls, path: str | Path, *, max_bytes: int = MAX_FILE_BYTES) -> Scenario:
         """Read and validate a scenario from a ``.toml`` file.
+
+        Only a regular file is read (a FIFO, a device such as ``/dev/zero`` or a directory
+        is refused before reading), of at most ``max_bytes`` bytes.
 
         Parameters
         ----------
         path : str or Path
+        max_bytes : int, optional
+            Largest file read, bytes (default :data:`MAX_FILE_BYTES`, 1 MiB).
 
         Returns
         -------
@@ -1243,10 +1258,15 @@ class Scenario:
         Raises
         ------
         ConfigError
-            As :meth:`from_toml`, and for a file that is not UTF-8 text.
+            As :meth:`from_toml`; for a file that is not UTF-8 text, not a regular file, or
+            larger than ``max_bytes`` (``.field == "path"``).
+        OSError
+            If the file cannot be opened (``FileNotFoundError``, ``PermissionError``).
         """
         try:
-            text = Path(path).read_text(encoding="utf-8")
+            text = read_bounded(path, max_bytes).decode("utf-8")
+        except UnsafeFileError as exc:
+            raise ConfigError(f"not a scenario file: {exc}", field="path", value=str(path)) from exc
         except UnicodeDecodeError as exc:
             raise ConfigError(f"not a valid TOML scenario: {path} is not UTF-8: {exc}") from exc
         return cls.from_toml(text)
@@ -1285,6 +1305,16 @@ class Scenario:
 
 def _join(at: str, name: str) -> str:
     return f"{at}.{name}" if at else name
+
+
+def _safe_name(field: str, v: str) -> None:
+    if NAME_PATTERN.fullmatch(v) is None or ".." in v:
+        raise ConfigError(
+            f"invalid setting {field} = {v!r}: must be 1 to 64 letters, digits, '.', '_' or "
+            "'-', starting with a letter or a digit, without '..' (it names a directory)",
+            field=field,
+            value=v,
+        )
 
 
 def _text(value: object) -> str:
@@ -1533,6 +1563,8 @@ def _parse_toml(text: str) -> dict[str, Any]:
         d = toml.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer of over 4300 digits
         raise ConfigError(f"not a valid TOML scenario: {exc}") from exc
+    except RecursionError:  # arrays or inline tables nested thousands deep
+        raise ConfigError("not a valid TOML scenario: nested too deeply") from None
     assert isinstance(d, dict)
     return d
 

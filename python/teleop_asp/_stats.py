@@ -1,0 +1,130 @@
+"""Student's t quantiles, without SciPy: the 95 % interval of a mean over a few seeds.
+
+The interval of the mean of ``n`` values is ``mean ± t(0.975, n − 1) · s / √n``; for 20
+seeds ``t = 2.093``, not the normal 1.96. :func:`t_ppf` solves the t distribution's CDF,
+exact in closed form for an integer number of degrees of freedom (Abramowitz & Stegun
+26.7.3–26.7.4), by Newton's method in a bracket; beyond :data:`_SERIES_MAX_DF` degrees of
+freedom it uses the Cornish–Fisher expansion about the normal quantile (A&S 26.7.5),
+whose error there is far below 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from statistics import NormalDist
+
+__all__ = ["t_cdf", "t_ppf"]
+
+# The closed-form CDF sums df/2 terms; past this the expansion is exact to rounding.
+_SERIES_MAX_DF = 1000
+
+
+def _check_df(df: int) -> None:
+    if isinstance(df, bool) or not isinstance(df, int) or df < 1:
+        raise ValueError(f"degrees of freedom must be an integer >= 1, got {df!r}")
+
+
+def _a(t: float, df: int) -> float:
+    """``A(t | df) = P(|T| <= |t|)``, A&S 26.7.3 (odd df) and 26.7.4 (even df)."""
+    theta = math.atan2(abs(t), math.sqrt(df))
+    s, c = math.sin(theta), math.cos(theta)
+    c2 = c * c
+    if df % 2 == 1:
+        if df == 1:
+            return 2.0 * theta / math.pi
+        term, total = c, c  # c · (1 + 2/3 c² + (2·4)/(3·5) c⁴ + ...), df − 2 powers of c
+        for k in range(1, (df - 3) // 2 + 1):
+            term *= c2 * (2 * k) / (2 * k + 1)
+            total += term
+        return 2.0 / math.pi * (theta + s * total)
+    term, total = 1.0, 1.0  # 1 + 1/2 c² + (1·3)/(2·4) c⁴ + ..., up to c^(df − 2)
+    for k in range(1, (df - 2) // 2 + 1):
+        term *= c2 * (2 * k - 1) / (2 * k)
+        total += term
+    return s * total
+
+
+def t_cdf(t: float, df: int) -> float:
+    """The CDF of Student's t distribution with ``df`` degrees of freedom.
+
+    Parameters
+    ----------
+    t : float
+    df : int
+        Degrees of freedom, >= 1.
+
+    Returns
+    -------
+    float
+        ``P(T <= t)``.
+    """
+    _check_df(df)
+    a = _a(t, df)
+    return 0.5 + 0.5 * a if t >= 0 else 0.5 - 0.5 * a
+
+
+def _pdf(t: float, df: int) -> float:
+    log_norm = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+    return math.exp(log_norm - (df + 1) / 2 * math.log1p(t * t / df))
+
+
+def _cornish_fisher(p: float, df: int) -> float:
+    x = NormalDist().inv_cdf(p)
+    x2 = x * x
+    g1 = (x2 + 1) * x / 4
+    g2 = ((5 * x2 + 16) * x2 + 3) * x / 96
+    g3 = (((3 * x2 + 19) * x2 + 17) * x2 - 15) * x / 384
+    g4 = ((((79 * x2 + 776) * x2 + 1482) * x2 - 1920) * x2 - 945) * x / 92160
+    return x + g1 / df + g2 / df**2 + g3 / df**3 + g4 / df**4
+
+
+@lru_cache(maxsize=256)
+def t_ppf(p: float, df: int) -> float:
+    """The ``p`` quantile of Student's t distribution with ``df`` degrees of freedom.
+
+    Parameters
+    ----------
+    p : float
+        Probability, in (0, 1).
+    df : int
+        Degrees of freedom, an integer >= 1.
+
+    Returns
+    -------
+    float
+        ``t`` with ``P(T <= t) = p``; ``t_ppf(0.975, 19) = 2.0930...``.
+
+    Raises
+    ------
+    ValueError
+        If ``p`` is not in (0, 1) or ``df`` is not an integer >= 1.
+    """
+    _check_df(df)
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"p must lie in (0, 1), got {p!r}")
+    if p < 0.5:
+        return -t_ppf(1.0 - p, df)
+    if p == 0.5:
+        return 0.0
+    if df > _SERIES_MAX_DF:
+        return _cornish_fisher(p, df)
+    target = 2.0 * p - 1.0  # A(t) = P(|T| <= t)
+    lo, hi = 0.0, 1.0
+    while _a(hi, df) < target:  # bracket: A rises from 0 to 1
+        lo, hi = hi, 2.0 * hi
+    t = min(max(_cornish_fisher(p, df), lo), hi)
+    for _ in range(100):
+        f = _a(t, df) - target
+        if f > 0.0:
+            hi = t
+        else:
+            lo = t
+        step = f / (2.0 * _pdf(t, df))  # dA/dt = 2 pdf(t)
+        nxt = t - step
+        if not lo < nxt < hi:  # Newton left the bracket: bisect
+            nxt = 0.5 * (lo + hi)
+        if abs(nxt - t) <= 1e-15 * max(1.0, abs(t)):
+            return nxt
+        t = nxt
+    return t
