@@ -49,12 +49,13 @@ def open_regular(path: str | os.PathLike[str]) -> BinaryIO:
     mode = os.stat(p).st_mode
     if not stat.S_ISREG(mode):
         raise UnsafeFileError(f"{p} is not a regular file ({_kind(mode)})")
-    fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    nonblock = getattr(os, "O_NONBLOCK", 0)  # POSIX; Windows has no FIFOs to hang on
+    fd = os.open(p, os.O_RDONLY | nonblock | getattr(os, "O_BINARY", 0))
     try:
         mode = os.fstat(fd).st_mode
         if not stat.S_ISREG(mode):
             raise UnsafeFileError(f"{p} is not a regular file ({_kind(mode)})")
-        if hasattr(os, "set_blocking"):
+        if nonblock:
             os.set_blocking(fd, True)
         return os.fdopen(fd, "rb")
     except BaseException:
