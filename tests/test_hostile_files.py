@@ -348,6 +348,10 @@ def test_an_array_longer_than_its_scenario_is_refused(tmp_path: Path) -> None:
     with pytest.raises(InputError) as e:
         run.save(tmp_path / "long.npz")
     assert e.value.field == "t"
+    late = ta.Run(SHORT, {"t": np.zeros(SHORT.n_ticks)}, events=[(10**6, "master", "resume")])
+    with pytest.raises(InputError) as e:
+        late.save(tmp_path / "late.npz")
+    assert e.value.field == "events"
 
 
 def test_a_saved_run_still_loads_bit_for_bit(tmp_path: Path) -> None:

@@ -370,8 +370,8 @@ class Run:
         Raises
         ------
         InputError
-            If the run has more ticks than its scenario (``n_ticks``), which :func:`load`
-            would refuse.
+            If the run has more ticks than its scenario (``n_ticks``), or an event outside
+            them, which :func:`load` would refuse.
         """
         from . import __version__
 
@@ -381,6 +381,13 @@ class Run:
                 "load() reads no more ticks than the scenario holds; lengthen its duration",
                 field="t",
             )
+        for e in self._events:
+            if not 0 <= e["tick"] <= self._scenario.n_ticks:
+                raise InputError(
+                    f"an event at tick {e['tick']} lies outside the run (0 .. "
+                    f"{self._scenario.n_ticks}), which load() would refuse",
+                    field="events",
+                )
         p = Path(path)
         payload: dict[str, Any] = dict(self._arrays)
         payload["__scenario__"] = np.array(self._scenario.to_toml())
