@@ -115,9 +115,14 @@ def test_a_joint_found_out_of_range_stops_its_side() -> None:
         slave.step(4.0)
     assert slave.hold(4.0) == 0.0  # where it stopped, at rest
     # Held where it stopped, K_p (q_hold − q) − B q̇ with B = M/(4 dt) = 1 N·m·s/rad for the
-    # slave's model, within the torque limit.
-    assert slave.hold(4.0 + 1e-4) == pytest.approx(0.5 * -1e-4 - 1.0 * 0.1, rel=1e-9)
-    assert slave.hold(4.0 + 1.1e-3) == -0.5
+    # slave's model and q̇ low-passed over 4 ms (a fifth of a step of 0.1 rad/s), within the
+    # torque limit: moving outwards at 1 rad/s for 30 ms it brakes in full.
+    assert slave.hold(4.0 + 1e-4) == pytest.approx(0.5 * -1e-4 - 1.0 * 0.2 * 0.1, rel=1e-9)
+    q = 4.0 + 1e-4
+    for _ in range(30):
+        q += 1e-3
+        t = slave.hold(q)
+    assert t == -0.5
     for _ in range(300):
         slave.hold(math.nan)
     assert slave.hold(math.nan) == 0.0

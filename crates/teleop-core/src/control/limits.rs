@@ -29,7 +29,7 @@
 //!   discrete limit 2, so that it stays stable with a tick of delay on a device twice
 //!   lighter than its model; independent of the controller's gains, which may be what
 //!   failed); either side *brakes*, `−B q̇` within the torque limit, when it moves outwards
-//!   with a braking distance past `q_limit`;
+//!   with a braking distance past `q_limit`; `q̇` here low-passed ([`HOLD_VELOCITY_TAU`]);
 //! - without a consistent reading it never drives the motor from a prediction: `−b q̇_last`
 //!   (the last consistent velocity) for up to [`BLIND`] or `t_max`, whichever is shorter,
 //!   then no torque at all. On the printed plant (`v_v < 0`, an active device) a joint left
@@ -68,6 +68,13 @@ pub const LOOKAHEAD_TICKS: f64 = 2.0;
 /// Longest time, s, the hold damps on the last consistent velocity without a new one.
 pub const BLIND: f64 = 1.0;
 
+/// Time constant, s, of the low-pass on the difference velocity that the hold's torques act
+/// on: 4 ms, so that one encoder count (0.42 rad/s over a tick at 4.2·10⁻⁴ rad) is a step
+/// of a fifth of that, not a torque pulse at every count; the brake's loop stays stable with
+/// it on a device up to twice lighter than its model. The stops themselves are judged on
+/// the unfiltered velocity.
+pub const HOLD_VELOCITY_TAU: f64 = 4e-3;
+
 /// What the hold does with a side: see the module documentation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum HoldKind {
@@ -93,6 +100,9 @@ pub struct Limits {
     dt: f64,
     blind_ticks: f64,
     last: Option<(f64, f64)>,
+    /// The low-passed velocity of the hold ([`HOLD_VELOCITY_TAU`]) and its weight a tick.
+    v_hold: f64,
+    alpha: f64,
     since: u64,
     inconsistent: u64,
     stop: Option<Stop>,
@@ -137,6 +147,8 @@ impl Limits {
             dt,
             blind_ticks: safety.t_max.min(BLIND) / dt,
             last: None,
+            v_hold: 0.0,
+            alpha: dt / (dt + HOLD_VELOCITY_TAU),
             since: 0,
             inconsistent: 0,
             stop: None,
@@ -162,7 +174,11 @@ impl Limits {
             return None;
         }
         let v = match self.last {
-            Some((q, _)) if self.since == 0 => (y - q) / self.dt,
+            Some((q, _)) if self.since == 0 => {
+                let v = (y - q) / self.dt;
+                self.v_hold += self.alpha * (v - self.v_hold);
+                v
+            }
             Some((_, v)) => v,
             None => 0.0,
         };
@@ -239,8 +255,8 @@ impl Limits {
             Some((bits, now)) if bits == y.to_bits() => now,
             _ => self.observe(y),
         };
+        let v = self.v_hold;
         let Some((q, qd)) = now else {
-            let v = self.last.map_or(0.0, |(_, v)| v);
             let t = if (self.since as f64) <= self.blind_ticks {
                 -self.damping * v
             } else {
@@ -250,10 +266,10 @@ impl Limits {
         };
         let q_hold = *self.q_hold.get_or_insert(q);
         let mut t = match self.kind {
-            HoldKind::Damp => -self.damping * qd,
-            HoldKind::Position => self.stiffness * (q_hold - q) - self.brake * qd,
+            HoldKind::Damp => -self.damping * v,
+            HoldKind::Position => self.stiffness * (q_hold - q) - self.brake * v,
         };
-        let brake = -self.brake * qd;
+        let brake = -self.brake * v;
         if q * qd >= 0.0 && self.reach(q, qd) > self.q_limit && brake.abs() > t.abs() {
             t = brake;
         }
@@ -372,13 +388,18 @@ mod tests {
 
     #[test]
     fn the_hold_brakes_damps_and_never_pushes_blind() {
+        // 100 ticks at 2 rad/s outwards: the hold's low-passed velocity has converged.
         let mut l = limits(HoldKind::Damp);
-        l.check(0.5).unwrap();
-        l.check(0.5 + 2e-3).unwrap();
+        let mut q = 0.3;
+        for _ in 0..100 {
+            q += 2e-3;
+            l.check(q).unwrap();
+        }
         l.stop_for_controller();
-        assert!(l.check(0.5).is_err());
+        assert!(l.check(q).is_err());
         // Moving outwards at 2 rad/s inside the limit: only damped.
-        let t = l.hold(0.5 + 4e-3);
+        q += 2e-3;
+        let t = l.hold(q);
         assert!((t + 0.01 * 2.0).abs() < 1e-9, "{t}");
         // Blind: the last consistent velocity damped for up to 250 ms (t_max), then 0.
         for k in 0..300 {
@@ -389,18 +410,22 @@ mod tests {
                 assert_eq!(t, 0.0, "{k}");
             }
         }
-        // Moving outwards fast near the limit: the full brake.
+        // Moving outwards fast: the soft limit stops the side, and the hold brakes in full.
         let mut l = limits(HoldKind::Damp);
-        l.check(0.95).unwrap();
-        l.stop_for_controller();
-        l.hold(0.95);
-        assert_eq!(l.hold(0.96), -0.5);
+        let mut q = 0.0;
+        while l.check(q).is_ok() {
+            q += 1e-2;
+        }
+        assert!(q < 0.6, "{q}");
+        assert_eq!(l.hold(q + 1e-2), -0.5);
         // The slave holds where it stopped, with the model's damping.
         let mut l = limits(HoldKind::Position);
         l.check(0.2).unwrap();
         l.stop_for_controller();
         assert_eq!(l.hold(0.2), 0.0);
-        let t = l.hold(0.2 + 1e-4);
-        assert!((t - (0.5 * -1e-4 - 1.25 * 0.1)).abs() < 1e-12, "{t}");
+        // One encoder count: a fifth of its difference velocity (the 4 ms low-pass).
+        let t = l.hold(0.2 + 4.2e-4);
+        let v = 0.2 * 0.42;
+        assert!((t - (0.5 * -4.2e-4 - 1.25 * v)).abs() < 1e-12, "{t}");
     }
 }

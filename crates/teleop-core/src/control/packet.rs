@@ -37,17 +37,21 @@ pub const PACKET_MAX: f64 = 1e6;
 /// a torque of 0.5 N·m (the impulse grows with the run, so [`PACKET_MAX`] would not do).
 pub const IMPULSE_MAX: f64 = 1e9;
 
-/// Largest step of sequence number, either way, between a packet and the one held that a
-/// receiver takes as part of the same stream: `1000` packets, one second at 1 kHz. A packet
-/// further ahead is not taken as fresher (one forged or damaged sequence number would
-/// otherwise stand above every genuine packet for good), one further behind not as a
-/// stale duplicate: both are *foreign*, dropped and counted, until [`RESYNC_RUN`] of them
-/// in a row agree with each other ([`Held`]).
-pub const SEQ_WINDOW: u64 = 1000;
+/// Largest step of sequence number behind the one held that a receiver takes as a late
+/// packet of the same stream (a duplicate, or overtaken): `1000` packets, one second at
+/// 1 kHz. A packet further behind is *foreign*: the peer restarted, or the one held was
+/// forged ([`Held`]).
+pub const SEQ_BEHIND: u64 = 1000;
 
-/// Consecutive foreign packets, each within [`SEQ_WINDOW`] ahead of the one before, after
+/// Largest step of sequence number ahead of the one held that a receiver takes as fresher:
+/// `2²⁴` packets, 4.7 hours at 1 kHz, so that a stream resumes at once after any outage
+/// the watchdog sees. A packet further ahead is *foreign*: one forged or damaged sequence
+/// number (`2⁶⁴ − 1`) would otherwise stand above every genuine packet for good.
+pub const SEQ_AHEAD: u64 = 1 << 24;
+
+/// Consecutive foreign packets, each at most [`SEQ_BEHIND`] ahead of the one before, after
 /// which a receiver resynchronises on them: a peer that restarted (its sequence from 0),
-/// or a stream back after an outage longer than the window (`10`, 10 ms at 1 kHz).
+/// or a genuine stream behind a forged packet that got through (`10`, 10 ms at 1 kHz).
 pub const RESYNC_RUN: u32 = 10;
 
 /// What a receiver did with a packet ([`Held::receive`]).
@@ -57,16 +61,17 @@ pub enum Receipt {
     Fresh,
     /// No fresher than the one held (a duplicate, or overtaken): ignored.
     Old,
-    /// Implausible ([`Sequenced::valid`]), or its sequence number out of the window of
-    /// the one held ([`SEQ_WINDOW`]): dropped and counted.
+    /// Implausible ([`Sequenced::valid`]), or foreign (its sequence number more than
+    /// [`SEQ_BEHIND`] behind or [`SEQ_AHEAD`] ahead of the one held): dropped and counted.
     Rejected,
 }
 
 /// The freshest packet a receiver holds, every controller's: a packet replaces it when
-/// its sequence number is higher, by at most [`SEQ_WINDOW`]; an implausible one is dropped
-/// as if lost; a *foreign* one (beyond the window either way) is dropped too, and a run
-/// of [`RESYNC_RUN`] consistent foreign packets resynchronises the receiver on them. It
-/// dereferences to the `Option<P>` held. Allocates nothing.
+/// its sequence number is higher, by at most [`SEQ_AHEAD`]; one at most [`SEQ_BEHIND`]
+/// lower is late and ignored; an implausible one is dropped as if lost; a *foreign* one
+/// (further either way) is dropped too, and a run of [`RESYNC_RUN`] consistent foreign
+/// packets resynchronises the receiver on them. It dereferences to the `Option<P>` held.
+/// Allocates nothing.
 #[derive(Debug, Clone, Copy)]
 pub struct Held<P> {
     packet: Option<P>,
@@ -113,18 +118,18 @@ impl<P: Sequenced> Held<P> {
             return Receipt::Fresh;
         };
         let (s, held) = (p.seq(), h.seq());
-        if s > held && s - held <= SEQ_WINDOW {
+        if s > held && s - held <= SEQ_AHEAD {
             self.packet = Some(*p);
             self.candidate = None;
             return Receipt::Fresh;
         }
-        if s <= held && held - s <= SEQ_WINDOW {
+        if s <= held && held - s <= SEQ_BEHIND {
             return Receipt::Old;
         }
         // Foreign: beyond the window of the stream held.
         self.foreign = self.foreign.saturating_add(1);
         let run = match self.candidate {
-            Some((c, n)) if s > c && s - c <= SEQ_WINDOW => n + 1,
+            Some((c, n)) if s > c && s - c <= SEQ_BEHIND => n + 1,
             _ => 1,
         };
         if run >= RESYNC_RUN {
@@ -138,8 +143,7 @@ impl<P: Sequenced> Held<P> {
         Receipt::Rejected
     }
 
-    /// Packets dropped for a sequence number beyond the window (each also counted in the
-    /// receiver's `rejected`).
+    /// Packets dropped as foreign (each also counted in the receiver's `rejected`).
     pub fn foreign(&self) -> u64 {
         self.foreign
     }
@@ -352,11 +356,21 @@ mod tests {
         assert_eq!(h.receive(&fwd(5), false, &mut rejected), Receipt::Fresh);
         assert_eq!(h.receive(&fwd(3), false, &mut rejected), Receipt::Old);
         assert_eq!(h.receive(&fwd(5), false, &mut rejected), Receipt::Old);
-        assert_eq!(h.receive(&fwd(5 + SEQ_WINDOW), false, &mut rejected), Receipt::Fresh);
-        let mut bad = fwd(2000);
+        assert_eq!(
+            h.receive(&fwd(5 + SEQ_AHEAD), false, &mut rejected),
+            Receipt::Fresh
+        );
+        assert_eq!(
+            h.receive(&fwd(5 + SEQ_AHEAD - SEQ_BEHIND), false, &mut rejected),
+            Receipt::Old
+        );
+        let mut bad = fwd(SEQ_AHEAD + 6);
         bad.q = f64::NAN;
         assert_eq!(h.receive(&bad, false, &mut rejected), Receipt::Rejected);
-        assert_eq!((h.map(|p| p.seq), rejected, h.foreign()), (Some(1005), 1, 0));
+        assert_eq!(
+            (h.map(|p| p.seq), rejected, h.foreign()),
+            (Some(5 + SEQ_AHEAD), 1, 0)
+        );
     }
 
     #[test]
@@ -364,7 +378,10 @@ mod tests {
         // Issue 11: a packet with seq 2^64 − 1 stood above every genuine packet for good.
         let (mut h, mut rejected) = (Held::new(), 0);
         h.receive(&fwd(10), false, &mut rejected);
-        assert_eq!(h.receive(&fwd(u64::MAX), false, &mut rejected), Receipt::Rejected);
+        assert_eq!(
+            h.receive(&fwd(u64::MAX), false, &mut rejected),
+            Receipt::Rejected
+        );
         for s in 11..100 {
             assert_eq!(h.receive(&fwd(s), false, &mut rejected), Receipt::Fresh);
         }
@@ -375,7 +392,15 @@ mod tests {
         for s in 0..u64::from(RESYNC_RUN) {
             let r = h.receive(&fwd(s), false, &mut rejected);
             let last = s + 1 == u64::from(RESYNC_RUN);
-            assert_eq!(r, if last { Receipt::Fresh } else { Receipt::Rejected }, "{s}");
+            assert_eq!(
+                r,
+                if last {
+                    Receipt::Fresh
+                } else {
+                    Receipt::Rejected
+                },
+                "{s}"
+            );
         }
         assert_eq!((h.map(|p| p.seq), h.resyncs()), (Some(9), 1));
         assert_eq!(h.receive(&fwd(10), false, &mut rejected), Receipt::Fresh);
@@ -392,12 +417,18 @@ mod tests {
             assert_eq!(h.receive(&fwd(49_990), false, &mut rejected), Receipt::Old);
         }
         assert_eq!(h.receive(&fwd(9), false, &mut rejected), Receipt::Fresh);
-        // Back after 5 s of silence (5000 packets lost): resynchronised after 10 packets.
-        let start = 5009;
-        for s in start..start + u64::from(RESYNC_RUN) {
+        // Back after an hour of silence: fresh at once.
+        assert_eq!(
+            h.receive(&fwd(3_600_009), false, &mut rejected),
+            Receipt::Fresh
+        );
+        // A forged packet within the window ahead gets through, and the genuine stream,
+        // now foreign, resynchronises after 10 packets.
+        h.receive(&fwd(10_000_000), false, &mut rejected);
+        for s in 3_600_010..3_600_020 {
             h.receive(&fwd(s), false, &mut rejected);
         }
-        assert_eq!((h.map(|p| p.seq), h.resyncs()), (Some(start + 9), 2));
+        assert_eq!((h.map(|p| p.seq), h.resyncs()), (Some(3_600_019), 2));
         // Two forged packets far apart are no run.
         h.receive(&fwd(1 << 40), false, &mut rejected);
         h.receive(&fwd(1 << 50), false, &mut rejected);
