@@ -19,7 +19,10 @@ SIGMA = 1e-3  # measurement noise of the echo (rad), as the issue states
 def _constant_run(seed: int, amplitude: float) -> np.ndarray:
     _, u = sweep(20.0, DT, amplitude=amplitude, phase=0.7 * seed)
     y = delayed_echo(u, 0.24, DT, sigma=SIGMA, seed=seed)
-    return DelayObserver().run(u, y)
+    obs = DelayObserver()
+    tau = obs.run(u, y)
+    assert obs.recoveries == 0  # the health check never fires on healthy data
+    return tau
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -43,6 +46,7 @@ def test_jumping_delay_mean_abs_error_below_25ms(seed: int) -> None:
     assert mae <= 25e-3, mae
     assert obs.reacquisitions >= 10  # one per jump or so; it did detect them
     assert obs.skipped == int(np.sum(np.isnan(y)))
+    assert obs.recoveries == 0
 
 
 def test_without_reacquisition_the_jumps_are_followed_slowly() -> None:
@@ -212,8 +216,10 @@ def test_high_orders_agree_less_because_their_covariance_is_ill_conditioned(orde
     _, u = sweep(ticks * DT, DT)
     true = jumping_delay(ticks * DT, DT, seed=3)
     y = delayed_echo(u, true, DT, sigma=SIGMA)
-    a = DelayObserver(order=order).run(u, y)
+    rs = DelayObserver(order=order)
+    a = rs.run(u, y)
     b = ref.DelayObserver(order=order).run(u, y)
+    assert rs.recoveries == 0
     assert float(np.max(np.abs(a - b) / b)) <= 1e-4
     assert float(np.mean(np.abs(a[1500:] - true[1500:]))) <= 25e-3
 
@@ -225,3 +231,80 @@ def test_expm_taylor_matches_general_expm() -> None:
     for _ in range(20):
         M = rng.standard_normal((4, 4)) * rng.uniform(0.01, 20)
         _assert_close(ref.expm_taylor(M), expm(M), 1e-12)
+
+
+# --- implausible inputs and the health check (docs/delay_observer.md, "Health") ----------
+
+
+def test_huge_finite_inputs_do_not_poison_the_observer() -> None:
+    # Once, step(1e300, 0.0) left P infinite, and the estimate never moved again: trained
+    # at 0.24 s it stayed there when the round trip became 0.08 s.
+    _, u = sweep(30.0, DT, amplitude=0.3)
+    y1 = delayed_echo(u, 0.24, DT, sigma=SIGMA, seed=0)
+    y2 = delayed_echo(u, 0.08, DT, sigma=SIGMA, seed=1)
+    obs = DelayObserver()
+    obs.run(u[:10_000], y1[:10_000])
+    assert abs(obs.tau - 0.24) <= 2e-3
+    x, P = obs.x.copy(), obs.P.copy()
+    # beyond the plausibility bound (1e6): a u is refused, the state untouched ...
+    for bad in (1e300, -1e300, 1e200, 1e150, 1.000001e6):
+        with pytest.raises(InputError) as e:
+            obs.step(bad, 0.0)
+        assert e.value.field == "u"
+    np.testing.assert_array_equal(obs.x, x)
+    np.testing.assert_array_equal(obs.P, P)
+    # ... a y skipped and counted
+    skipped = obs.skipped
+    for k, y in enumerate((1e300, 1e200, -1e200, 1e150, 1.000001e6)):
+        obs.step(u[10_000 + k], y)
+    assert obs.skipped == skipped + 5
+    assert obs.recoveries == 0
+    # Within the bound but absurd for a position: u = ±1e6 rad blows the covariance up,
+    # which the health check finds and recovers from, tick after tick.
+    for k in range(200):
+        obs.step(1e6 * (-1) ** k, -1e6 * (-1) ** k)
+    assert obs.recoveries > 0
+    assert np.all(np.isfinite(obs.x)) and np.all(np.isfinite(obs.P))
+    np.testing.assert_array_equal(obs.P, obs.P.T)
+    np.linalg.cholesky(obs.P)  # positive definite
+    # The round trip is now 0.08 s: found within the accuracy of a constant delay, 2 ms
+    # after 10 s, and held.
+    # (The first second flushes what the absurd input left in the Padé states; from then
+    # on, healthy data, no further fault.)
+    first = obs.run(u[10_205:11_205], y2[10_205:11_205])
+    recoveries = obs.recoveries
+    tau = np.concatenate([first, obs.run(u[11_205:], y2[11_205:])])
+    assert abs(tau[10_000] - 0.08) <= 2e-3, tau[10_000]
+    assert np.max(np.abs(tau[10_000:] - 0.08)) <= 2e-3
+    assert obs.recoveries == recoveries
+
+
+def test_numpy_twin_recovers_as_the_core_does() -> None:
+    # The same ticks through the health check's recoveries: the same estimates.
+    _, u = sweep(4.0, DT, amplitude=0.3)
+    y1 = delayed_echo(u, 0.24, DT, sigma=SIGMA, seed=0)
+    y2 = delayed_echo(u, 0.08, DT, sigma=SIGMA, seed=1)
+    for reacquire in (True, False):
+        rs = DelayObserver(reacquire=reacquire, bank_size=20)
+        py = ref.DelayObserver(reacquire=reacquire, bank_size=20)
+        ticks = [(u[k], y1[k]) for k in range(1500)]
+        ticks += [(1e6 * (-1) ** k, -1e6 * (-1) ** k) for k in range(50)]
+        ticks += [(u[k], y2[k]) for k in range(1550, 4000)]
+        for a, b in ticks:
+            ta_, tb = rs.step(a, b), py.step(a, b)
+            assert abs(ta_ - tb) <= 1e-6 * tb
+        assert rs.recoveries == py.recoveries > 0
+        assert rs.skipped == py.skipped
+        _assert_close(rs.P, py.P, 1e-6)
+    with pytest.raises(InputError):
+        py.step(1e300, 0.0)
+
+
+def test_the_bound_is_the_scenarios() -> None:
+    assert teleop_asp._core.SIGNAL_MAX == ref.SIGNAL_MAX == 1e6
+    with pytest.raises(ConfigError) as e:
+        DelayObserver(tau_max=61.0)
+    assert e.value.field == "tau_max"
+    with pytest.raises(ConfigError) as e:
+        ref.DelayObserver(tau_max=61.0)
+    assert e.value.field == "tau_max"

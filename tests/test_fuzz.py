@@ -2,11 +2,11 @@
 
 What may come out of any call: a valid result, or a :class:`teleop_asp.TeleopError`
 (``ConfigError``, ``InputError``, ``NumericalError``). Never a Rust panic
-(``pyo3_runtime.PanicException``, a ``BaseException``), never a bare ``ValueError``,
-``OverflowError``, ``KeyError``, ``AttributeError``... The one documented exception: a
-compiled function given an argument of the wrong Python type for a scalar parameter (a
-``str`` where a ``float`` is declared) raises ``TypeError``, as Python does
-(``tests/test_pade.py``); the harness allows it only where a test says so.
+(``pyo3_runtime.PanicException``, a ``BaseException``), never an abort of the process,
+never a bare ``TypeError``, ``ValueError``, ``OverflowError``, ``KeyError``,
+``AttributeError``...: an argument of the wrong Python type (a list, an array of shape
+``(1,)``, ``None``, a bool, a str where a number is declared) is an ``InputError`` naming
+it, a setting of the wrong type a ``ConfigError`` naming it.
 
 Returned torques, estimates and packets hold no NaN; the run-log columns that carry NaN
 as "not defined" (:data:`teleop_asp.metrics.NAN_BY_DESIGN`, and for the comparison
@@ -70,7 +70,7 @@ FEW = settings(max_examples=15, deadline=None, suppress_health_check=[HealthChec
 
 
 class Refused:
-    """The TeleopError (or allowed TypeError) a call raised."""
+    """The TeleopError a call raised."""
 
     def __init__(self, exc: BaseException) -> None:
         self.exc = exc
@@ -93,27 +93,13 @@ def call(f: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
     Raises
     ------
     AssertionError
-        For any other exception, a Rust panic included.
+        For any other exception, a Rust panic and a bare TypeError included.
     """
-    return _call(False, f, args, kwargs)
-
-
-def call_t(f: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-    """As :func:`call`, a plain ``TypeError`` also allowed: the documented answer of a
-    compiled function given an argument of the wrong Python type."""
-    return _call(True, f, args, kwargs)
-
-
-def _call(type_error: bool, f: Callable[..., Any], args: Any, kwargs: Any) -> Any:
     try:
         return f(*args, **kwargs)
     except TeleopError as exc:
         assert str(exc), "a TeleopError says why"
         return Refused(exc)
-    except TypeError as exc:
-        if type_error and type(exc) is TypeError:
-            return Refused(exc)
-        raise AssertionError(f"bare {type(exc).__name__}: {exc}") from exc
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # PanicException derives from BaseException
@@ -486,8 +472,8 @@ def test_teleop_run_of_fuzzed_valid_scenarios(s: Scenario) -> None:
 
 # --- the core's simulate with dicts -----------------------------------------------------
 
-# The sizes the core allocates up front are fuzzed only within what the machine holds: a
-# huge bank or run aborts the process (test_huge_*, below).
+# The sizes of a run are fuzzed only within what runs quickly: a valid long run takes its
+# time and its memory (test_a_run_too_long_for_memory_is_refused_not_an_abort, below).
 SIZE_PATHS = {"delay_observer.bank_size", "duration", "dt"}
 
 
@@ -541,8 +527,9 @@ def test_simulate_with_dicts(
        threads=st.sampled_from([None, 1, 2, 0, 10**6, 1.5, "2"]),
        columns=st.sampled_from([None, ["t", "t_m"], ["zz"], [], "t", [3]]))
 def test_simulate_many(configs: list[Any], threads: Any, columns: Any) -> None:
-    """``_core.simulate_many`` of anything; a wrong type of ``threads`` is a TypeError."""
-    out = call_t(_core.simulate_many, configs, threads, columns)
+    """``_core.simulate_many`` of anything: a wrong type of any argument is an InputError
+    (a scenario that is not one, a ConfigError)."""
+    out = call(_core.simulate_many, configs, threads, columns)
     if not refused(out):
         assert len(out) == len(configs)
 
@@ -676,9 +663,11 @@ def test_tdpa_master_packet_stays_finite(steps: list[tuple[float, Any]]) -> None
 @FEW
 @given(y=wild, packet=wild)
 def test_step_with_wrong_argument_types(y: Any, packet: Any) -> None:
-    """Wrong Python types of ``y`` or ``packet``: a TypeError (or a TeleopError)."""
+    """Wrong Python types of ``y`` or ``packet``: an InputError naming it."""
     for ctl in (_core.Master(SHORT), _core.Slave(SHORT)):
-        call_t(ctl.step, y, packet)
+        r = call(ctl.step, y, packet)
+        if refused(r):
+            assert isinstance(r.exc, ta.InputError) and r.exc.field in ("y", "packet"), r.exc
 
 
 @FEW
@@ -730,14 +719,15 @@ def test_feedback_packet(nums: list[float], seq: int, echo: Any, aux: Any) -> No
 @given(
     args=st.lists(
         wild,
-        min_size=4,
+        min_size=7,  # FeedbackPacket's required arguments: a missing one is Python's TypeError
         max_size=11,
     )
 )
 def test_packets_with_wrong_argument_types(args: list[Any]) -> None:
-    """Anything as the arguments: a TypeError of the wrong type, or an InputError."""
-    call_t(_core.ForwardPacket, *args[:5])
-    call_t(_core.FeedbackPacket, *args)
+    """Anything as the arguments: an InputError naming the first one refused."""
+    for r in (call(_core.ForwardPacket, *args[:5]), call(_core.FeedbackPacket, *args)):
+        if refused(r):
+            assert isinstance(r.exc, ta.InputError) and r.exc.field, r.exc
 
 
 @FEW
@@ -752,6 +742,118 @@ def test_packets_refuse_out_of_range_seq(seq: int) -> None:
         p = call(make)
         assert refused(p) and isinstance(p.exc, ta.InputError)
         assert p.exc.field == field
+
+
+# --- types at the per-tick API ----------------------------------------------------------
+
+# Not a number here: a float's wrong types, and an integer's (a float is not one either).
+NOT_REAL = [[0.1], np.array([0.1]), None, True, np.bool_(True), np.array(True), "0.1",
+            1 + 2j, {"x": 1.0}, np.array(["a"])]  # fmt: skip
+NOT_INTEGER = [*NOT_REAL, 2.0, np.float64(2.0), np.array(2.0)]
+REAL = [np.float64(0.1), np.float32(0.1), np.array(0.1), np.int64(0), 0, np.uint8(1)]
+INTEGER = [np.int64(2), np.array(2), np.uint8(2), 2]
+
+
+def _master_step(x: Any) -> Any:
+    return _core.Master(SHORT).step(x)
+
+
+# (what, a call with the value x in one argument, the argument, the error, integer?)
+ARGUMENTS: list[tuple[str, Callable[[Any], Any], str, type[TeleopError], bool]] = [
+    ("Master.step", _master_step, "y", ta.InputError, False),
+    ("Slave.step", lambda x: _core.Slave(SHORT).step(x), "y", ta.InputError, False),
+    ("ForwardPacket", lambda x: _core.ForwardPacket(0, 0.0, x, 0.0), "q", ta.InputError, False),
+    ("ForwardPacket", lambda x: _core.ForwardPacket(x, 0.0, 0.0, 0.0), "seq", ta.InputError,
+     True),
+    ("FeedbackPacket", lambda x: _core.FeedbackPacket(0, 0.0, 0.0, 0.0, x, 0.0, 0.0), "t_e",
+     ta.InputError, False),
+    ("FeedbackPacket", lambda x: _core.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, x),
+     "impulse", ta.InputError, False),
+    ("FeedbackPacket", lambda x: _core.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1, 0.0,
+                                                      x), "echo_q", ta.InputError, False),
+    ("DelayObserver.step", lambda x: ta.DelayObserver().step(x, 0.0), "u", ta.InputError,
+     False),
+    ("DelayObserver.step", lambda x: ta.DelayObserver().step(0.0, x), "y", ta.InputError,
+     False),
+    ("DelayObserver", lambda x: ta.DelayObserver(order=x), "order", ta.ConfigError, True),
+    ("DelayObserver", lambda x: ta.DelayObserver(tau_max=x), "tau_max", ta.ConfigError, False),
+    ("DelayObserver", lambda x: ta.DelayObserver(bank_size=x), "bank_size", ta.ConfigError,
+     True),
+    ("DelayObserver.paper", lambda x: ta.DelayObserver.paper(x), "dt", ta.ConfigError, False),
+    ("Ieaob", lambda x: ta.Ieaob("slave", eps=x), "eps", ta.ConfigError, False),
+    ("Ieaob", lambda x: ta.Ieaob("slave", refractory=x), "refractory", ta.ConfigError, True),
+    ("pade_ss", lambda x: ta.pade_ss(x, 2), "tau", ta.ConfigError, False),
+    ("pade_ss", lambda x: ta.pade_ss(0.1, x), "order", ta.ConfigError, True),
+    ("pade_ss_dtau", lambda x: ta.pade_ss_dtau(0.1, x), "order", ta.ConfigError, True),
+    ("pade_ss", lambda x: ta.pade_ss(0.1, 2, x), "dt", ta.ConfigError, False),
+]  # fmt: skip
+# Where None is a value (the default): no echo, continuous time.
+OPTIONAL = {"echo_q", "dt"}
+
+
+@pytest.mark.parametrize(
+    ("what", "make", "field", "error", "integer"),
+    ARGUMENTS,
+    ids=[f"{a[0]}.{a[2]}" for a in ARGUMENTS],
+)
+def test_a_value_of_the_wrong_type_is_refused_naming_the_argument(
+    what: str, make: Callable[[Any], Any], field: str, error: type[TeleopError], integer: bool
+) -> None:
+    """A list, an array of shape (1,), None, a bool, a str where a number is required (and
+    a float where an integer is): the argument's InputError, or the setting's ConfigError,
+    saying what was expected; NumPy numbers are numbers."""
+    for bad in NOT_INTEGER if integer else NOT_REAL:
+        if bad is None and field in OPTIONAL:
+            continue
+        r = call(make, bad)
+        assert refused(r), f"{what}({bad!r}) accepted"
+        assert isinstance(r.exc, error) and r.exc.field == field, (bad, r.exc)
+        assert "expected" in str(r.exc), str(r.exc)
+    for good in INTEGER if integer else REAL:
+        r = call(make, good)
+        # accepted, or refused for its value (a dt of 0, say), never for its type
+        assert not refused(r) or "expected" not in str(r.exc), (good, r.exc)
+
+
+@pytest.mark.parametrize("bad", [0.1, "p", {"seq": 1}, _core.ForwardPacket(0, 0.0, 0.0, 0.0)])
+def test_a_packet_of_the_wrong_type_is_an_input_error(bad: Any) -> None:
+    """``Master.step(y, packet)`` with a packet that is not a FeedbackPacket (nor None)."""
+    r = call(_core.Master(SHORT).step, 0.0, bad)
+    assert refused(r) and isinstance(r.exc, ta.InputError) and r.exc.field == "packet"
+    r = call(_core.Slave(SHORT).step, 0.0, _core.FeedbackPacket(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert refused(r) and isinstance(r.exc, ta.InputError) and r.exc.field == "packet"
+
+
+@pytest.mark.parametrize(
+    "bad", [None, True, "0.1", np.array([True]), [None], ["a"], [[0.1, 0.2]], np.zeros((2,))]
+)
+def test_ieaob_step_refuses_what_is_not_one_number(bad: Any) -> None:
+    """``Ieaob.step(None, 0.0)`` was read as NaN: y and u are numbers or shape (1,)."""
+    obs = ta.Ieaob("slave")
+    for args, field in (((bad, 0.0), "y"), ((0.0, bad), "u")):
+        r = call(obs.step, *args)
+        assert refused(r) and isinstance(r.exc, ta.InputError) and r.exc.field == field
+    assert obs.skipped == 0
+    for ok in (0.1, [0.1], np.array([0.1]), np.array(0.1), np.float32(0.1)):
+        assert np.all(np.isfinite(obs.step(ok, ok)))
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [({"side": 3}, "side"), ({"detect": 1}, "detect"), ({"detect": None}, "detect"),
+     ({"r": None}, None), ({"r": True}, "r"), ({"x0": [True] * 6}, "x0"),
+     ({"q": ["1"] * 6}, "q"), ({"p0": [None] * 6}, "p0")],
+)  # fmt: skip
+def test_observer_settings_of_the_wrong_type(kw: dict[str, Any], field: str | None) -> None:
+    """Settings of the wrong type: refused naming the setting (``r=None`` is the default)."""
+    kw = {"side": "slave", **kw}
+    r = call(ta.Ieaob, **kw)
+    if field is None:
+        assert not refused(r)
+    else:
+        assert refused(r) and r.exc.field == field, r
+    r = call(ta.DelayObserver, reacquire=1)
+    assert refused(r) and isinstance(r.exc, ta.ConfigError) and r.exc.field == "reacquire"
 
 
 # --- the observers and Padé -------------------------------------------------------------
@@ -780,19 +882,20 @@ def test_ieaob_with_arbitrary_settings_and_inputs(
     side: str, kw: dict[str, Any], steps: list[tuple[Any, Any]]
 ) -> None:
     """``Ieaob(side, **settings)`` then ``step``/``run``: estimates without NaN."""
-    obs = call_t(ta.Ieaob, side, **kw)
+    obs = call(ta.Ieaob, side, **kw)
     if refused(obs):
         return
     for y, u in steps:
-        x = call_t(obs.step, y, u)
+        x = call(obs.step, y, u)
         if not refused(x):
             no_nan("Ieaob.step", x)
         no_nan("Ieaob.x", obs.x)
         no_nan("Ieaob.P", obs.P)
     for y, u in steps[:3]:
-        X = call_t(obs.run, y, u)
+        X = call(obs.run, y, u)
         if not refused(X):
             no_nan("Ieaob.run", X)
+    assert isinstance(obs.recoveries, int)
     for prop in ("skipped", "detections", "held", "learn_gate", "cusum", "nis", "side"):
         getattr(obs, prop)
 
@@ -809,7 +912,7 @@ def test_delay_observer_with_arbitrary_settings_and_inputs(
     kw: dict[str, Any], steps: list[tuple[float, float]], arrays_: tuple[Any, Any]
 ) -> None:
     """``DelayObserver(**settings)`` then ``step``/``run``: an estimate in its clamp."""
-    obs = call_t(ta.DelayObserver, **kw)
+    obs = call(ta.DelayObserver, **kw)
     if refused(obs):
         return
     for u, y in steps:
@@ -823,14 +926,42 @@ def test_delay_observer_with_arbitrary_settings_and_inputs(
         no_nan("DelayObserver.run", out)
     no_nan("DelayObserver.tau", obs.tau)
     assert isinstance(obs.nis_avg, float)
+    assert isinstance(obs.recoveries, int)
+
+
+_U = 0.3 * np.sin(2 * np.pi * 0.2 * np.arange(16_000) * 1e-3)
+
+
+def _echo(delay_ticks: int, start: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    k = np.arange(start, start + n)
+    return _U[k], np.where(k >= delay_ticks, _U[np.maximum(k - delay_ticks, 0)], 0.0)
+
+
+@FEW
+@given(burst=st.lists(st.tuples(_numbers(1e308), _numbers(1e308)), min_size=1, max_size=40))
+def test_delay_observer_recovers_from_any_burst_of_finite_inputs(
+    burst: list[tuple[float, float]],
+) -> None:
+    """Trained at a 240 ms round trip, then any burst of finite inputs (beyond the bound:
+    refused or skipped; within it, however absurd: the health check), then a round trip of
+    80 ms: the estimate gets there. On an earlier build one step(1e300, 0) froze it."""
+    obs = ta.DelayObserver()
+    obs.run(*_echo(240, 0, 3000))
+    for u, y in burst:
+        r = call(obs.step, u, y)
+        assert not refused(r) or (isinstance(r.exc, ta.InputError) and abs(u) > 1e6)
+        assert np.all(np.isfinite(obs.x)) and np.all(np.isfinite(obs.P))
+    tau = obs.run(*_echo(80, 3000, 13_000))
+    assert abs(tau[-1] - 0.08) < 2e-3, (tau[-1], obs.recoveries)
 
 
 @FEW
 @given(side=wild, dt=wild)
 def test_paper_constructors(side: Any, dt: Any) -> None:
     """``Ieaob.paper`` and ``DelayObserver.paper`` with anything."""
-    call_t(ta.Ieaob.paper, side, dt)
-    call_t(ta.DelayObserver.paper, dt)
+    for r in (call(ta.Ieaob.paper, side, dt), call(ta.DelayObserver.paper, dt)):
+        if refused(r):  # a dt of 1 s is no type error, but too long for the windows
+            assert isinstance(r.exc, ta.ConfigError) and r.exc.field
 
 
 @FEW
@@ -901,30 +1032,91 @@ def test_scenario_refuses_a_huge_bank() -> None:
         assert refused(r) and r.exc.field == "delay_observer.bank_size"
 
 
-_ABORT = """
-import resource, teleop_asp as ta
-resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
-try:  # a preset of the core: no Python settings in between
-    ta._core._simulate_preset("paper_tuned", 0, {duration})
-except (ta.TeleopError, MemoryError):
-    raise SystemExit(3)
+# Each in a process of its own: on an earlier build every one of these aborted the process
+# (SIGABRT, "memory allocation failed") or raised a PanicException; a regression must be a
+# failed test, not a dead test run. The child prints the field each call was refused for.
+_CHILD = """
+import resource, sys
+import teleop_asp as ta
+from teleop_asp import _core, scenarios
+if {limit}:
+    resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
+def core_dict(**changes):
+    d = scenarios.paper_tuned().replace(duration=0.1).to_dict()
+    for path, v in changes.items():
+        part, name = path.split(".")
+        d[part][name] = v
+    return d
+for name, call in {calls}:
+    try:
+        call()
+        print(name, "accepted")
+    except ta.TeleopError as e:
+        print(name, type(e).__name__, e.field)
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Rust: simulate() allocates every column of a long (valid) run up front; "
-    "when that fails the process aborts instead of raising",
-)
-def test_huge_valid_run_does_not_abort_the_process() -> None:
-    """A valid 1e6 s run (1e9 ticks) in 2 GiB: an exception, not an abort (SIGABRT)."""
+def _refusals(calls: str, limit: bool = False) -> dict[str, tuple[str, str]]:
     proc = subprocess.run(
-        [sys.executable, "-c", _ABORT.format(duration=1e6)],
+        [sys.executable, "-c", _CHILD.format(calls=calls, limit=limit)],
         capture_output=True,
         timeout=120,
         env={**os.environ, "RUST_BACKTRACE": "0"},
     )
-    assert proc.returncode in (0, 3), proc.stderr.decode()[-300:]
+    assert proc.returncode == 0, proc.stderr.decode()[-600:]
+    out = {}
+    for line in proc.stdout.decode().splitlines():
+        name, *rest = line.split()
+        out[name] = tuple(rest)
+    return out
+
+
+def test_a_run_too_long_for_memory_is_refused_not_an_abort() -> None:
+    """A valid run of 1e9 ticks in 2 GiB of address space, and of 1e10 ticks (the most a
+    run may hold: 5 TB of log) anywhere: a ConfigError naming ``duration``."""
+    got = _refusals(
+        '[("preset", lambda: _core._simulate_preset("paper_tuned", 0, 1e6))]', limit=True
+    )
+    assert got["preset"] == ("ConfigError", "duration")
+    got = _refusals(
+        '[("teleop", lambda: ta.Teleop(scenarios.paper_tuned().replace(duration=1e7)).run()),'
+        ' ("many", lambda: _core.simulate_many([core_dict(), '
+        '     scenarios.paper_tuned().replace(duration=1e7)])[0])]'
+    )
+    assert got["teleop"] == ("ConfigError", "duration")
+    assert got["many"] == ("ConfigError", "duration")
+
+
+@pytest.mark.parametrize("tau_max", [60.5, 1e6, 1e9, 1e15, 1.8e16, 1e100, 1.7e308])
+def test_a_round_trip_beyond_a_minute_is_refused_not_an_abort(tau_max: float) -> None:
+    """``delay_observer.tau_max`` beyond ``MAX_TAU`` = 60 s, through the Scenario, the
+    core's dict (``simulate``, ``Master``) and the standalone observer: a ConfigError."""
+    got = _refusals(
+        f'[("scenario", lambda: ta.Teleop(scenarios.paper_tuned().replace('
+        f'     **{{"delay_observer.tau_max": {tau_max!r}, "duration": 0.1}})).run()),'
+        f' ("simulate", lambda: _core.simulate(core_dict(**{{"delay_observer.tau_max": '
+        f'     {tau_max!r}}}))),'
+        f' ("master", lambda: ta.Master(core_dict(**{{"delay_observer.tau_max": '
+        f'     {tau_max!r}}}))),'
+        f' ("observer", lambda: ta.DelayObserver(tau_max={tau_max!r}))]'
+    )
+    for name in ("scenario", "simulate", "master"):
+        assert got[name] == ("ConfigError", "delay_observer.tau_max"), (name, got)
+    assert got["observer"] == ("ConfigError", "tau_max")
+
+
+def test_max_tau_is_accepted_and_agrees() -> None:
+    """60 s is a valid round trip in the scenario, the core and the twin alike."""
+    from teleop_asp import scenario as scenario_mod
+    from teleop_asp.reference import delay_observer as ref
+
+    assert scenario_mod.MAX_TAU == _core.MAX_TAU == ref.MAX_TAU == 60.0
+    s = SHORT.replace(**{"delay_observer.tau_max": 60.0})
+    assert isinstance(ta.Teleop(s).run(), ta.Run)
+    assert ta.DelayObserver(tau_max=60.0).tau_max == 60.0
+    assert ref.DelayObserver(tau_max=60.0).tau_max == 60.0
+    r = call(ref.DelayObserver, tau_max=60.5)
+    assert refused(r) and r.exc.field == "tau_max"
 
 
 @pytest.mark.parametrize(
@@ -1121,9 +1313,9 @@ def test_load_round_trip_still_works(short_run: ta.Run, tmp_path: Path) -> None:
 )
 def test_soak_with_arbitrary_arguments(ticks: Any, every: Any, scenario: Scenario) -> None:
     """``_core.soak`` on a valid scenario with arbitrary ``ticks`` and ``every``: a report
-    with no non-finite tick unless a fault stopped the controllers, or a TeleopError (a
-    plain TypeError for an argument of the wrong Python type)."""
-    out = call_t(_core.soak, scenario.to_dict(), ticks, every)
+    with no non-finite tick unless a fault stopped the controllers, or a TeleopError (an
+    InputError for an argument of the wrong Python type)."""
+    out = call(_core.soak, scenario.to_dict(), ticks, every)
     if refused(out):
         return
     assert isinstance(out, dict)

@@ -187,6 +187,9 @@ def test_wild_inputs_never_give_nan_nor_panic() -> None:
     for y, u in ((1e6, 0.0), (0.0, 1e12), (-1e300, 1e300), (1e-300, -1e-300), (3.0, -50.0)):
         try:
             x = obs.step(y, u)
+        except InputError as e:  # a torque beyond the plausibility bound, 1e6 N m
+            assert abs(u) > teleop_asp._core.SIGNAL_MAX and e.field == "u"
+            x = obs.x
         except NumericalError:
             x = obs.x
         assert np.all(np.isfinite(x))

@@ -310,8 +310,25 @@ def test_twin_refuses_the_same_settings(field: str, value: str, call: Any) -> No
         ref.pade_ss(0.1, 2, dt=0.0)
 
 
-def test_wrong_argument_types_raise_type_error() -> None:
-    with pytest.raises(TypeError):
-        pade_ss(0.1, 2.5)  # type: ignore[arg-type]
-    with pytest.raises(TypeError):
-        pade_ss("0.1", 2)  # type: ignore[arg-type]
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [((0.1, 2.5), "order"), ((0.1, True), "order"), ((0.1, "2"), "order"),
+     ((0.1, None), "order"), ((0.1, [2]), "order"), ((0.1, np.array([2])), "order"),
+     (("0.1", 2), "tau"), ((True, 2), "tau"), ((None, 2), "tau"), (([0.1], 2), "tau"),
+     ((np.array([0.1]), 2), "tau")],
+)  # fmt: skip
+def test_wrong_argument_types_are_config_errors(args: tuple[Any, Any], field: str) -> None:
+    """A value of the wrong type (a bool is no integer here) is refused as a wrong value
+    is, naming the setting; the twin agrees."""
+    for func in (pade_ss, pade_ss_dtau, ref.pade_ss, ref.pade_ss_dtau):
+        with pytest.raises(ConfigError) as info:
+            func(*args)
+        assert info.value.field == field, func
+
+
+def test_numpy_numbers_are_numbers() -> None:
+    want = pade_ss(0.1, 2)
+    for tau, order in ((np.float64(0.1), np.int64(2)), (np.array(0.1), np.array(2)),
+                       (np.float32(0.1), np.uint8(2))):  # fmt: skip
+        got = pade_ss(tau, order)  # type: ignore[arg-type]
+        np.testing.assert_allclose(got[0], want[0], rtol=1e-6)

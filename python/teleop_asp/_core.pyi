@@ -7,6 +7,11 @@ import numpy as np
 import numpy.typing as npt
 
 PADE_MAX_ORDER: int
+#: Largest tau_max of a DelayObserver (s): a round trip of at most a minute.
+MAX_TAU: float
+#: Plausibility bound of a standalone estimator's inputs: a larger u is refused, a larger
+#: y skipped.
+SIGNAL_MAX: float
 
 def pade_ss(
     tau: float, order: int, dt: float | None = None, realization: str = "paper"
@@ -44,9 +49,10 @@ class DelayObserver:
     def paper(cls, dt: float = 1e-3) -> DelayObserver:
         """The settings printed in section IV.A."""
     def step(self, u: float, y: float) -> float:
-        """Fuse the echo y, propagate with u; return the delay estimate (s)."""
+        """Fuse the echo y, propagate with u, check health; return the delay estimate (s)."""
     def run(self, u: npt.ArrayLike, y: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """Step over whole arrays (T,); return the estimates (T,)."""
+        """Step over whole arrays (T,), the GIL released (Ctrl-C stops it); return the
+        estimates (T,)."""
     @property
     def tau(self) -> float: ...
     @property
@@ -57,6 +63,8 @@ class DelayObserver:
     def skipped(self) -> int: ...
     @property
     def reacquisitions(self) -> int: ...
+    @property
+    def recoveries(self) -> int: ...
     @property
     def nis_avg(self) -> float: ...
     @property
@@ -97,15 +105,19 @@ class Ieaob:
     def paper(cls, side: str, dt: float = 1e-3) -> Ieaob:
         """Section IV.A as printed for side, the force-jump detector off."""
     def step(self, y: npt.ArrayLike, u: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """Fuse y of this tick, propagate with u; return the estimate for the next tick (6,)."""
+        """Fuse y of this tick, propagate with u, check health; return the estimate for the
+        next tick (6,)."""
     def run(self, y: npt.ArrayLike, u: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """step over whole arrays (T,) or (T, 1); return the estimates (T, 6)."""
+        """step over whole arrays (T,) or (T, 1), the GIL released (Ctrl-C stops it);
+        return the estimates (T, 6)."""
     @property
     def x(self) -> npt.NDArray[np.float64]: ...
     @property
     def P(self) -> npt.NDArray[np.float64]: ...
     @property
     def skipped(self) -> int: ...
+    @property
+    def recoveries(self) -> int: ...
     @property
     def detections(self) -> int: ...
     @property

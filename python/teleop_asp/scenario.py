@@ -89,6 +89,10 @@ U32_MAX = 2**32 - 1
 MAX_TICKS = 10**10
 #: Most models in the delay observer's re-acquisition bank (as the NumPy twin).
 MAX_BANK_SIZE = 10_000
+#: Largest ``delay_observer.tau_max`` (s), as ``teleop_asp._core.MAX_TAU``. ``tau`` is a
+#: round trip (the Earth–Moon one is 2.6 s); the buffers sized by it (the Smith
+#: predictor's history holds ``tau_max / dt`` samples) stay physical.
+MAX_TAU = 60.0
 
 
 # --- the parts --------------------------------------------------------------------------
@@ -559,7 +563,9 @@ class DelayObserverCfg:
     tau0 : float
         Initial estimate (s), in ``[tau_min, tau_max]``.
     tau_min, tau_max : float
-        Clamp of the estimate (s, ``0 < tau_min < tau_max``), Assumption 1.
+        Clamp of the estimate (s, ``0 < tau_min < tau_max <= 60``), Assumption 1. ``tau``
+        is a round trip: a minute bounds it (:data:`MAX_TAU`; the Earth–Moon round trip is
+        2.6 s) and the buffers sized by it.
     q : list of float, shape (order + 1,)
         Diagonal of the process-noise covariance (>= 0).
     r : float
@@ -629,6 +635,12 @@ class DelayObserverCfg:
         _int_in(_join(at, "order"), self.order, 1, MAX_PADE_ORDER)
         _positive(_join(at, "tau_min"), self.tau_min)
         _positive(_join(at, "tau_max"), self.tau_max)
+        if self.tau_max > MAX_TAU:
+            raise _refuse(
+                _join(at, "tau_max"),
+                self.tau_max,
+                f"must be <= {MAX_TAU} s (MAX_TAU: a round trip; Earth-Moon is 2.6 s)",
+            )
         if not self.tau_min < self.tau_max:
             raise _refuse(
                 _join(at, "tau_min"), self.tau_min, f"must be < tau_max = {self.tau_max!r}"

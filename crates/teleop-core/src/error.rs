@@ -26,6 +26,9 @@ pub enum Error {
         /// What failed.
         reason: String,
     },
+    /// A long call stopped early because its caller's stop hook asked it to
+    /// ([`crate::sim::stop`]; in Python, Ctrl-C).
+    Interrupted,
 }
 
 /// Result type of the core.
@@ -92,6 +95,7 @@ impl fmt::Display for Error {
             } => write!(f, "invalid setting {field} = {value}: {reason}"),
             Error::Input { field, reason } => write!(f, "invalid input {field}: {reason}"),
             Error::Numerical { reason } => write!(f, "numerical failure: {reason}"),
+            Error::Interrupted => write!(f, "interrupted by the caller"),
         }
     }
 }
@@ -129,6 +133,8 @@ mod tests {
             Error::numerical("P is not positive definite").to_string(),
             "numerical failure: P is not positive definite"
         );
+        assert_eq!(Error::Interrupted.to_string(), "interrupted by the caller");
+        assert_eq!(Error::Interrupted.prefixed("a"), Error::Interrupted);
     }
 
     #[test]

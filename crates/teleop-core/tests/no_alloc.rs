@@ -1,9 +1,9 @@
 //! Nothing on the per-tick path allocates, checked with a counting global allocator (this
 //! test binary's own): the simulation's calls (`Channel::send/receive`,
 //! `Device::step/measure`, `Operator::torque`, `Wall::torque`), `Ieaob::step`,
-//! `DelayObserver::step` (every Padé order), the master and the slave ticks, and the whole
-//! simulated system's tick. Each is warmed up, the counter read, 10⁴ ticks run, and the
-//! counter must not have moved.
+//! `DelayObserver::step` (every Padé order, and through its health check's recoveries),
+//! the master and the slave ticks, and the whole simulated system's tick. Each is warmed
+//! up, the counter read, 10⁴ ticks run, and the counter must not have moved.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -68,6 +68,33 @@ fn delay_observer_step_does_not_allocate() {
             o.step(u, y).unwrap();
         });
         assert_eq!(n, 0, "order {order}");
+    }
+}
+
+#[test]
+fn delay_observer_recovery_does_not_allocate() {
+    // Bursts of absurd but plausible inputs (±1e6, the bound) blow the covariance up; the
+    // health check recovers, from the bank's states or from the steady state.
+    for (order, reacquire) in [(2, true), (2, false), (10, true)] {
+        let mut s = DelayObserverSettings::new(order);
+        s.reacquire = reacquire;
+        let mut o = AnyDelayObserver::new(&s).unwrap();
+        let mut hist = [0.0_f64; 120];
+        let n = allocations_of(500, |k| {
+            let u = 0.3 * (k as f64 * 2e-3).sin();
+            let i = k as usize % hist.len();
+            let y = hist[i];
+            hist[i] = u;
+            let (u, y) = if k % 2000 < 20 {
+                let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+                (1e6 * sign, -1e6 * sign)
+            } else {
+                (u, y)
+            };
+            o.step(u, y).unwrap();
+        });
+        assert_eq!(n, 0, "order {order}, reacquire {reacquire}");
+        assert!(o.recoveries() > 0, "order {order}: the recovery ran");
     }
 }
 

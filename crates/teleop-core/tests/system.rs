@@ -165,3 +165,23 @@ fn every_comparison_controller_runs_on_the_same_network() {
             .all(|v| v.is_finite() && v.abs() <= 0.5));
     }
 }
+
+#[test]
+fn the_masters_delay_observer_needs_no_recovery_on_the_papers_experiment() {
+    // Its health check runs every tick (docs/delay_observer.md); on the experiment, tuned
+    // or as printed (until the estimator trip stops the printed controllers), it never
+    // fires: the check changes nothing where nothing is wrong.
+    use teleop_core::sim::scenarios::paper;
+    use teleop_core::sim::system::System;
+    for s in [paper_tuned(0), paper_tuned(3), paper(0)] {
+        let mut sys = System::new(&s).unwrap();
+        for _ in 0..sys.ticks() {
+            sys.tick().unwrap();
+            if sys.fault().is_some() {
+                break;
+            }
+        }
+        let m = sys.master().a1().expect("A1");
+        assert_eq!(m.delay_observer().recoveries(), 0);
+    }
+}

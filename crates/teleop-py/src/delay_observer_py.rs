@@ -1,18 +1,22 @@
 //! `DelayObserver`: the round-trip delay observer (16)–(20) with re-acquisition.
 
-use numpy::{
-    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn, PyArrayMethods,
-    PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
 use teleop_core::estimation::delay_observer::{
-    AnyDelayObserver, DelayObserverSettings, MAX_BANK_SIZE,
+    AnyDelayObserver, DelayObserverSettings, MAX_BANK_SIZE, MAX_TAU,
 };
 use teleop_core::estimation::pade::MAX_ORDER;
+use teleop_core::estimation::{plausible, SIGNAL_MAX};
+use teleop_core::sim::stop;
 
-use crate::errors::{config_err, input_err, read_covariance, readers, IntoPyResult};
+use crate::errors::{
+    caught, config_err, input_err, read_covariance, read_series, readers, IntoPyResult,
+};
+use crate::interrupt::run_detached;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("MAX_TAU", MAX_TAU)?;
+    m.add("SIGNAL_MAX", SIGNAL_MAX)?;
     m.add_class::<DelayObserver>()
 }
 
@@ -30,28 +34,9 @@ readers! {
     fn detect_window_setting(read_setting) -> f64 = "detect_window";
     fn detect_threshold_setting(read_setting) -> f64 = "detect_threshold";
     fn holdoff_setting(read_setting) -> f64 = "holdoff";
+    fn reacquire_setting(read_setting_bool) -> bool = "reacquire";
     fn u_arg(read_arg) -> f64 = "u";
     fn y_arg(read_arg) -> f64 = "y";
-}
-
-/// A 1-D float64 series (any sequence convertible to one); anything else (a 2-D array, a
-/// str array, a list of str) is an InputError naming `field`.
-fn read_series(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vec<f64>> {
-    let py = obj.py();
-    let err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected shape (T,) of float64, got {got}"),
-        )
-    };
-    let arr = obj
-        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
-        .map_err(|_| err("a value that is not a float array".into()))?;
-    match arr.shape() {
-        [_] => Ok(arr.as_array().iter().copied().collect()),
-        s => Err(err(format!("shape {s:?}"))),
-    }
 }
 
 /// Round-trip delay observer: the Padé model of eqs. (16)-(18) in scaled states, an
@@ -84,7 +69,7 @@ impl DelayObserver {
         q: Option<&Bound<'_, PyAny>>,
         #[pyo3(from_py_with = r_setting)] r: f64,
         p0: Option<&Bound<'_, PyAny>>,
-        reacquire: bool,
+        #[pyo3(from_py_with = reacquire_setting)] reacquire: bool,
         #[pyo3(from_py_with = bank_size_setting)] bank_size: usize,
         #[pyo3(from_py_with = bank_window_setting)] bank_window: f64,
         #[pyo3(from_py_with = detect_window_setting)] detect_window: f64,
@@ -138,28 +123,33 @@ impl DelayObserver {
         })
     }
 
-    /// One tick: fuse the echo y, then propagate with the sent position u. Returns the
-    /// delay estimate in seconds, within [tau_min, tau_max]. A NaN or infinite y skips the
-    /// update (counted in .skipped); a non-finite u raises InputError.
+    /// One tick: fuse the echo y, then propagate with the sent position u, then check the
+    /// observer's health (a fault is recovered from, counted in .recoveries). Returns the
+    /// delay estimate in seconds, within [tau_min, tau_max]. A y that is NaN, infinite or
+    /// beyond SIGNAL_MAX (1e6) skips the update (counted in .skipped); such a u raises
+    /// InputError and leaves the observer untouched.
     fn step(
         &mut self,
         py: Python<'_>,
         #[pyo3(from_py_with = u_arg)] u: f64,
         #[pyo3(from_py_with = y_arg)] y: f64,
     ) -> PyResult<f64> {
-        self.inner.step(u, y).py_err(py)
+        caught(|| self.inner.step(u, y)).py_err(py)
     }
 
-    /// Step over whole arrays u (T,) and y (T,) in one call; returns the estimates (T,).
-    /// Anything that is not a 1-D float array (a 2-D one, strings) raises InputError.
+    /// Step over whole arrays u (T,) and y (T,) in one call, the GIL released; returns
+    /// the estimates (T,). Anything that is not a 1-D array of numbers (a 2-D one, strings,
+    /// bools) raises InputError, as does a u that is not finite or beyond SIGNAL_MAX
+    /// anywhere, before any tick runs. Ctrl-C stops it (KeyboardInterrupt) with the ticks
+    /// before taken.
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         u: &Bound<'py, PyAny>,
         y: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let u = read_series(u, "u")?;
-        let y = read_series(y, "y")?;
+        let u = read_series(u, "u", false)?;
+        let y = read_series(y, "y", false)?;
         if u.len() != y.len() {
             return Err(input_err(
                 py,
@@ -170,15 +160,23 @@ impl DelayObserver {
         if let Some(i) = u.iter().position(|v| !v.is_finite()) {
             return Err(input_err(py, &format!("u[{i}]"), "must be finite"));
         }
+        if let Some(i) = u.iter().position(|v| !plausible(*v)) {
+            return Err(input_err(
+                py,
+                &format!("u[{i}]"),
+                format!("must be within +-{SIGNAL_MAX:e} (the plausibility bound)"),
+            ));
+        }
         let inner = &mut self.inner;
-        let out = py.detach(move || -> teleop_core::Result<Vec<f64>> {
+        let out = run_detached(py, move |halt| {
             let mut out = Vec::with_capacity(u.len());
-            for (&uk, &yk) in u.iter().zip(y.iter()) {
+            for (k, (&uk, &yk)) in (0u64..).zip(u.iter().zip(y.iter())) {
+                stop::check(halt, k)?;
                 out.push(inner.step(uk, yk)?);
             }
             Ok(out)
-        });
-        Ok(out.py_err(py)?.into_pyarray(py))
+        })?;
+        Ok(out.into_pyarray(py))
     }
 
     /// Delay estimate (s).
@@ -200,7 +198,7 @@ impl DelayObserver {
         self.inner.p_row_major().into_pyarray(py).reshape([s, s])
     }
 
-    /// Measurements skipped (NaN or infinite echoes).
+    /// Measurements skipped (echoes that are NaN, infinite or beyond SIGNAL_MAX).
     #[getter]
     fn skipped(&self) -> u64 {
         self.inner.skipped()
@@ -210,6 +208,14 @@ impl DelayObserver {
     #[getter]
     fn reacquisitions(&self) -> u64 {
         self.inner.reacquisitions()
+    }
+
+    /// Recoveries from a health fault: P, x or tau not finite, P asymmetric or not
+    /// positive definite, the variance of tau or of the predicted echo unbounded
+    /// (docs/delay_observer.md).
+    #[getter]
+    fn recoveries(&self) -> u64 {
+        self.inner.recoveries()
     }
 
     /// Averaged normalised innovation squared watched by the change detector.

@@ -2,15 +2,19 @@
 
 use nalgebra::{SMatrix, SVector, Vector1};
 use numpy::ndarray::Array2;
-use numpy::{
-    AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLikeDyn, PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
 use teleop_core::estimation::ieaob::{IeaobSettings, JumpSettings, PhantomJoint1Ieaob, Side};
+use teleop_core::estimation::{plausible, SIGNAL_MAX};
 use teleop_core::model::PhantomJoint1;
+use teleop_core::sim::stop;
 
-use crate::errors::{input_err, read_covariance, read_setting, read_vec, readers, IntoPyResult};
+use crate::errors::{
+    caught, input_err, read_covariance, read_scalar, read_series, read_setting, read_vec, readers,
+    IntoPyResult,
+};
+use crate::interrupt::run_detached;
 
 const S: usize = 6;
 
@@ -25,7 +29,12 @@ readers! {
     fn jump_var_t_setting(read_setting) -> f64 = "jump_var_t";
     // A negative refractory, or one beyond u32, is a ConfigError.
     fn refractory_setting(read_setting) -> u32 = "refractory";
+    fn detect_setting(read_setting_bool) -> bool = "detect";
+    fn side_setting(read_setting_str) -> String = "side";
 }
+
+/// The shapes of one value (y, u in step; r): a number, or shape (), (1,), (1, 1).
+const ONE: &[&[usize]] = &[&[], &[1], &[1, 1]];
 
 /// An optional float setting (None: not set).
 fn opt_setting(obj: Option<&Bound<'_, PyAny>>, field: &str) -> PyResult<Option<f64>> {
@@ -36,50 +45,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Ieaob>()
 }
 
-/// A float or a one-element array (shape (), (1,) or (1, 1)) as f64; `shapes` names the
-/// accepted shapes in the error.
-fn read_scalar(obj: &Bound<'_, PyAny>, field: &str, shapes: &str) -> PyResult<f64> {
-    if let Ok(v) = obj.extract::<f64>() {
-        return Ok(v);
-    }
-    let py = obj.py();
-    let err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected a float or shape {shapes}, got {got}"),
-        )
-    };
-    let arr = obj
-        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
-        .map_err(|_| err("a value that is not a float array".into()))?;
-    match arr.shape() {
-        [] | [1] | [1, 1] => Ok(arr.as_array().iter().copied().next().unwrap_or(f64::NAN)),
-        s => Err(err(format!("shape {s:?}"))),
-    }
-}
-
 fn to_static(m: &nalgebra::DMatrix<f64>) -> SMatrix<f64, S, S> {
     SMatrix::from_fn(|i, j| m[(i, j)])
-}
-
-/// A (T,) or (T, 1) array as a Vec of length T.
-fn read_series(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Vec<f64>> {
-    let py = obj.py();
-    let err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected shape (T,) or (T, 1) of float64, got {got}"),
-        )
-    };
-    let arr = obj
-        .extract::<PyArrayLikeDyn<'_, f64, AllowTypeChange>>()
-        .map_err(|_| err("a value that is not a float array".into()))?;
-    match arr.shape() {
-        [_] | [_, 1] => Ok(arr.as_array().iter().copied().collect()),
-        s => Err(err(format!("shape {s:?}"))),
-    }
 }
 
 /// The IEAOB of one 1-DOF Phantom joint (eqs. 3, 13, 21-23, 37): an extended Kalman
@@ -112,7 +79,7 @@ impl Ieaob {
     ))]
     fn new(
         py: Python<'_>,
-        side: &str,
+        #[pyo3(from_py_with = side_setting)] side: String,
         #[pyo3(from_py_with = dt_setting)] dt: f64,
         x0: Option<&Bound<'_, PyAny>>,
         q: Option<&Bound<'_, PyAny>>,
@@ -120,7 +87,7 @@ impl Ieaob {
         p0: Option<&Bound<'_, PyAny>>,
         #[pyo3(from_py_with = eps_setting)] eps: f64,
         #[pyo3(from_py_with = m_min_setting)] m_min: f64,
-        detect: bool,
+        #[pyo3(from_py_with = detect_setting)] detect: bool,
         #[pyo3(from_py_with = cusum_drift_setting)] cusum_drift: f64,
         #[pyo3(from_py_with = cusum_threshold_setting)] cusum_threshold: f64,
         #[pyo3(from_py_with = jump_var_q_setting)] jump_var_q: f64,
@@ -141,7 +108,7 @@ impl Ieaob {
             s.q = to_static(&read_covariance(q, "q", S, false)?);
         }
         if let Some(r) = r {
-            s.r = SMatrix::<f64, 1, 1>::new(read_scalar(r, "r", "(1, 1)")?);
+            s.r = SMatrix::<f64, 1, 1>::new(read_scalar(r, "r", ONE, "(1, 1)")?);
         }
         if let Some(p0) = p0 {
             s.p0 = to_static(&read_covariance(p0, "p0", S, true)?);
@@ -183,7 +150,7 @@ impl Ieaob {
     fn paper(
         _cls: &Bound<'_, PyType>,
         py: Python<'_>,
-        side: &str,
+        #[pyo3(from_py_with = side_setting)] side: String,
         #[pyo3(from_py_with = dt_setting)] dt: f64,
     ) -> PyResult<Self> {
         let side: Side = side.parse().py_err(py)?;
@@ -194,35 +161,35 @@ impl Ieaob {
     }
 
     /// One tick: fuse the measured position y of this tick, then propagate over the tick
-    /// with the torque u. Returns the estimate for the next tick, shape (6,). y and u are
-    /// floats or length-1 arrays. A NaN or infinite y skips the update (counted in
-    /// .skipped); a non-finite u raises InputError and leaves the state untouched.
+    /// with the torque u, then check the observer's health (a fault is recovered from,
+    /// counted in .recoveries). Returns the estimate for the next tick, shape (6,). y and u
+    /// are numbers or arrays of shape (1,); anything else (None, a bool, a str) raises
+    /// InputError. A y that is NaN, infinite or beyond SIGNAL_MAX (1e6) skips the update
+    /// (counted in .skipped); such a u raises InputError and leaves the state untouched.
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         y: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let y = read_scalar(y, "y", "(1,)")?;
-        let u = read_scalar(u, "u", "(1,)")?;
-        let x = self
-            .inner
-            .step(&Vector1::new(y), &Vector1::new(u))
-            .py_err(py)?;
+        let y = read_scalar(y, "y", ONE, "(1,) or (1, 1)")?;
+        let u = read_scalar(u, "u", ONE, "(1,) or (1, 1)")?;
+        let x = caught(|| Ok(*self.inner.step(&Vector1::new(y), &Vector1::new(u))?)).py_err(py)?;
         Ok(PyArray1::from_slice(py, x.as_slice()))
     }
 
     /// step over whole arrays y, u of shape (T,) or (T, 1) in one call (the GIL
-    /// released); returns the estimates, shape (T, 6). A non-finite u anywhere raises
-    /// InputError before any tick runs.
+    /// released); returns the estimates, shape (T, 6). A u that is not finite or beyond
+    /// SIGNAL_MAX anywhere raises InputError before any tick runs. Ctrl-C stops it
+    /// (KeyboardInterrupt) with the ticks before taken.
     fn run<'py>(
         &mut self,
         py: Python<'py>,
         y: &Bound<'py, PyAny>,
         u: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
-        let y = read_series(y, "y")?;
-        let u = read_series(u, "u")?;
+        let y = read_series(y, "y", true)?;
+        let u = read_series(u, "u", true)?;
         if u.len() != y.len() {
             return Err(input_err(
                 py,
@@ -230,25 +197,40 @@ impl Ieaob {
                 format!("expected the length of y ({}), got {}", y.len(), u.len()),
             ));
         }
-        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+        if let Some(i) = u.iter().position(|v| !plausible(*v)) {
             return Err(input_err(
                 py,
                 "u",
-                format!("must be finite, got u[{i}] = {}", u[i]),
+                format!(
+                    "must be finite and within +-{SIGNAL_MAX:e}, got u[{i}] = {}",
+                    u[i]
+                ),
+            ));
+        }
+        // Six estimates a tick: reserved fallibly, as it is six times the input.
+        let n = y.len();
+        let mut buf: Vec<f64> = Vec::new();
+        if n.checked_mul(S)
+            .is_none_or(|len| buf.try_reserve_exact(len).is_err())
+        {
+            return Err(input_err(
+                py,
+                "y",
+                format!("the estimates of {n} ticks (x {S}) do not fit in memory"),
             ));
         }
         let inner = &mut self.inner;
-        let out = py.detach(move || -> teleop_core::Result<Array2<f64>> {
-            let mut out = Array2::<f64>::zeros((y.len(), S));
-            for (k, (&yk, &uk)) in y.iter().zip(u.iter()).enumerate() {
+        let buf = run_detached(py, move |halt| {
+            for (k, (&yk, &uk)) in (0u64..).zip(y.iter().zip(u.iter())) {
+                stop::check(halt, k)?;
                 let x = inner.step(&Vector1::new(yk), &Vector1::new(uk))?;
-                for (o, v) in out.row_mut(k).iter_mut().zip(x.iter()) {
-                    *o = *v;
-                }
+                buf.extend_from_slice(x.as_slice());
             }
-            Ok(out)
-        });
-        Ok(out.py_err(py)?.into_pyarray(py))
+            Ok(buf)
+        })?;
+        let out = Array2::from_shape_vec((n, S), buf)
+            .map_err(|e| input_err(py, "y", format!("internal shape error: {e}")))?;
+        Ok(out.into_pyarray(py))
     }
 
     /// State estimate [q, qd, M, v_v, v_c, T_ext], shape (6,).
@@ -264,10 +246,17 @@ impl Ieaob {
         Array2::from_shape_fn((S, S), |(i, j)| p[(i, j)]).into_pyarray(py)
     }
 
-    /// Measurements skipped as NaN or infinite.
+    /// Measurements skipped as NaN, infinite or beyond SIGNAL_MAX.
     #[getter]
     fn skipped(&self) -> u64 {
         self.inner.skipped()
+    }
+
+    /// Recoveries from a health fault (X or P not finite, P asymmetric, not positive
+    /// definite, or a variance beyond 1e8 times its P0; docs/faults.md): P <- P0.
+    #[getter]
+    fn recoveries(&self) -> u64 {
+        self.inner.recoveries()
     }
 
     /// How many times the force-jump detector fired.

@@ -4,10 +4,11 @@
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList};
-use teleop_core::sim::soak::{soak as core_soak, SoakReport, NAN_BY_DESIGN, OBSERVERS, PARAMS};
+use teleop_core::sim::soak::{soak_with, SoakReport, NAN_BY_DESIGN, OBSERVERS, PARAMS};
 
 use crate::config::{self, Table};
-use crate::errors::{input_err, IntoPyResult};
+use crate::errors::input_err;
+use crate::interrupt::run_detached;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(soak, m)?)?;
@@ -49,7 +50,8 @@ fn type_name(obj: &Bound<'_, PyAny>) -> String {
 /// shape (ceil(ticks / every),)), "counters" (the system's counters, as simulate's) and
 /// "fault" (None or the message of the fault that stopped the controllers). ticks or
 /// every not an int >= 1 raises InputError, as does a comparison controller (it has no
-/// observers to check); invalid settings raise ConfigError.
+/// observers to check); invalid settings raise ConfigError. Ctrl-C stops it
+/// (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (scenario, ticks, every=None), text_signature = "(scenario, ticks, every=10000)")]
 fn soak<'py>(
@@ -64,9 +66,7 @@ fn soak<'py>(
         Some(e) => count(py, e, "every")?,
     };
     let settings = config::system(&Table::root(scenario)?)?;
-    let report = py
-        .detach(|| core_soak(&settings, ticks, every))
-        .py_err(py)?;
+    let report = run_detached(py, |halt| soak_with(&settings, ticks, every, halt))?;
     report_to_py(py, report)
 }
 

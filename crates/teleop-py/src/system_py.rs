@@ -11,10 +11,11 @@ use teleop_core::control::packet::{
 };
 use teleop_core::control::safety::Supervisor;
 use teleop_core::control::slave::SlaveOutputs;
-use teleop_core::sim::system::{simulate as core_simulate, Event};
+use teleop_core::sim::system::{simulate_with as core_simulate, Event};
 
 use crate::config::{self, Table};
-use crate::errors::{input_err, read_arg, readers, IntoPyResult};
+use crate::errors::{caught, input_err, read_arg, read_array1, readers, what, IntoPyResult};
+use crate::interrupt::run_detached;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
@@ -34,31 +35,49 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// stopped the controllers (the system holds the devices from that tick, the controllers'
 /// arrays are NaN; counters["fault_tick"] holds it); and the list of (tick, side, what)
 /// events (safe-state entries and exits, the fault; docs/faults.md). Invalid settings
-/// raise ConfigError naming the field.
+/// raise ConfigError naming the field, as does a run whose log does not fit in memory
+/// ("duration"). Ctrl-C stops it (KeyboardInterrupt) within about 50 ms.
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, config: &Bound<'py, PyAny>) -> PyResult<RunTuple<'py>> {
     let settings = config::system(&Table::root(config)?)?;
-    let log = py.detach(|| core_simulate(&settings)).py_err(py)?;
+    let log = run_detached(py, |halt| core_simulate(&settings, halt))?;
     log_to_py(py, log)
 }
 
 /// Run many scenarios in the core on `threads` threads (default: the machine's cores), the
 /// GIL released, the work split one run at a time. Returns one (arrays, counters, fault,
 /// events) per scenario, in order; `columns` keeps only the arrays named (to bound memory over
-/// large batches; an unknown name is an InputError).
+/// large batches; an unknown name is an InputError). Ctrl-C stops every worker
+/// (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (configs, threads=None, columns=None))]
 fn simulate_many<'py>(
     py: Python<'py>,
-    configs: Vec<Bound<'py, PyAny>>,
+    configs: &Bound<'py, PyAny>,
     threads: Option<&Bound<'py, PyAny>>,
-    columns: Option<Vec<String>>,
+    columns: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<Vec<RunTuple<'py>>> {
-    use teleop_core::sim::system::{simulate_many as core_many, TickRecord};
-    // A negative or huge count is an InputError; a wrong type stays a TypeError.
+    use teleop_core::sim::system::TickRecord;
+    // A negative or huge count, or a value of the wrong type, is an InputError.
     let threads = threads
         .map(|t| {
             crate::errors::read_arg_in::<usize>(t, "threads", "must be a non-negative integer")
+        })
+        .transpose()?;
+    let configs = sequence(configs, "configs", "scenarios (Scenario or dict)")?;
+    let columns = columns
+        .filter(|c| !c.is_none())
+        .map(|c| {
+            sequence(c, "columns", "column names")?
+                .iter()
+                .map(|n| {
+                    n.cast::<pyo3::types::PyString>()
+                        .map(|s| s.to_string())
+                        .map_err(|_| {
+                            input_err(py, "columns", format!("expected str, got {}", what(n)))
+                        })
+                })
+                .collect::<PyResult<Vec<String>>>()
         })
         .transpose()?;
     let settings = configs
@@ -76,7 +95,11 @@ fn simulate_many<'py>(
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
-    let logs = py.detach(|| core_many(&settings, threads));
+    let logs = run_detached(py, |halt| {
+        Ok(teleop_core::sim::system::simulate_many_with(
+            &settings, threads, halt,
+        ))
+    })?;
     logs.into_iter()
         .map(|r| {
             let mut log = r.py_err(py)?;
@@ -93,6 +116,27 @@ fn simulate_many<'py>(
             log_to_py(py, log)
         })
         .collect()
+}
+
+/// The items of a sequence argument `field` (a list, a tuple, any iterable but a str or a
+/// mapping), else an InputError saying it expected a sequence of `items`.
+fn sequence<'py>(
+    obj: &Bound<'py, PyAny>,
+    field: &str,
+    items: &str,
+) -> PyResult<Vec<Bound<'py, PyAny>>> {
+    let refuse = || {
+        input_err(
+            obj.py(),
+            field,
+            format!("expected a sequence of {items}, got {}", what(obj)),
+        )
+    };
+    if obj.is_instance_of::<pyo3::types::PyString>() || obj.is_instance_of::<PyDict>() {
+        return Err(refuse());
+    }
+    let iter = obj.try_iter().map_err(|_| refuse())?;
+    iter.collect()
 }
 
 fn log_parts_to_py<'py>(
@@ -142,7 +186,7 @@ fn _simulate_preset<'py>(
         }
     };
     settings.duration = duration;
-    let log = py.detach(|| core_simulate(&settings)).py_err(py)?;
+    let log = run_detached(py, |halt| core_simulate(&settings, halt))?;
     log_to_py(py, log)
 }
 
@@ -168,6 +212,7 @@ readers! {
     fn impulse_arg(read_arg) -> f64 = "impulse";
     // Master.step, Slave.step: the encoder reading.
     fn y_arg(read_arg) -> f64 = "y";
+    fn link_up_arg(read_arg_bool) -> bool = "link_up";
 }
 
 /// An optional argument (None: not given) read with [`read_arg`].
@@ -179,17 +224,46 @@ fn opt_arg<T: crate::errors::Number>(
 }
 
 fn read_aux(py: Python<'_>, aux: Option<&Bound<'_, PyAny>>) -> PyResult<[f64; AUX]> {
-    let Some(v) = opt_arg::<Vec<f64>>(aux, "aux")? else {
+    let Some(aux) = aux else {
         return Ok([0.0; AUX]);
     };
-    let arr: [f64; AUX] = v
-        .as_slice()
-        .try_into()
-        .map_err(|_| input_err(py, "aux", format!("expected {AUX} floats, got {}", v.len())))?;
+    let mut arr = [0.0; AUX];
+    for (a, v) in arr
+        .iter_mut()
+        .zip(read_array1(aux, "aux", AUX)?.as_array().iter())
+    {
+        *a = *v;
+    }
     if arr.iter().any(|x| !x.is_finite()) {
         return Err(input_err(py, "aux", "must be finite"));
     }
     Ok(arr)
+}
+
+/// A packet argument `field` of class `P`, or None; anything else is an InputError.
+fn read_packet<P, C>(
+    obj: Option<&Bound<'_, PyAny>>,
+    field: &str,
+    inner: impl Fn(&P) -> C,
+) -> PyResult<Option<C>>
+where
+    P: pyo3::PyClass<Frozen = pyo3::pyclass::boolean_struct::True> + Sync,
+{
+    let Some(obj) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    let p = obj.cast::<P>().map_err(|_| {
+        let name = std::any::type_name::<P>()
+            .rsplit("::")
+            .next()
+            .unwrap_or("packet");
+        input_err(
+            obj.py(),
+            field,
+            format!("expected a {name} or None, got {}", what(obj)),
+        )
+    })?;
+    Ok(Some(inner(p.get())))
 }
 
 /// A master -> slave packet: seq (master tick), sent (s, master clock), q and qd (the
@@ -210,7 +284,7 @@ impl ForwardPacket {
         #[pyo3(from_py_with = q_arg)] q: f64,
         #[pyo3(from_py_with = qd_arg)] qd: f64,
         aux: Option<&Bound<'_, PyAny>>,
-        link_up: bool,
+        #[pyo3(from_py_with = link_up_arg)] link_up: bool,
     ) -> PyResult<Self> {
         for (name, v) in [("sent", sent), ("q", q), ("qd", qd)] {
             if !v.is_finite() {
@@ -299,7 +373,7 @@ impl FeedbackPacket {
         echo_sent: Option<&Bound<'_, PyAny>>,
         echo_q: Option<&Bound<'_, PyAny>>,
         aux: Option<&Bound<'_, PyAny>>,
-        link_up: bool,
+        #[pyo3(from_py_with = link_up_arg)] link_up: bool,
     ) -> PyResult<Self> {
         let echo_seq: Option<u64> = opt_arg(echo_seq, "echo_seq")?;
         let echo_sent: Option<f64> = opt_arg(echo_sent, "echo_sent")?;
@@ -501,10 +575,10 @@ impl Master {
         &mut self,
         py: Python<'_>,
         #[pyo3(from_py_with = y_arg)] y: f64,
-        packet: Option<Bound<'_, FeedbackPacket>>,
+        packet: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<(f64, ForwardPacket)> {
-        let packet = packet.map(|p| p.get().0);
-        let (t, p) = self.0.step(y, packet.as_ref()).py_err(py)?;
+        let packet = read_packet(packet, "packet", |p: &FeedbackPacket| p.0)?;
+        let (t, p) = caught(|| self.0.step(y, packet.as_ref())).py_err(py)?;
         Ok((t, ForwardPacket(p)))
     }
 
@@ -576,10 +650,10 @@ impl Slave {
         &mut self,
         py: Python<'_>,
         #[pyo3(from_py_with = y_arg)] y: f64,
-        packet: Option<Bound<'_, ForwardPacket>>,
+        packet: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<(f64, FeedbackPacket)> {
-        let packet = packet.map(|p| p.get().0);
-        let (t, p) = self.0.step(y, packet.as_ref()).py_err(py)?;
+        let packet = read_packet(packet, "packet", |p: &ForwardPacket| p.0)?;
+        let (t, p) = caught(|| self.0.step(y, packet.as_ref())).py_err(py)?;
         Ok((t, FeedbackPacket(p)))
     }
 

@@ -11,6 +11,10 @@ from ..errors import ConfigError, InputError
 
 FloatArray = npt.NDArray[np.float64]
 
+#: Largest magnitude of a plausible input or measurement of a standalone estimator
+#: (``estimation::SIGNAL_MAX``): a larger ``u`` is refused, a larger ``y`` skipped.
+SIGNAL_MAX = 1e6
+
 
 def _refuse(field: str, value: object, reason: str) -> ConfigError:
     return ConfigError(

@@ -12,6 +12,11 @@ after a jump. A change detector watches the filter's normalised innovations; whe
 too large for too long it re-acquires ``tau`` from a bank of fixed-delay Padé models that
 run beside the filter on the same input (the best one, refined by a parabola through its
 neighbours' costs), resets the covariance and lets the filter refine from there.
+
+Around it, as the Rust core (``docs/faults.md``): a ``u`` beyond the plausibility bound
+:data:`SIGNAL_MAX` is refused, a ``y`` beyond it skipped; each tick ends with a health
+check (:meth:`DelayObserver.check_health`) whose fault is recovered from
+(:meth:`DelayObserver.recover`).
 """
 
 from __future__ import annotations
@@ -23,10 +28,14 @@ import numpy.typing as npt
 
 from ..errors import InputError
 from . import _checks
+from ._checks import SIGNAL_MAX
+from .ieaob import HEALTH_ASYMMETRY, HEALTH_GROWTH
 from .kalman import joseph_update, symmetrize
 from .pade import MAX_ORDER, pade_ss
 
 __all__ = [
+    "MAX_TAU",
+    "SIGNAL_MAX",
     "TAYLOR_DEGREE",
     "TAYLOR_THETA",
     "DelayObserver",
@@ -42,6 +51,8 @@ FloatArray = npt.NDArray[np.float64]
 TAYLOR_DEGREE = 12
 #: The argument is halved until its 1-norm is at most this, then squared back.
 TAYLOR_THETA = 0.25
+#: Largest ``tau_max`` (s), ``delay_observer::MAX_TAU``: ``tau`` is a round trip.
+MAX_TAU = 60.0
 
 
 def scaled_pade(order: int) -> tuple[FloatArray, FloatArray, FloatArray, float]:
@@ -199,7 +210,7 @@ class DelayObserver:
     tau0 : float, optional
         Initial delay estimate (s), within ``[tau_min, tau_max]``.
     tau_min, tau_max : float, optional
-        Bounds of the estimate (Assumption 1), ``0 < tau_min < tau_max``.
+        Bounds of the estimate (Assumption 1), ``0 < tau_min < tau_max <= MAX_TAU``.
     q : array_like, shape (n + 1,) or (n + 1, n + 1), optional
         Process-noise covariance added per tick on ``[w; tau]`` (``w`` in units of ``u``).
     r : float, optional
@@ -243,6 +254,8 @@ class DelayObserver:
         self.dt = _checks.positive("dt", dt)
         self.tau_min = _checks.positive("tau_min", tau_min)
         self.tau_max = _checks.positive("tau_max", tau_max)
+        if self.tau_max > MAX_TAU:
+            raise _checks._refuse("tau_max", tau_max, f"must be <= {MAX_TAU} s (MAX_TAU)")
         if not self.tau_min < self.tau_max:
             raise _checks._refuse("tau_min", tau_min, f"must be < tau_max = {tau_max}")
         tau0 = _checks.finite("tau0", tau0)
@@ -270,6 +283,7 @@ class DelayObserver:
         self.x = np.zeros(n + 1)
         self.x[n] = tau0
         self.P = self.P0.copy()
+        self._tau0 = tau0
         self.skipped = 0
         self.reacquisitions = 0
         self.nis_avg = 1.0
@@ -282,6 +296,14 @@ class DelayObserver:
         self._bank_E = [self._bank_matrix(t) for t in self.grid]
         self._bank_w = np.zeros((self.bank_size, n))
         self._bank_J = np.zeros(self.bank_size)
+        self.recoveries = 0
+        # The Padé states in steady state for a unit input held (their echo is the input).
+        self._w_ss = -np.linalg.solve(self.A1, self.B1)
+        # The health check's bounds: the variance of tau and of the predicted echo C1'w.
+        rng = self.tau_max - self.tau_min
+        self._tau_var_max = HEALTH_GROWTH * max(float(self.P0[n, n]), rng * rng)
+        echo0 = float(self.C1 @ self.P0[:n, :n] @ self.C1)
+        self._echo_var_max = HEALTH_GROWTH * max(echo0, self.r)
 
     @classmethod
     def paper(cls, dt: float = 1e-3) -> DelayObserver:
@@ -344,15 +366,86 @@ class DelayObserver:
         self._cool = self._holdoff_ticks
         self.reacquisitions += 1
 
-    def step(self, u: float, y: float) -> float:
-        """One tick: fuse the echo ``y``, then propagate with the sent position ``u``.
+    def check_health(self, u: float) -> str | None:
+        """Check ``x`` and ``P`` (``DelayObserver::check_health``): finite, ``P`` symmetric
+        (to ``HEALTH_ASYMMETRY``) and positive definite, the variance of ``tau`` at most
+        ``HEALTH_GROWTH`` times the larger of its ``P0`` and ``(tau_max - tau_min)²``, that
+        of the predicted echo ``C1ᵀ P C1`` at most ``HEALTH_GROWTH`` times the larger of its
+        value under ``P0`` and ``r``. On a fault :meth:`recover` with ``u`` and return it.
 
         Parameters
         ----------
         u : float
-            Position sent forward at this tick (finite).
+            The input held now.
+
+        Returns
+        -------
+        str or None
+            ``"non_finite"``, ``"unbounded"``, ``"asymmetric"``, ``"indefinite"``, or
+            ``None`` when healthy.
+        """
+        fault = self._health()
+        if fault is not None:
+            self.recover(u)
+        return fault
+
+    def _health(self) -> str | None:
+        n = self.order
+        x, P = self.x, self.P
+        if not (np.isfinite(x).all() and np.isfinite(P).all()):
+            return "non_finite"
+        with np.errstate(over="ignore", invalid="ignore"):
+            echo = float(self.C1 @ P[:n, :n] @ self.C1)
+        if P[n, n] > self._tau_var_max or echo > self._echo_var_max:
+            return "unbounded"
+        scale = float(np.max(np.abs(np.diagonal(P))))
+        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * scale:
+            return "asymmetric"
+        try:
+            np.linalg.cholesky(P)
+        except np.linalg.LinAlgError:
+            return "indefinite"
+        return None
+
+    def recover(self, u: float) -> None:
+        """The recovery from a health fault (``DelayObserver::recover``): ``P ← P0``,
+        ``tau`` kept (clamped; ``tau0`` if not finite), the Padé states those of the bank's
+        model nearest ``tau`` when the bank runs, else the steady state ``-A1⁻¹ B1 u``;
+        counted in ``recoveries``.
+
+        Parameters
+        ----------
+        u : float
+            The input held now.
+        """
+        n = self.order
+        tau = float(self.x[n])
+        tau = min(max(tau, self.tau_min), self.tau_max) if math.isfinite(tau) else self._tau0
+        j = min(math.floor((tau - self.tau_min) / self._spacing + 0.5), self.bank_size - 1)
+        x = self.x.copy()
+        if self.reacquire and np.isfinite(self._bank_w[j]).all():
+            x[:n] = self._bank_w[j]
+        else:
+            x[:n] = self._w_ss * (u if math.isfinite(u) else 0.0)
+        x[n] = tau
+        self.x = x
+        self.P = self.P0.copy()
+        self.nis_avg = 1.0
+        if not np.isfinite(self._bank_J).all():
+            self._bank_J = np.zeros(self.bank_size)
+        self.recoveries += 1
+
+    def step(self, u: float, y: float) -> float:
+        """One tick: fuse the echo ``y``, then propagate with the sent position ``u``, then
+        :meth:`check_health`.
+
+        Parameters
+        ----------
+        u : float
+            Position sent forward at this tick (finite, within :data:`SIGNAL_MAX`).
         y : float
-            Echo received at this tick; NaN or infinite skips the update (counted).
+            Echo received at this tick; NaN, infinite or beyond :data:`SIGNAL_MAX` skips
+            the update (counted).
 
         Returns
         -------
@@ -363,8 +456,10 @@ class DelayObserver:
         y = float(y)
         if not math.isfinite(u):
             raise InputError(f"u must be finite, got {u}", field="u")
+        if abs(u) > SIGNAL_MAX:
+            raise InputError(f"u must be within {SIGNAL_MAX:g}, got {u}", field="u")
         n = self.order
-        if math.isfinite(y):
+        if abs(y) <= SIGNAL_MAX:
             if self.reacquire:
                 e = y - (self._bank_w @ self.C1 + self.D * u)
                 self._bank_J = (1.0 - self._beta) * self._bank_J + self._beta * (e * e)
@@ -388,6 +483,7 @@ class DelayObserver:
             for j in range(self.bank_size):
                 self._bank_w[j] = self._bank_E[j] @ z[j]
         self.x, self.P = delay_predict(self.x, self.P, u, self.A1, self.B1, self.dt, self.Q)
+        self.check_health(u)
         return self.tau
 
     def run(self, u: npt.ArrayLike, y: npt.ArrayLike) -> FloatArray:

@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import ConfigError, InputError, NumericalError
-from ._checks import covariance, nonnegative, positive
+from ._checks import SIGNAL_MAX, covariance, nonnegative, positive
 from .kalman import joseph_update_partial, symmetrize
 
 FloatArray = npt.NDArray[np.float64]
@@ -40,6 +40,7 @@ __all__ = [
     "MAX_SUBSTEPS",
     "N_STATES",
     "RK4_STEP",
+    "SIGNAL_MAX",
     "Ieaob",
     "cusum_step",
     "default_settings",
@@ -537,14 +538,16 @@ class Ieaob:
         return out
 
     def step(self, y: npt.ArrayLike, u: npt.ArrayLike) -> FloatArray:
-        """Fuse the measurement ``y`` of this tick, then propagate over the tick with ``u``.
+        """Fuse the measurement ``y`` of this tick, then propagate over the tick with ``u``,
+        then :meth:`check_health` (a fault is recovered from, counted in ``recoveries``).
 
         Parameters
         ----------
         y : float or array_like, shape (1,)
-            Measured position; NaN or ±∞ skips the update (counted in ``skipped``).
+            Measured position; NaN, ±∞ or beyond :data:`SIGNAL_MAX` skips the update
+            (counted in ``skipped``).
         u : float or array_like, shape (1,)
-            Torque held over the tick; must be finite.
+            Torque held over the tick; must be finite and within :data:`SIGNAL_MAX`.
 
         Returns
         -------
@@ -554,7 +557,8 @@ class Ieaob:
         Raises
         ------
         InputError
-            Non-finite ``u`` or a wrong shape (the state is left untouched).
+            ``u`` not finite or beyond :data:`SIGNAL_MAX`, or a wrong shape (the state is
+            left untouched).
         NumericalError
             A non-finite result (the state is left untouched).
         """
@@ -562,6 +566,10 @@ class Ieaob:
         uv = _scalar("u", u)
         if not math.isfinite(uv):
             raise InputError(f"invalid input u: must be finite, got {uv}", field="u")
+        if abs(uv) > SIGNAL_MAX:
+            raise InputError(f"invalid input u: beyond {SIGNAL_MAX:g}, got {uv}", field="u")
+        if not abs(yv) <= SIGNAL_MAX:  # NaN too
+            yv = math.nan
         fused = self._fuse(yv)
         Qc = self._Qc_contact if fused[8] else self._Qc
         with _ieee():
@@ -570,6 +578,7 @@ class Ieaob:
             raise NumericalError("propagation produced a non-finite value")
         self._commit(fused)
         self._x, self._P = x, P
+        self.check_health()
         out: FloatArray = self._x.copy()
         return out
 
@@ -824,8 +833,10 @@ class Ieaob:
             raise InputError(f"y must have shape (T,) or (T, 1), got {ya.shape}", field="y")
         if ua.shape != ya.shape:
             raise InputError(f"u must have shape {ya.shape} like y, got {ua.shape}", field="u")
-        if not np.all(np.isfinite(ua)):
-            raise InputError("invalid input u: must be finite", field="u")
+        if not np.all(np.abs(ua) <= SIGNAL_MAX):
+            raise InputError(
+                f"invalid input u: must be finite and within {SIGNAL_MAX:g}", field="u"
+            )
         out = np.empty((ya.shape[0], N_STATES))
         for k in range(ya.shape[0]):
             out[k] = self.step(ya[k], ua[k])

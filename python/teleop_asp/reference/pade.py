@@ -8,6 +8,8 @@ SciPy, written to be read; every function mirrors the Rust one of the same name.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import numpy.typing as npt
 
@@ -53,9 +55,30 @@ _PADE13 = np.array(
 _THETA13 = 5.371920351148152
 
 
+def _is_integer(v: object) -> bool:
+    """An int or a NumPy integer (or a 0-d array of one), not a bool: as the Rust
+    binding reads an integer."""
+    if isinstance(v, np.ndarray):
+        return v.ndim == 0 and v.dtype.kind in "iu"
+    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
+
+
+def _is_real(v: object) -> bool:
+    """A real number (an int, a float, a NumPy number, a 0-d array of one), not a bool."""
+    if isinstance(v, np.ndarray):
+        return v.ndim == 0 and v.dtype.kind in "iuf"
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
 def _check_order(order: int) -> int:
-    if isinstance(order, bool) or not isinstance(order, (int, np.integer)):
-        raise TypeError(f"order must be an int, got {type(order).__name__}")
+    if not _is_integer(order):
+        raise ConfigError(
+            f"invalid setting order = {order!r}: expected an integer, got "
+            f"{type(order).__name__}",
+            field="order",
+            value=repr(order),
+        )
+    order = int(order)
     if not 1 <= order <= MAX_ORDER:
         raise ConfigError(
             f"invalid setting order = {order}: must be an integer in 1..={MAX_ORDER}",
@@ -66,6 +89,12 @@ def _check_order(order: int) -> int:
 
 
 def _check_positive(field: str, v: float) -> float:
+    if not _is_real(v):
+        raise ConfigError(
+            f"invalid setting {field} = {v!r}: expected a real number, got {type(v).__name__}",
+            field=field,
+            value=repr(v),
+        )
     v = float(v)
     if not (np.isfinite(v) and v > 0.0):
         raise ConfigError(

@@ -7,7 +7,12 @@
 //! model and the delay estimate are right). `τ̂` is rarely a whole number of ticks: the
 //! [`DelayLine`] interpolates linearly between stored samples.
 
-use crate::{validate, Result};
+use crate::{validate, Error, Result};
+
+/// Most samples a [`DelayLine`] holds (`⌈max_delay/dt⌉ + 2`): 2²⁴, 128 MiB, as the
+/// channel's `MAX_RING_SLOTS`: the longest round trip the delay observer allows
+/// (`delay_observer::MAX_TAU`, 60 s) at a tick down to 3.6 µs.
+pub const MAX_LINE_SLOTS: usize = 1 << 24;
 
 /// A fixed-capacity history of one signal, read at fractional delays.
 #[derive(Debug, Clone)]
@@ -19,17 +24,28 @@ pub struct DelayLine {
 
 impl DelayLine {
     /// A line holding at least `max_delay` seconds at tick `dt`, filled with `initial`
-    /// (the signal's value before the first push). Allocates once, here.
+    /// (the signal's value before the first push). Allocates once, here, fallibly: more
+    /// than [`MAX_LINE_SLOTS`] samples, or a history that does not fit in memory, is an
+    /// [`Error::Config`] for `"max_delay"`.
     pub fn new(max_delay: f64, dt: f64, initial: f64) -> Result<Self> {
         validate::positive("dt", dt)?;
         validate::nonnegative("max_delay", max_delay)?;
         validate::finite("initial", initial)?;
-        let n = (max_delay / dt).ceil() as usize + 2;
-        Ok(Self {
-            buf: vec![initial; n],
-            head: 0,
-            dt,
-        })
+        let refuse =
+            |why: String| Error::config("max_delay", format!("{max_delay} s at dt {dt} s"), why);
+        // In floating point, so that no cast can wrap or saturate.
+        let ticks = (max_delay / dt).ceil();
+        if !(ticks.is_finite() && ticks + 2.0 <= MAX_LINE_SLOTS as f64) {
+            return Err(refuse(format!(
+                "needs more than {MAX_LINE_SLOTS} samples of history"
+            )));
+        }
+        let n = ticks as usize + 2;
+        let mut buf = Vec::new();
+        buf.try_reserve_exact(n)
+            .map_err(|_| refuse(format!("its {n} samples of history do not fit in memory")))?;
+        buf.resize(n, initial);
+        Ok(Self { buf, head: 0, dt })
     }
 
     /// Store this tick's value (the newest, at delay 0).
@@ -86,6 +102,32 @@ mod tests {
         assert_eq!(oldest, l.at(l.capacity()));
         assert!(l.at(-1.0) == 19.0);
         assert!(l.at(f64::NAN) == 19.0);
+    }
+
+    #[test]
+    fn a_history_beyond_its_bound_is_refused_not_wrapped() {
+        // (1.8e16/1e-3) + 2 once overflowed the allocation (a panic); beyond usize::MAX
+        // the cast saturated and the + 2 wrapped to a line of 1 sample.
+        for (max_delay, dt) in [
+            (1e9, 1e-3),
+            (1.8e16, 1e-3),
+            (1e300, 1e-3),
+            (60.0, 1e-300),
+            (f64::MAX, 1e-3),
+        ] {
+            assert!(
+                matches!(
+                    DelayLine::new(max_delay, dt, 0.0),
+                    Err(Error::Config { ref field, .. }) if field == "max_delay"
+                ),
+                "{max_delay} at {dt}"
+            );
+        }
+        let l = DelayLine::new(60.0, 1e-3, 0.0).unwrap();
+        assert!(l.capacity() >= 60.0);
+        let top = (MAX_LINE_SLOTS - 2) as f64;
+        assert!(DelayLine::new(top, 1.0, 0.0).is_ok());
+        assert!(DelayLine::new(top + 1.0, 1.0, 0.0).is_err());
     }
 
     #[test]

@@ -182,7 +182,14 @@ impl Master {
             Some(s) => Some(SlidingMode::new(s, "smc")?),
             None => None,
         };
-        let line = DelayLine::new(settings.delay.tau_max, dt, 0.0)?;
+        // The Smith predictor's history spans tau_max: a setting that does not fit is that
+        // setting's fault.
+        let line = DelayLine::new(settings.delay.tau_max, dt, 0.0).map_err(|e| match e {
+            Error::Config { reason, .. } => {
+                Error::config("delay_observer.tau_max", settings.delay.tau_max, reason)
+            }
+            e => e,
+        })?;
         Ok(Self {
             gains: settings.gains,
             asp: settings.asp,
@@ -432,6 +439,26 @@ mod tests {
         let mut m = Master::new(s).unwrap();
         let (t, _) = m.step(0.0, Some(&fb(0, 5.0, None))).unwrap();
         assert_eq!(t, -0.01);
+    }
+
+    #[test]
+    fn a_round_trip_beyond_a_minute_is_refused_not_allocated() {
+        // A tau_max of 1e9 s once asked for 8 TB of Smith-predictor history (an abort).
+        for (tau_max, dt) in [(1e9, 1e-3), (1.8e16, 1e-3), (61.0, 1e-3), (60.0, 1e-9)] {
+            let mut s = paper_tuned(0).master;
+            s.delay.tau_max = tau_max;
+            for d in [&mut s.ieaob.dt, &mut s.ieaob_v.dt, &mut s.delay.dt] {
+                *d = dt;
+            }
+            s.delay.bank_window = s.delay.bank_window.max(dt);
+            assert!(
+                matches!(
+                    Master::new(s),
+                    Err(Error::Config { ref field, .. }) if field == "delay_observer.tau_max"
+                ),
+                "{tau_max} at {dt}"
+            );
+        }
     }
 
     #[test]

@@ -16,7 +16,12 @@
 //! 3. clamp `τ` to `[τ_min, τ_max]` (Assumption 1);
 //! 4. propagate over the tick with `u_k` held: `w⁺ = A_d(τ) w + B_d(τ) u_k`, where `A_d`
 //!    and `B_d` come from one exponential of `[[A₁, B₁], [0, 0]]·dt/τ`, and the Jacobian's
-//!    last column uses `∂A_d/∂τ = −(h/τ) A₁ A_d`, `∂B_d/∂τ = −(h/τ) A_d B₁` (`h = dt/τ`).
+//!    last column uses `∂A_d/∂τ = −(h/τ) A₁ A_d`, `∂B_d/∂τ = −(h/τ) A_d B₁` (`h = dt/τ`);
+//! 5. check its health ([`DelayObserver::check_health`]) and recover from a fault.
+//!
+//! Its inputs are screened as a controller's are (`docs/faults.md`): a `u` beyond the
+//! plausibility bound [`SIGNAL_MAX`] is refused, a `y` beyond it skipped and counted, so
+//! that no finite input can poison the state.
 //!
 //! [`DelayObserver`] is generic over the state size `S = n + 1` so that the tick works on
 //! static matrices and allocates nothing; [`AnyDelayObserver`] picks `S` from a run-time
@@ -24,8 +29,10 @@
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 
+use crate::estimation::health::{self, HealthFault, HEALTH_GROWTH};
 use crate::estimation::kalman::{joseph_update, symmetrize};
 use crate::estimation::pade::{pade_ss, Realization, MAX_ORDER};
+use crate::estimation::{plausible, SIGNAL_MAX};
 use crate::linalg::expm_taylor;
 use crate::{validate, Error, Result};
 
@@ -33,6 +40,14 @@ use crate::{validate, Error, Result};
 /// `teleop_asp.scenario.MAX_BANK_SIZE` and the NumPy twin. The bank is allocated up
 /// front, so a larger one is refused rather than allowed to exhaust memory.
 pub const MAX_BANK_SIZE: usize = 10_000;
+
+/// Largest [`DelayObserverSettings::tau_max`], s: 60 s, as `teleop_asp.scenario.MAX_TAU`.
+/// `τ` is a round trip: the Earth–Moon round trip is 2.6 s, one through a geostationary
+/// satellite 0.5 s, and a force loop closed over a minute is no longer bilateral
+/// teleoperation. The bound is what keeps the buffers sized by `τ_max` physical: the
+/// Smith predictor's history holds `τ_max/dt` samples (60 000, 480 kB, at 1 ms), which a
+/// `τ_max` of `10⁹` s would make 8 TB.
+pub const MAX_TAU: f64 = 60.0;
 
 /// Every setting of a [`DelayObserver`]. [`DelayObserverSettings::new`] gives the defaults.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,7 +60,7 @@ pub struct DelayObserverSettings {
     pub tau0: f64,
     /// Lower bound of the estimate (s), `> 0`.
     pub tau_min: f64,
-    /// Upper bound of the estimate (s), `> tau_min`.
+    /// Upper bound of the estimate (s), `> tau_min`, at most [`MAX_TAU`].
     pub tau_max: f64,
     /// Process-noise covariance added per tick on `[w; τ]`, `(n+1) × (n+1)`, symmetric
     /// positive semi-definite (`w` in the units of `u`, `τ` in s).
@@ -114,6 +129,13 @@ impl DelayObserverSettings {
         validate::positive("dt", self.dt)?;
         validate::positive("tau_min", self.tau_min)?;
         validate::positive("tau_max", self.tau_max)?;
+        if self.tau_max > MAX_TAU {
+            return Err(Error::config(
+                "tau_max",
+                self.tau_max,
+                format!("must be <= {MAX_TAU} s (MAX_TAU: a round trip; Earth-Moon is 2.6 s)"),
+            ));
+        }
         validate::less_than("tau_min", self.tau_min, "tau_max", self.tau_max)?;
         validate::finite("tau0", self.tau0)?;
         if !(self.tau_min..=self.tau_max).contains(&self.tau0) {
@@ -178,6 +200,13 @@ pub struct DelayObserver<const S: usize> {
     c1: SVector<f64, S>,
     d: f64,
     q: SMatrix<f64, S, S>,
+    p0: SMatrix<f64, S, S>,
+    /// `−A₁⁻¹B₁` in the first `n` entries: the Padé states in steady state for a unit
+    /// input held (their echo is then the input, the approximant's DC gain being 1).
+    w_ss: SVector<f64, S>,
+    /// The health check's bounds: the variance of `τ`, and of the predicted echo `C₁ᵀw`.
+    tau_var_max: f64,
+    echo_var_max: f64,
     x: SVector<f64, S>,
     p: SMatrix<f64, S, S>,
     alpha: f64,
@@ -187,6 +216,7 @@ pub struct DelayObserver<const S: usize> {
     nis_avg: f64,
     skipped: u64,
     reacquisitions: u64,
+    recoveries: u64,
     spacing: f64,
     grid: Vec<f64>,
     /// Per bank model: the exponential of `[[A₁, B₁], [0, 0]]·dt/τ_j`.
@@ -221,6 +251,18 @@ impl<const S: usize> DelayObserver<S> {
         }
         let q = SMatrix::<f64, S, S>::from_fn(|i, j| settings.q[(i, j)]);
         let p = SMatrix::<f64, S, S>::from_fn(|i, j| settings.p0[(i, j)]);
+        let g =
+            ss.a.clone()
+                .lu()
+                .solve(&(-&ss.b))
+                .ok_or_else(|| Error::numerical("the Padé realisation's A is singular"))?;
+        let mut w_ss = SVector::<f64, S>::zeros();
+        for i in 0..n {
+            w_ss[i] = g[i];
+        }
+        let range = settings.tau_max - settings.tau_min;
+        let tau_var_max = HEALTH_GROWTH * p[(n, n)].max(range * range);
+        let echo_var_max = HEALTH_GROWTH * c1.dot(&(p * c1)).max(settings.r);
         let mut x = SVector::<f64, S>::zeros();
         x[n] = settings.tau0;
         let k = settings.bank_size;
@@ -242,6 +284,10 @@ impl<const S: usize> DelayObserver<S> {
             c1,
             d: ss.d,
             q,
+            p0: p,
+            w_ss,
+            tau_var_max,
+            echo_var_max,
             x,
             p,
             alpha: settings.dt / settings.detect_window,
@@ -251,6 +297,7 @@ impl<const S: usize> DelayObserver<S> {
             nis_avg: 1.0,
             skipped: 0,
             reacquisitions: 0,
+            recoveries: 0,
             spacing,
             grid: Vec::new(),
             bank_e: Vec::with_capacity(k),
@@ -277,15 +324,23 @@ impl<const S: usize> DelayObserver<S> {
     }
 
     /// One tick: fuse the echo `y` received now, then propagate with the position `u` sent
-    /// now. A non-finite `y` skips the update and is counted ([`Self::skipped`]); a
-    /// non-finite `u` is an [`Error::Input`] and leaves the observer untouched. Returns the
-    /// delay estimate (s), within `[tau_min, tau_max]`. Allocates nothing.
+    /// now, then check the observer's health ([`Self::check_health`]; a fault is
+    /// recovered from and counted in [`Self::recoveries`]). A `y` that is not finite or
+    /// beyond [`SIGNAL_MAX`] skips the update and is counted ([`Self::skipped`]); such a
+    /// `u` is an [`Error::Input`] and leaves the observer untouched. Returns the delay
+    /// estimate (s), within `[tau_min, tau_max]`. Allocates nothing unless it fails.
     pub fn step(&mut self, u: f64, y: f64) -> Result<f64> {
         if !u.is_finite() {
-            return Err(Error::input("u", "must be finite"));
+            return Err(Error::input("u", format!("must be finite, got {u}")));
+        }
+        if !plausible(u) {
+            return Err(Error::input(
+                "u",
+                format!("must be within +-{SIGNAL_MAX:e} (the plausibility bound), got {u:e}"),
+            ));
         }
         let n = S - 1;
-        if y.is_finite() {
+        if plausible(y) {
             if self.settings.reacquire {
                 for (z, jc) in self.bank_z.iter().zip(self.bank_j.iter_mut()) {
                     let e = y - (self.c1.dot(z) + self.d * u);
@@ -321,7 +376,70 @@ impl<const S: usize> DelayObserver<S> {
             }
         }
         self.predict(u);
+        self.check_health(u);
         Ok(self.x[n])
+    }
+
+    /// Check the observer's health: `x` and `P` finite, `P` symmetric and positive
+    /// definite ([`health`]), and bounded: the variance of `τ` at most
+    /// [`HEALTH_GROWTH`] times the larger of its `P₀` and `(τ_max − τ_min)²`, and that of
+    /// the predicted echo, `C₁ᵀPC₁`, at most [`HEALTH_GROWTH`] times the larger of its
+    /// value under `P₀` and `r`. (Not each Padé state's variance: in the companion form
+    /// those grow by up to 10¹⁹ over `P₀` in a healthy run at order 10,
+    /// `docs/delay_observer.md`.) On a fault, [`Self::recover`] with the input `u` held
+    /// and return it. [`Self::step`] calls this every tick; it allocates nothing.
+    pub fn check_health(&mut self, u: f64) -> Option<HealthFault> {
+        let fault = self.health();
+        if fault.is_some() {
+            self.recover(u);
+        }
+        fault
+    }
+
+    fn health(&self) -> Option<HealthFault> {
+        if health::non_finite(&self.x, &self.p) {
+            return Some(HealthFault::NonFinite);
+        }
+        let n = S - 1;
+        if self.p[(n, n)] > self.tau_var_max || self.c1.dot(&(self.p * self.c1)) > self.echo_var_max
+        {
+            return Some(HealthFault::Unbounded);
+        }
+        health::shape_fault(&self.p)
+    }
+
+    /// The recovery from a health fault: `P ← P₀`; `τ̂` kept (clamped; `τ₀` if it is not
+    /// finite); the Padé states reset to ones consistent with the input `u` held now: the
+    /// bank's model nearest `τ̂` (it has followed the same input at that delay) when the
+    /// bank runs, else the steady state `−A₁⁻¹B₁u` (whose echo is `u`); the change
+    /// detector's average reset. Counted in [`Self::recoveries`]. Allocates nothing.
+    pub fn recover(&mut self, u: f64) {
+        let n = S - 1;
+        let (lo, hi) = (self.settings.tau_min, self.settings.tau_max);
+        let tau = if self.x[n].is_finite() {
+            self.x[n].clamp(lo, hi)
+        } else {
+            self.settings.tau0
+        };
+        let u = if u.is_finite() { u } else { 0.0 };
+        let last = self.grid.len() - 1;
+        // `as` saturates; the index is within the grid for any finite τ̂ in its clamp.
+        let j = (((tau - lo) / self.spacing).round() as usize).min(last);
+        let bank = self.settings.reacquire && self.bank_z[j].iter().all(|v| v.is_finite());
+        for i in 0..n {
+            self.x[i] = if bank {
+                self.bank_z[j][i]
+            } else {
+                self.w_ss[i] * u
+            };
+        }
+        self.x[n] = tau;
+        self.p = self.p0;
+        self.nis_avg = 1.0;
+        if self.bank_j.iter().any(|v| !v.is_finite()) {
+            self.bank_j.iter_mut().for_each(|v| *v = 0.0);
+        }
+        self.recoveries += 1;
     }
 
     /// Re-acquire `τ` from the bank: best model, parabola through its neighbours' costs.
@@ -397,9 +515,13 @@ impl<const S: usize> DelayObserver<S> {
     pub fn settings(&self) -> &DelayObserverSettings {
         &self.settings
     }
-    /// Measurements skipped (non-finite, or a failed update).
+    /// Measurements skipped (not finite or beyond [`SIGNAL_MAX`], or a failed update).
     pub fn skipped(&self) -> u64 {
         self.skipped
+    }
+    /// Recoveries from a health fault ([`Self::check_health`]) so far.
+    pub fn recoveries(&self) -> u64 {
+        self.recoveries
     }
     /// Re-acquisitions made so far.
     pub fn reacquisitions(&self) -> u64 {
@@ -502,6 +624,10 @@ impl AnyDelayObserver {
     pub fn reacquisitions(&self) -> u64 {
         each!(self, o => o.reacquisitions())
     }
+    /// See [`DelayObserver::recoveries`].
+    pub fn recoveries(&self) -> u64 {
+        each!(self, o => o.recoveries())
+    }
     /// See [`DelayObserver::nis_avg`].
     pub fn nis_avg(&self) -> f64 {
         each!(self, o => o.nis_avg())
@@ -562,6 +688,154 @@ mod tests {
         obs.step(0.1, f64::NAN).unwrap();
         assert_eq!(obs.skipped(), 2);
         assert!(obs.x.iter().all(|v| v.is_finite()));
+    }
+
+    /// The echo of a 0.2 Hz sine of 0.3 rad through a delay of `d(k)` ticks at tick `k`,
+    /// with a little deterministic "noise".
+    fn echo(k: usize, d: usize) -> (f64, f64) {
+        let u = |k: usize| 0.3 * (2.0 * std::f64::consts::PI * 0.2 * k as f64 * 1e-3).sin();
+        let y = if k >= d { u(k - d) } else { 0.0 } + 1e-4 * ((k * 7919 % 13) as f64 - 6.0);
+        (u(k), y)
+    }
+
+    #[test]
+    fn tau_max_is_a_round_trip_of_at_most_a_minute() {
+        let mut s = DelayObserverSettings::new(2);
+        s.tau_max = MAX_TAU;
+        assert!(s.validate().is_ok());
+        for tau_max in [60.000_001, 1e6, 1e9, 1e15, 1.8e16, 1e300] {
+            s.tau_max = tau_max;
+            assert!(
+                matches!(s.validate(), Err(Error::Config { ref field, .. }) if field == "tau_max"),
+                "{tau_max}"
+            );
+        }
+    }
+
+    #[test]
+    fn implausible_inputs_are_refused_or_skipped() {
+        let mut obs = DelayObserver::<3>::new(&DelayObserverSettings::new(2)).unwrap();
+        for k in 0..500 {
+            let (u, y) = echo(k, 100);
+            obs.step(u, y).unwrap();
+        }
+        let (x, p) = (obs.x, obs.p);
+        for u in [1e300, -1e200, SIGNAL_MAX * 1.000_001, f64::MAX] {
+            assert!(
+                matches!(obs.step(u, 0.0), Err(Error::Input { ref field, .. }) if field == "u"),
+                "{u}"
+            );
+        }
+        assert_eq!(
+            (obs.x, obs.p),
+            (x, p),
+            "a refused u leaves the state as it was"
+        );
+        let skipped = obs.skipped();
+        for y in [1e300, -1e200, SIGNAL_MAX * 1.000_001] {
+            obs.step(0.1, y).unwrap();
+        }
+        assert_eq!(obs.skipped(), skipped + 3);
+        // The bound itself is plausible.
+        obs.step(SIGNAL_MAX, SIGNAL_MAX).unwrap();
+        obs.step(-SIGNAL_MAX, 0.0).unwrap();
+        assert_eq!(obs.skipped(), skipped + 3);
+        assert!(obs.x.iter().chain(obs.p.iter()).all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn the_steady_state_echo_is_the_input() {
+        fn check<const S: usize>(order: usize) {
+            let obs = DelayObserver::<S>::new(&DelayObserverSettings::new(order)).unwrap();
+            let echo = obs.c1.dot(&obs.w_ss) + obs.d;
+            assert!((echo - 1.0).abs() < 1e-9, "order {order}: {echo}");
+        }
+        check::<2>(1);
+        check::<3>(2);
+        check::<6>(5);
+        check::<11>(10);
+    }
+
+    /// Train at a 240-tick round trip, spoil the observer with `spoil`, then move the delay
+    /// to 80 ticks: the fault must be found (`want`: by the health check the step ends
+    /// with, `None`: by a step) and recovered from, and the estimate must get to the new
+    /// delay (within the 2 ms of a constant delay).
+    fn recovers_from<const S: usize>(
+        order: usize,
+        want: Option<HealthFault>,
+        spoil: impl Fn(&mut DelayObserver<S>),
+    ) {
+        for reacquire in [true, false] {
+            let mut s = DelayObserverSettings::new(order);
+            s.reacquire = reacquire;
+            let mut obs = DelayObserver::<S>::new(&s).unwrap();
+            let mut k = 0;
+            while k < 10_000 {
+                let (u, y) = echo(k, 240);
+                obs.step(u, y).unwrap();
+                k += 1;
+            }
+            assert!((obs.tau() - 0.24).abs() < 2e-3, "trained: {}", obs.tau());
+            spoil(&mut obs);
+            let (u, y) = echo(k, 240);
+            match want {
+                Some(fault) => assert_eq!(obs.check_health(u), Some(fault)),
+                None => {
+                    obs.step(u, y).unwrap();
+                    k += 1;
+                }
+            }
+            let why = format!("order {order}, reacquire {reacquire}, {want:?}");
+            assert_eq!(obs.recoveries(), 1, "{why}");
+            assert!(obs.x.iter().chain(obs.p.iter()).all(|v| v.is_finite()));
+            assert_eq!(obs.p, obs.p0, "{why}");
+            let end = k + 20_000;
+            while k < end {
+                let (u, y) = echo(k, 80);
+                obs.step(u, y).unwrap();
+                k += 1;
+            }
+            assert!((obs.tau() - 0.08).abs() < 2e-3, "{why}: tau {}", obs.tau());
+            assert_eq!(obs.recoveries(), 1, "{why}: no further fault");
+        }
+    }
+
+    #[test]
+    fn a_spoilt_covariance_is_recovered_from() {
+        use HealthFault::*;
+        // What a step(1e300, 0) left before the inputs were bounded: P infinite.
+        recovers_from::<3>(2, None, |o| o.p *= f64::INFINITY);
+        recovers_from::<3>(2, None, |o| o.p *= 1e150);
+        recovers_from::<2>(1, None, |o| o.p *= f64::INFINITY);
+        recovers_from::<6>(5, None, |o| o.p *= 1e150);
+        // Each fault the check finds.
+        recovers_from::<3>(2, Some(NonFinite), |o| o.p[(0, 1)] = f64::NAN);
+        recovers_from::<3>(2, Some(NonFinite), |o| o.x[0] = f64::NAN);
+        recovers_from::<3>(2, Some(NonFinite), |o| o.x[2] = f64::INFINITY);
+        recovers_from::<3>(2, Some(Unbounded), |o| o.p[(2, 2)] = 1e150);
+        recovers_from::<3>(2, Some(Unbounded), |o| o.p[(1, 1)] = 1e150);
+        // w₀ is not in the echo at order 2 (C₁ = [0, −1]); the propagation mixes it in.
+        recovers_from::<3>(2, None, |o| o.p[(0, 0)] = 1e150);
+        recovers_from::<3>(2, Some(Asymmetric), |o| o.p[(1, 0)] += 1e-3);
+        recovers_from::<3>(2, Some(Indefinite), |o| o.p = -o.p);
+    }
+
+    #[test]
+    fn a_healthy_run_needs_no_recovery() {
+        for order in 1..=10 {
+            let mut obs = AnyDelayObserver::new(&DelayObserverSettings::new(order)).unwrap();
+            for k in 0..6000 {
+                let (u, y) = echo(k, if k < 3000 { 240 } else { 80 });
+                obs.step(u, y).unwrap();
+            }
+            assert_eq!(obs.recoveries(), 0, "order {order}");
+        }
+        let mut obs = AnyDelayObserver::new(&DelayObserverSettings::paper(1e-3)).unwrap();
+        for k in 0..6000 {
+            let (u, y) = echo(k, 120);
+            obs.step(u, y).unwrap();
+        }
+        assert_eq!(obs.recoveries(), 0, "paper");
     }
 
     #[test]

@@ -48,6 +48,7 @@ use core::str::FromStr;
 use nalgebra::{SMatrix, SVector};
 
 use crate::estimation::kalman::{joseph_update, joseph_update_partial, symmetrize};
+use crate::estimation::{health, plausible, SIGNAL_MAX};
 use crate::model::{PhantomJoint1, RobotModel};
 use crate::{validate, Error, Result};
 
@@ -270,25 +271,7 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
     recoveries: u64,
 }
 
-/// Each variance may grow to this multiple of its initial value (`P₀`) before
-/// [`Ieaob::check_health`] calls the covariance unbounded.
-pub const HEALTH_GROWTH: f64 = 1e8;
-
-/// Largest relative asymmetry `max|P − Pᵀ| / max P_ii` [`Ieaob::check_health`] accepts.
-pub const HEALTH_ASYMMETRY: f64 = 1e-9;
-
-/// What [`Ieaob::check_health`] found wrong with the covariance.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum HealthFault {
-    /// A value of `X̂` or `P` is not finite.
-    NonFinite,
-    /// `P` is not symmetric.
-    Asymmetric,
-    /// `P` is not positive definite.
-    Indefinite,
-    /// A variance grew past [`HEALTH_GROWTH`] times its initial value.
-    Unbounded,
-}
+pub use crate::estimation::health::{HealthFault, HEALTH_ASYMMETRY, HEALTH_GROWTH};
 
 /// The IEAOB of the 1-DOF Phantom joint (37): `X = [q, q̇, M, v_v, v_c, T_ext]`.
 pub type PhantomJoint1Ieaob = Ieaob<PhantomJoint1, 1, 1, 6>;
@@ -562,21 +545,34 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         substeps_of::<N, S>(&fj, self.dt)
     }
 
-    /// One tick: fuse the measurement `y` of this tick, then propagate over the tick with
-    /// the torque `u`. Returns the estimate for the next tick (the new [`Ieaob::x`]).
+    /// One tick of an observer on its own: fuse the measurement `y` of this tick, then
+    /// propagate over the tick with the torque `u`, then check its health
+    /// ([`Ieaob::check_health`]: a fault is recovered from, counted in
+    /// [`Ieaob::recoveries`]). Returns the estimate for the next tick (the new
+    /// [`Ieaob::x`]). (A controller calls [`Ieaob::update`] and [`Ieaob::propagate`]
+    /// instead, with its own screening and health check around them.)
     ///
-    /// A measurement with a NaN or infinite entry is not fused (counted in
-    /// [`Ieaob::skipped`]); the propagation still runs. A non-finite `u` is an
-    /// [`Error::Input`] for `"u"`; a numerical failure is an [`Error::Numerical`]; in both
-    /// cases the observer is left as it was. Allocates nothing unless it fails.
+    /// A measurement with an entry that is NaN, infinite or beyond the plausibility bound
+    /// [`SIGNAL_MAX`] is not fused (counted in [`Ieaob::skipped`]); the propagation still
+    /// runs. Such a `u` is an [`Error::Input`] for `"u"`; a numerical failure is an
+    /// [`Error::Numerical`]; in both cases the observer is left as it was. Allocates
+    /// nothing unless it fails.
     pub fn step(&mut self, y: &SVector<f64, N>, u: &SVector<f64, N>) -> Result<&SVector<f64, S>> {
         check_u(u)?;
-        let fused = self.fuse(y, false)?;
+        if let Some(v) = u.iter().find(|v| !plausible(**v)) {
+            return Err(Error::input(
+                "u",
+                format!("must be within +-{SIGNAL_MAX:e} (the plausibility bound), got {v:e}"),
+            ));
+        }
+        let y = y.map(|v| if plausible(v) { v } else { f64::NAN });
+        let fused = self.fuse(&y, false)?;
         let (x_new, p_new) = self.predict_in(&fused.x, &fused.p, u, fused.holding, self.dt)?;
         check_finite(&x_new, &p_new)?;
         self.commit(fused);
         self.x = x_new;
         self.p = p_new;
+        self.check_health();
         Ok(&self.x)
     }
 
@@ -734,34 +730,15 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     }
 
     fn health(&self) -> Option<HealthFault> {
-        // Any non-finite entry makes the sum non-finite (one pass, no branch per entry);
-        // a sum that overflows is looked at entry by entry.
-        let sum: f64 = self.x.iter().sum::<f64>() + self.p.iter().sum::<f64>();
-        if !sum.is_finite() && self.x.iter().chain(self.p.iter()).any(|v| !v.is_finite()) {
+        if health::non_finite(&self.x, &self.p) {
             return Some(HealthFault::NonFinite);
         }
-        // Column-major: entry (i, j) at i + S·j.
-        let (p, p0) = (self.p.as_slice(), self.p0.as_slice());
-        // The scale is the largest variance: in a covariance |P_ij| ≤ √(P_ii P_jj).
-        let mut scale = 0.0_f64;
-        let mut asym = 0.0_f64;
         for i in 0..S {
-            let d = p[i + S * i];
-            if d > HEALTH_GROWTH * p0[i + S * i] {
+            if self.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
                 return Some(HealthFault::Unbounded);
             }
-            scale = scale.max(d.abs());
-            for j in (i + 1)..S {
-                asym = asym.max((p[i + S * j] - p[j + S * i]).abs());
-            }
         }
-        if asym > HEALTH_ASYMMETRY * scale {
-            return Some(HealthFault::Asymmetric);
-        }
-        if !crate::linalg::is_positive_definite(&self.p) {
-            return Some(HealthFault::Indefinite);
-        }
-        None
+        health::shape_fault(&self.p)
     }
 
     /// The documented recovery from a health fault or a failed update: `P ← P₀` (the
@@ -1247,6 +1224,37 @@ mod tests {
         assert_eq!(obs.x(), before.x());
         assert_eq!(obs.p(), before.p());
         assert_eq!(obs.skipped(), 1);
+    }
+
+    #[test]
+    fn a_standalone_step_screens_its_inputs_and_checks_its_health() {
+        let mut obs = slave();
+        for k in 0..200 {
+            let t = k as f64 * 1e-3;
+            obs.step(&Vector1::new(0.1 * t.sin()), &Vector1::new(0.0))
+                .unwrap();
+        }
+        let before = obs.clone();
+        for u in [1e300, -1e7, SIGNAL_MAX * 1.000_001] {
+            let e = obs.step(&Vector1::new(0.0), &Vector1::new(u));
+            assert!(
+                matches!(e, Err(Error::Input { ref field, .. }) if field == "u"),
+                "{u}"
+            );
+        }
+        assert_eq!((obs.x(), obs.p()), (before.x(), before.p()));
+        // A reading beyond the bound is skipped as a NaN one.
+        for y in [1e300, -1e200, SIGNAL_MAX * 1.000_001] {
+            obs.step(&Vector1::new(y), &Vector1::new(0.0)).unwrap();
+        }
+        assert_eq!(obs.skipped(), before.skipped() + 3);
+        assert!(obs.x().iter().all(|v| v.abs() < 1.0), "{:?}", obs.x());
+        // A covariance spoilt behind its back is recovered from by the next step.
+        assert_eq!(obs.recoveries(), 0);
+        obs.p[(5, 5)] = 1e150;
+        obs.step(&Vector1::new(0.0), &Vector1::new(0.0)).unwrap();
+        assert_eq!(obs.recoveries(), 1);
+        assert!(obs.p().iter().all(|v| v.is_finite()) && obs.p()[(5, 5)] < 1.0);
     }
 
     #[test]

@@ -395,7 +395,8 @@ const FORK_CORRUPT: u64 = 0xC0DE;
 impl<T: Sequenced> Channel<T> {
     /// A channel with tick `dt` (s, finite `> 0`, named `"{prefix}.dt"`), drawing from
     /// `rng`. Validates `settings` and preallocates the ring of `⌈max_delay/dt⌉ + 2`
-    /// slots (refused, naming `"{prefix}.delay"`, beyond [`MAX_RING_SLOTS`]).
+    /// slots (refused, naming `"{prefix}.delay"`, beyond [`MAX_RING_SLOTS`] or when the
+    /// memory is not available: it is reserved fallibly).
     pub fn new(settings: &ChannelSettings, dt: f64, mut rng: Rng, prefix: &str) -> Result<Self> {
         settings.validate(prefix)?;
         validate::positive(&join(prefix, "dt"), dt)?;
@@ -409,6 +410,15 @@ impl<T: Sequenced> Channel<T> {
             ));
         }
         let cap = ticks as usize + 2;
+        let mut ring = Vec::new();
+        ring.try_reserve_exact(cap).map_err(|_| {
+            Error::config(
+                join(prefix, "delay"),
+                format!("max delay {max_delay} s at dt {dt} s"),
+                format!("its ring of {cap} slots does not fit in memory"),
+            )
+        })?;
+        ring.resize(cap, Slot::EMPTY);
         let walk = match settings.delay {
             DelayProcess::RandomWalk { initial, .. } => initial,
             _ => 0.0,
@@ -427,7 +437,7 @@ impl<T: Sequenced> Channel<T> {
             walk,
             bad: false,
             piece: 0,
-            ring: vec![Slot::EMPTY; cap],
+            ring,
             overdue: Slot::EMPTY,
             next_due: 0,
             freshest: None,

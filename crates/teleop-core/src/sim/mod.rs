@@ -7,12 +7,17 @@
 //! - [`device`]: a 1-DOF Phantom joint with Karnopp friction, encoder and saturation;
 //! - [`world`]: the operator's impedance and intent, and the unilateral wall;
 //! - [`system`]: the whole system run tick by tick, and its log;
+//! - [`soak`]: a long run that keeps checks and extremes instead of the log;
+//! - [`stop`]: the hook that stops a long call early (Ctrl-C);
+//! - [`memory`]: the fallible allocation of what a run keeps;
 //! - [`scenarios`]: the paper's experiment.
 
 pub mod channel;
 pub mod device;
+pub mod memory;
 pub mod rng;
 pub mod scenarios;
 pub mod soak;
+pub mod stop;
 pub mod system;
 pub mod world;

@@ -19,9 +19,9 @@
 
 use nalgebra::SMatrix;
 
-use crate::sim::scenarios;
 use crate::sim::system::{System, SystemSettings, TickRecord};
 use crate::sim::world::Intent;
+use crate::sim::{memory, scenarios, stop};
 use crate::{Error, Result};
 
 /// The [`TickRecord`] fields that are NaN by design where nothing is defined yet (a lost
@@ -297,9 +297,20 @@ fn column(name: &str) -> Result<usize> {
 ///
 /// Errors: `ticks` not in `1..=`[`MAX_TICKS`] or `every == 0` ([`Error::Input`]); a
 /// comparison controller in `settings` ([`Error::Input`] for `"settings"`); invalid
-/// settings ([`Error::Config`]); the memory for the samples not available
-/// ([`Error::Input`] for `"every"`).
+/// settings ([`Error::Config`]); the memory for the samples not available (reserved
+/// fallibly before the first tick, [`memory::columns`]: [`Error::Input`] for `"every"`).
 pub fn soak(settings: &SystemSettings, ticks: u64, every: u64) -> Result<SoakReport> {
+    soak_with(settings, ticks, every, &mut stop::never)
+}
+
+/// [`soak`], asking `stop` every [`stop::STOP_EVERY`] ticks whether to stop: when it says
+/// so, the soak ends with [`Error::Interrupted`].
+pub fn soak_with(
+    settings: &SystemSettings,
+    ticks: u64,
+    every: u64,
+    stop: &mut dyn FnMut() -> bool,
+) -> Result<SoakReport> {
     if !(1..=MAX_TICKS).contains(&ticks) {
         return Err(Error::input(
             "ticks",
@@ -330,22 +341,16 @@ pub fn soak(settings: &SystemSettings, ticks: u64, every: u64) -> Result<SoakRep
     }
 
     let n_samples = ticks.div_ceil(every);
-    let n_samples = usize::try_from(n_samples)
-        .map_err(|_| Error::input("every", "too many samples to hold"))?;
-    let mut samples: Vec<Vec<f64>> = Vec::with_capacity(SAMPLE_NAMES.len());
-    for _ in SAMPLE_NAMES {
-        let mut col = Vec::new();
-        col.try_reserve_exact(n_samples).map_err(|_| {
-            Error::input(
-                "every",
-                format!(
-                    "{n_samples} samples of {} columns do not fit in memory",
-                    SAMPLE_NAMES.len()
-                ),
-            )
-        })?;
-        samples.push(col);
-    }
+    let mut samples = memory::columns(SAMPLE_NAMES.len(), n_samples).map_err(|bytes| {
+        Error::input(
+            "every",
+            format!(
+                "{n_samples} samples of {} columns need {}, which is not available",
+                SAMPLE_NAMES.len(),
+                memory::bytes_text(bytes)
+            ),
+        )
+    })?;
 
     let torque_limit = [
         settings.master_device.torque_limit,
@@ -364,6 +369,7 @@ pub fn soak(settings: &SystemSettings, ticks: u64, every: u64) -> Result<SoakRep
     let mut in_contact = false;
 
     for k in 0..ticks {
+        stop::check(stop, k)?;
         let rec = sys.tick()?;
         let values = rec.values();
 
@@ -554,8 +560,22 @@ mod tests {
         assert_eq!(field(soak(&s, 10, 0)), "every");
         let b = scenarios::with_baseline(s.clone(), BaselineKind::Wave(WaveSettings::paper()));
         assert_eq!(field(soak(&b, 10, 1)), "settings");
-        let mut bad = s;
+        let mut bad = s.clone();
         bad.dt = -1.0;
         assert!(matches!(soak(&bad, 10, 1), Err(Error::Config { .. })));
+        // 10¹⁰ samples of 18 columns: 1.4 TB, refused before the first tick.
+        assert_eq!(field(soak(&s, MAX_TICKS, 1)), "every");
+    }
+
+    #[test]
+    fn a_stop_hook_ends_the_soak() {
+        let s = soak_settings(0);
+        let mut asked = 0;
+        let r = soak_with(&s, MAX_TICKS, 1_000_000, &mut || {
+            asked += 1;
+            asked == 2
+        });
+        assert!(matches!(r, Err(Error::Interrupted)));
+        assert_eq!(asked, 2);
     }
 }

@@ -28,6 +28,7 @@ use crate::sim::rng::{
     Rng, STREAM_FEEDBACK, STREAM_FORWARD, STREAM_MASTER_ENCODER, STREAM_SLAVE_ENCODER,
 };
 use crate::sim::world::{Operator, Wall};
+use crate::sim::{memory, stop};
 use crate::{validate, Error, Result};
 
 /// Everything a run needs.
@@ -753,15 +754,38 @@ fn safe_event(code: f64) -> &'static str {
 /// Run a whole scenario. A fault mid-run does not fail the call: the system holds the
 /// devices in its safe state from the faulty tick, the controllers' columns are NaN, and
 /// [`RunLog::fault`] holds it. Every safe-state entry and exit is an [`Event`]. Invalid
-/// settings are an error.
+/// settings are an error; so is a run whose log does not fit in memory
+/// ([`simulate_with`]).
 pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
+    simulate_with(settings, &mut stop::never)
+}
+
+/// [`simulate`], asking `stop` every [`stop::STOP_EVERY`] ticks whether to stop: when it
+/// says so, the run ends with [`Error::Interrupted`].
+///
+/// The log (one `f64` per column and tick) is reserved before the first tick, fallibly
+/// ([`memory::columns`]): a run too long for memory is an [`Error::Config`] for
+/// `"duration"` saying how many bytes it needed, not an abort of the process.
+pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) -> Result<RunLog> {
     let mut sys = System::new(settings)?;
-    let n = sys.ticks() as usize;
+    let n = sys.ticks();
     let names = TickRecord::NAMES;
-    let mut columns: Vec<Vec<f64>> = (0..names.len()).map(|_| Vec::with_capacity(n)).collect();
+    let mut columns = memory::columns(names.len(), n).map_err(|bytes| {
+        Error::config(
+            "duration",
+            settings.duration,
+            format!(
+                "the log of {n} ticks x {} columns needs {}, which is not available; \
+                 shorten the run, or soak it (no log)",
+                names.len(),
+                memory::bytes_text(bytes)
+            ),
+        )
+    })?;
     let mut events = Vec::new();
     let mut last = (0.0, 0.0);
     for k in 0..n {
+        stop::check(stop, k)?;
         let rec = sys.tick()?;
         for (side, now, before) in [
             ("master", rec.safe_m, &mut last.0),
@@ -775,14 +799,14 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
                 if now == 4.0 {
                     if side == "master" {
                         events.push(Event {
-                            tick: k as u64,
+                            tick: k,
                             side: "system",
                             what: "fault",
                         });
                     }
                 } else {
                     events.push(Event {
-                        tick: k as u64,
+                        tick: k,
                         side,
                         what: safe_event(now),
                     });
@@ -812,26 +836,62 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
 }
 
 /// Run many scenarios on `threads` threads (at least 1; the work is handed out one run at a
-/// time, so uneven runs balance). The results are in the order of `settings`.
+/// time, so uneven runs balance). The results are in the order of `settings`; each run's
+/// error (its settings, its log not fitting in memory) is its own.
 pub fn simulate_many(settings: &[SystemSettings], threads: usize) -> Vec<Result<RunLog>> {
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    simulate_many_with(settings, threads, &mut stop::never)
+}
+
+/// [`simulate_many`], stoppable: the calling thread waits for the workers, calling `poll`
+/// every [`stop::POLL_INTERVAL`]; once it says stop, every worker stops within
+/// [`stop::STOP_EVERY`] ticks, and each run not finished by then is
+/// [`Error::Interrupted`].
+pub fn simulate_many_with(
+    settings: &[SystemSettings],
+    threads: usize,
+    poll: &mut dyn FnMut() -> bool,
+) -> Vec<Result<RunLog>> {
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+    use std::sync::mpsc::{self, RecvTimeoutError};
     let next = AtomicUsize::new(0);
+    let stopped = AtomicBool::new(false);
     let threads = threads.clamp(1, settings.len().max(1));
     let mut parts: Vec<Vec<(usize, Result<RunLog>)>> = std::thread::scope(|scope| {
+        // Each worker says when it is done (its sender is dropped if it panics).
+        let (done_tx, done_rx) = mpsc::channel::<()>();
         let handles: Vec<_> = (0..threads)
             .map(|_| {
-                scope.spawn(|| {
+                let done_tx = done_tx.clone();
+                let (next, stopped) = (&next, &stopped);
+                scope.spawn(move || {
                     let mut done = Vec::new();
-                    loop {
+                    let mut stop = || stopped.load(Ordering::Relaxed);
+                    while !stopped.load(Ordering::Relaxed) {
                         let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= settings.len() {
-                            break done;
-                        }
-                        done.push((i, simulate(&settings[i])));
+                        let Some(s) = settings.get(i) else {
+                            break;
+                        };
+                        done.push((i, simulate_with(s, &mut stop)));
                     }
+                    // The receiver outlives every worker: this cannot fail.
+                    let _ = done_tx.send(());
+                    done
                 })
             })
             .collect();
+        drop(done_tx);
+        let mut running = handles.len();
+        while running > 0 {
+            match done_rx.recv_timeout(stop::POLL_INTERVAL) {
+                Ok(()) => running -= 1,
+                Err(RecvTimeoutError::Timeout) => {
+                    if !stopped.load(Ordering::Relaxed) && poll() {
+                        stopped.store(true, Ordering::Relaxed);
+                    }
+                }
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+        }
         handles
             .into_iter()
             .map(|h| {
@@ -847,8 +907,17 @@ pub fn simulate_many(settings: &[SystemSettings], threads: usize) -> Vec<Result<
             *slot = Some(r);
         }
     }
+    let interrupted = stopped.load(Ordering::Relaxed);
     out.into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(Error::numerical("a worker thread failed"))))
+        .map(|r| {
+            r.unwrap_or_else(|| {
+                Err(if interrupted {
+                    Error::Interrupted
+                } else {
+                    Error::numerical("a worker thread failed")
+                })
+            })
+        })
         .collect()
 }
 
@@ -899,5 +968,60 @@ mod tests {
             simulate(&s2).unwrap()
         };
         assert!(log.fault.is_none() && log.events.is_empty());
+    }
+
+    #[test]
+    fn a_run_too_long_for_memory_is_a_config_error() {
+        // 10¹⁰ ticks (the most a run may hold) of 64 columns: 5.1 TB, once an abort.
+        let mut s = paper_tuned(0);
+        s.duration = 1e7;
+        let bytes = TickRecord::NAMES.len() as u128 * 8 * 10_000_000_000;
+        match simulate(&s) {
+            Err(Error::Config { field, reason, .. }) => {
+                assert_eq!(field, "duration");
+                assert!(reason.contains(&format!("{bytes} bytes")), "{reason}");
+            }
+            other => panic!("expected a config error, got {:?}", other.map(|_| ())),
+        }
+        // In a batch, it is that run's error; the others run.
+        s.duration = 1e7;
+        let mut short = paper_tuned(1);
+        short.duration = 0.05;
+        let out = simulate_many(&[short.clone(), s, short], 2);
+        assert!(out[0].is_ok() && out[2].is_ok());
+        assert!(matches!(out[1], Err(Error::Config { ref field, .. }) if field == "duration"));
+    }
+
+    #[test]
+    fn a_stop_hook_ends_the_run() {
+        let mut s = paper_tuned(0);
+        s.duration = 1.0;
+        let mut asked = 0u64;
+        let r = simulate_with(&s, &mut || {
+            asked += 1;
+            asked == 3
+        });
+        assert_eq!(r.map(|_| ()), Err(Error::Interrupted));
+        assert_eq!(asked, 3);
+        let mut never = stop::never;
+        assert_eq!(
+            simulate_with(&s, &mut never).map(|l| l.columns[0].len()),
+            Ok(1000)
+        );
+    }
+
+    #[test]
+    fn a_stopped_batch_stops_every_worker() {
+        // Runs far longer than the poll interval; the first poll stops them.
+        let mut s = paper_tuned(0);
+        s.duration = 600.0;
+        let mut polls = 0;
+        let out = simulate_many_with(&[s.clone(), s.clone(), s], 2, &mut || {
+            polls += 1;
+            true
+        });
+        assert_eq!(polls, 1);
+        assert_eq!(out.len(), 3);
+        assert!(out.iter().all(|r| matches!(r, Err(Error::Interrupted))));
     }
 }
