@@ -166,6 +166,41 @@ def test_nan_measurements_are_skipped_and_counted(free_runs: dict[int, Run]) -> 
     assert obs.skipped == int(np.sum(~np.isfinite(y))) + 1
 
 
+def test_implausible_inputs_are_skipped_or_refused_and_health_checked(
+    free_runs: dict[int, Run],
+) -> None:
+    # Used alone, the observer screens its inputs as a controller would: a reading beyond
+    # SIGNAL_MAX (1e6) is skipped as a NaN one (it was fused, and threw the estimate out),
+    # a torque beyond it refused, and every tick ends with the health check (recoveries).
+    y = free_runs[0].y[:3000].copy()
+    u = free_runs[0].u[:3000]
+    clean = teleop_asp.Ieaob("slave")
+    X_clean = clean.run(y, u)
+    y[1000:1010] = 1e200
+    y[2000] = -1.5e6
+    obs = teleop_asp.Ieaob("slave")
+    X = obs.run(y, u)
+    assert obs.skipped == 11
+    assert obs.recoveries == clean.recoveries == 0
+    assert np.all(np.isfinite(X)) and np.all(np.isfinite(obs.P))
+    # The parameters are learnt as without the bad readings (within 1 %).
+    np.testing.assert_allclose(X[-1, 2:5], X_clean[-1, 2:5], rtol=1e-2)
+    x = obs.x.copy()
+    for bad in (1e300, -2e6):
+        with pytest.raises(InputError) as e:
+            obs.step(0.0, bad)
+        assert e.value.field == "u"
+    np.testing.assert_array_equal(obs.x, x)
+    with pytest.raises(InputError) as e:
+        obs.run([0.0, 0.0], [0.0, 1e7])
+    assert e.value.field == "u"
+    # the twin agrees
+    twin = ref.Ieaob("slave")
+    for yk, uk in zip(y[:2100], u[:2100], strict=True):
+        twin.step(yk, uk)
+    assert twin.skipped == 11 and twin.recoveries == 0
+
+
 def test_non_finite_torque_is_refused_and_leaves_the_state() -> None:
     obs = teleop_asp.Ieaob("slave")
     obs.step(0.0, 0.01)
