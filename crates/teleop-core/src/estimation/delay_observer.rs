@@ -20,8 +20,9 @@
 //! 5. check its health ([`DelayObserver::check_health`]) and recover from a fault.
 //!
 //! Its inputs are screened as a controller's are (`docs/faults.md`): a `u` beyond the
-//! plausibility bound [`SIGNAL_MAX`] is refused, a `y` beyond it skipped and counted, so
-//! that no finite input can poison the state.
+//! plausibility bound [`SIGNAL_MAX`] is refused, a `y` beyond it skipped and counted; and
+//! the health check mends what an absurd input within the bound does to the covariance, so
+//! that no input leaves the observer non-finite or unbounded for good.
 //!
 //! [`DelayObserver`] is generic over the state size `S = n + 1` so that the tick works on
 //! static matrices and allocates nothing; [`AnyDelayObserver`] picks `S` from a run-time
