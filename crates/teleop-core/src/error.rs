@@ -34,6 +34,9 @@ pub enum Error {
         /// Why: [`Safety::SoftLimit`] or [`Safety::OutOfRange`].
         why: Safety,
     },
+    /// A long call stopped early because its caller's stop hook asked it to
+    /// ([`crate::sim::stop`]; in Python, Ctrl-C).
+    Interrupted,
 }
 
 /// Why a side stopped ([`Error::Safety`]).
@@ -149,6 +152,7 @@ impl fmt::Display for Error {
                 }
                 write!(f, "; the device is held (docs/faults.md)")
             }
+            Error::Interrupted => write!(f, "interrupted by the caller"),
         }
     }
 }
@@ -186,6 +190,8 @@ mod tests {
             Error::numerical("P is not positive definite").to_string(),
             "numerical failure: P is not positive definite"
         );
+        assert_eq!(Error::Interrupted.to_string(), "interrupted by the caller");
+        assert_eq!(Error::Interrupted.prefixed("a"), Error::Interrupted);
     }
 
     #[test]
