@@ -405,6 +405,9 @@ VALID_CHANGES: dict[str, st.SearchStrategy[Any]] = {
     "slave_device.torque_limit": st.floats(1e-6, 1e3) | st.just(math.inf),
     "slave_device.noise_sigma": st.floats(0.0, 1.0),
     "slave_device.q0": st.floats(-1.0, 1.0),  # beyond: test_slave_far_beyond_the_wall
+    "master_device.qd0": st.floats(-20.0, 20.0),
+    "safety.q_limit": st.floats(0.05, 3.0),
+    "safety.damping": st.floats(0.0, 1.0),
     "gains.k_p": st.floats(0.0, 1e3),
     "gains.k_v": st.floats(0.0, 1e3),
     "smc.k_s": st.floats(0.0, 100.0),
@@ -622,6 +625,21 @@ def test_master_step_with_arbitrary_inputs(controller: str, data: st.DataObject)
         )
     assert isinstance(call(m.outputs), dict)
     assert isinstance(m.tick, int)
+    _check_hold(m, [y for y, _ in steps], SHORT.master_device.torque_limit)
+
+
+def _check_hold(side: Any, ys: list[Any], limit: float) -> None:
+    """``hold(y)`` after whatever ``step`` did: a finite torque within the limit for every
+    number, the side stopped for good (a reason, and every later ``step`` refused)."""
+    for y in ys:
+        t = call(side.hold, y)
+        if refused(t):  # a y of the wrong type
+            assert isinstance(t.exc, ta.InputError)
+            continue
+        assert isinstance(t, float) and math.isfinite(t) and abs(t) <= limit, t
+    assert side.stopped in ("soft_limit", "out_of_range", "controller")
+    r = call(side.step, 0.0)
+    assert refused(r) and isinstance(r.exc, ta.SafetyError)
 
 
 @FAST
@@ -641,6 +659,7 @@ def test_slave_step_with_arbitrary_inputs(controller: str, data: st.DataObject) 
             SHORT.slave_device.torque_limit,
         )
     assert isinstance(call(s.outputs), dict)
+    _check_hold(s, [y for y, _ in steps], SHORT.slave_device.torque_limit)
 
 
 def test_wave_master_packet_stays_finite_after_a_huge_reading() -> None:
