@@ -30,7 +30,7 @@ from ..errors import InputError
 from . import _checks
 from ._checks import SIGNAL_MAX
 from .ieaob import HEALTH_ASYMMETRY, HEALTH_GROWTH
-from .kalman import joseph_update, symmetrize
+from .kalman import joseph_update, symmetric_definite_fault, symmetrize
 from .pade import MAX_ORDER, pade_ss
 
 __all__ = [
@@ -398,14 +398,7 @@ class DelayObserver:
             echo = float(self.C1 @ P[:n, :n] @ self.C1)
         if P[n, n] > self._tau_var_max or echo > self._echo_var_max:
             return "unbounded"
-        scale = float(np.max(np.abs(np.diagonal(P))))
-        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * scale:
-            return "asymmetric"
-        try:
-            np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            return "indefinite"
-        return None
+        return symmetric_definite_fault(P, HEALTH_ASYMMETRY)
 
     def recover(self, u: float) -> None:
         """The recovery from a health fault (``DelayObserver::recover``): ``P ← P0``,

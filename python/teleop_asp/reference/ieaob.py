@@ -30,7 +30,7 @@ import numpy.typing as npt
 
 from ..errors import ConfigError, InputError, NumericalError
 from ._checks import SIGNAL_MAX, covariance, nonnegative, positive
-from .kalman import joseph_update_partial, symmetrize
+from .kalman import joseph_update_partial, symmetric_definite_fault, symmetrize
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -747,14 +747,7 @@ class Ieaob:
         # asymmetry with the largest variance: the same verdicts.
         if np.any(np.diagonal(P) > HEALTH_GROWTH * np.diagonal(self._P0)):
             return "unbounded"
-        scale = float(np.max(np.abs(np.diagonal(P))))
-        if float(np.max(np.abs(P - P.T))) > HEALTH_ASYMMETRY * scale:
-            return "asymmetric"
-        try:
-            np.linalg.cholesky(P)
-        except np.linalg.LinAlgError:
-            return "indefinite"
-        return None
+        return symmetric_definite_fault(P, HEALTH_ASYMMETRY)
 
     def recover(self) -> None:
         """The recovery from a health fault or a failed update (``Ieaob::recover``):

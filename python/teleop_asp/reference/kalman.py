@@ -120,3 +120,29 @@ def joseph_update_partial(
     IKH = np.eye(x.shape[0]) - K @ H
     P_new = IKH @ P @ IKH.T + K @ R @ K.T
     return x_new, symmetrize(P_new), nis
+
+
+def symmetric_definite_fault(P: FloatArray, asymmetry: float) -> str | None:
+    """The tail of every estimator's health check (``estimation/health.rs``): ``"asymmetric"``
+    when ``max|P − Pᵀ|`` exceeds ``asymmetry`` times the largest variance, ``"indefinite"``
+    when ``P`` has no Cholesky factor, else ``None``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (n, n)
+        A covariance, finite.
+    asymmetry : float
+        The relative asymmetry accepted.
+
+    Returns
+    -------
+    str or None
+    """
+    scale = float(np.max(np.abs(np.diagonal(P))))
+    if float(np.max(np.abs(P - P.T))) > asymmetry * scale:
+        return "asymmetric"
+    try:
+        np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return "indefinite"
+    return None
