@@ -980,9 +980,10 @@ class Safety:
     q_limit : float
         The working range ``|q| <= q_limit`` of both joints (rad, ``0 < q_limit < q_range``),
         for every controller: a side whose joint, braking at full torque, would not stop
-        inside it (``|q| + q̇²/(2 τ_lim/M) > q_limit`` moving outwards) stops for good and
-        its device is held; so does one whose joint is found beyond ``q_range``. 1 rad, about
-        the turn of a Phantom's base joint.
+        inside it (``|q| + 2|q̇|dt + 2·q̇²/(2 τ_lim/M) > q_limit`` moving outwards, ``M`` the
+        model's inertia) stops for good and its device is held; so does one whose joint is
+        found beyond ``q_range`` (``docs/faults.md``). 1 rad, about the turn of a Phantom's
+        base joint.
     chi2 : float
         χ² gate on a reading's normalised innovation (> 0; ``inf``: off).
     gate_floor : float
@@ -1253,12 +1254,6 @@ class Scenario:
                 raise _refuse(f"delay_observer.{name}", v, f"must be >= dt = {self.dt!r}")
         self._check_start()
 
-    def _get(self, key: str) -> Any:
-        obj: Any = self
-        for part in key.split("."):
-            obj = getattr(obj, part)
-        return obj
-
     def _check_start(self) -> None:
         """The devices start inside the working range, the safe states are passive and the
         integrator resolves the wall and the operator (the core checks the same)."""
@@ -1291,13 +1286,13 @@ class Scenario:
             d = getattr(self, side)
             h = self.dt / d.substeps
             for name, ratio, what in (
-                (spring, self._get(spring) * h * h / d.m, "k h²/m"),
-                (damper, self._get(damper) * h / d.m, "b h/m"),
+                (spring, _walk(self, spring) * h * h / d.m, "k h²/m"),
+                (damper, _walk(self, damper) * h / d.m, "b h/m"),
             ):
                 if ratio > 1.0:
                     raise _refuse(
                         name,
-                        self._get(name),
+                        _walk(self, name),
                         f"too stiff for the simulation: {what} = {ratio!r} > 1 with h = dt / "
                         f"{side}.substeps and m = {side}.m; raise {side}.substeps",
                     )
@@ -1670,12 +1665,16 @@ def _coerce(
 _KEY = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
 
 
-def _default_at(parts: Sequence[str]) -> Any:
-    """The part a default :class:`Scenario` holds at the dotted path ``parts`` (valid)."""
-    obj: Any = Scenario()
-    for part in parts:
+def _walk(obj: Any, key: str | Sequence[str]) -> Any:
+    """What ``obj`` holds at the dotted path ``key`` (a valid one, as text or parts)."""
+    for part in key.split(".") if isinstance(key, str) else key:
         obj = getattr(obj, part)
     return obj
+
+
+def _default_at(parts: Sequence[str]) -> Any:
+    """The part a default :class:`Scenario` holds at the dotted path ``parts`` (valid)."""
+    return _walk(Scenario(), parts)
 
 
 def _set_path(root: Scenario, key: str, value: Any) -> None:

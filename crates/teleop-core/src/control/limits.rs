@@ -269,9 +269,11 @@ impl Limits {
             HoldKind::Damp => -self.damping * v,
             HoldKind::Position => self.stiffness * (q_hold - q) - self.brake * v,
         };
-        let brake = -self.brake * v;
-        if q * qd >= 0.0 && self.reach(q, qd) > self.q_limit && brake.abs() > t.abs() {
-            t = brake;
+        // Outwards with a braking distance past the working range: at least the brake's
+        // deceleration (the low-passed velocity agreeing in sign, so it never pushes out).
+        if q * qd >= 0.0 && v * qd > 0.0 && self.reach(q, qd) > self.q_limit {
+            let brake = -self.brake * v;
+            t = if v > 0.0 { t.min(brake) } else { t.max(brake) };
         }
         clamp(t, self.torque_limit)
     }

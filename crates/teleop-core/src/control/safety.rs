@@ -37,8 +37,8 @@
 //! state never drives the motor from: it damps the last fused velocity, `−b q̂̇_last`, for
 //! up to `t_max` (at most [`crate::control::limits::BLIND`]) and then applies no torque
 //! (the sensor safe state, entered after `t_max` without a fused reading, applies none).
-//! `b` must exceed the model's negative viscous coefficient, `b > −v_v` (the printed plant
-//! is active): the scenario's validation says so.
+//! `b` must exceed the devices' negative viscous coefficient, `b > −v_v` (the printed plant
+//! is active, and a joint left to it speeds up): the scenario's validation says so.
 //!
 //! The observers keep running with the torque applied. When the cause clears, the side
 //! leaves the safe state and blends from the safe torque to its law's over `ramp`.
