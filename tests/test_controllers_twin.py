@@ -49,7 +49,7 @@ from teleop_asp import ConfigError, InputError, NumericalError, _core, scenarios
 from teleop_asp.reference import controllers as ref
 from teleop_asp.reference import ieaob as ref_ieaob
 from teleop_asp.reference import kalman
-from teleop_asp.scenario import Scenario
+from teleop_asp.scenario import DelayObserverCfg, Observer, Scenario
 
 RTOL = 1e-9
 ATOL = 1e-12
@@ -336,10 +336,17 @@ def _scenario(
     contact_q_t: float | None = None,
     safety: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The default scenario, or ``paper_tuned`` (its tuned observers and delay observer),
-    with the controller, sliding term, learning gate and contact ``Q_T`` (all three
-    observers), the delay observer's re-acquisition and the ``safety`` entries set."""
-    d = (scenarios.paper_tuned() if tuned else Scenario()).to_dict()
+    """The generic observer settings (``Observer()``, ``DelayObserverCfg()``), or
+    ``paper_tuned``'s, with the controller, sliding term, learning gate and contact ``Q_T``
+    (all three observers), the delay observer's re-acquisition and the ``safety`` entries
+    set. The soft limits (``control/limits.rs``, not twinned) are kept out of the way: a
+    working range just inside a ``q_range`` far beyond the motion, unless ``safety`` sets
+    ``q_range``."""
+    s = scenarios.paper_tuned()
+    if not tuned:
+        s.ieaob_m, s.ieaob_s, s.ieaob_v = Observer(), Observer(), Observer()
+        s.delay_observer = DelayObserverCfg()
+    d = s.to_dict()
     d["controller"] = controller
     d["smc"]["enabled"] = smc
     d["smc"]["phi"] = phi
@@ -348,7 +355,8 @@ def _scenario(
     for side in ("ieaob_m", "ieaob_s", "ieaob_v"):
         d[side]["learn_gate"] = gate
         d[side]["contact_q_t"] = contact_q_t
-    d["safety"].update(safety or {})
+    d["safety"].update({"q_range": 1e3, **(safety or {})})
+    d["safety"]["q_limit"] = 0.999 * d["safety"]["q_range"]
     return d
 
 
