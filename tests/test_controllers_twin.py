@@ -452,6 +452,15 @@ def _tau_explained(rust: Core, twin: ref.Master, w: Worst) -> dict[str, float]:
     relative at most; this happened in one run of about a thousand).
     """
     oa, ob = rust.outputs(), twin.outputs()
+    # A τ̂ clamped to [tau_min, tau_max] restarts the EKF from the bound with a covariance
+    # its update has just shrunk by orders of magnitude; the next update amplifies the
+    # rounding of the two implementations from 1e-15 to about 1e-8 relative (measured:
+    # 8.7e-16 at the tick after the clamp, 6.5e-9 the tick after, at most 1.8e-8, steady
+    # from there, with the generic delay observer's r = 1e-6 and a noisy encoder): the rest
+    # of the run is compared at RTOL_PERTURBED.
+    d = twin.delay
+    if ob["tau_hat"] in (d.tau_min, d.tau_max):
+        w.rtol = max(w.rtol, RTOL_PERTURBED)
     dtau = abs(oa["tau_hat"] - ob["tau_hat"])
     slope = max(abs(twin.line.slope(ob["tau_hat"])), abs(twin.line.slope(oa["tau_hat"])))
     explained = 2.0 * slope * dtau
