@@ -23,6 +23,11 @@ use crate::{validate, Result};
 /// The gains of the position and force controllers (25): `C_p(s) = K_v s + K_p`,
 /// `C_f(s) = K_f`.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct Gains {
     /// Position gain `K_p`, N·m/rad (`≥ 0`).
     pub k_p: f64,

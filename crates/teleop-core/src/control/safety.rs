@@ -56,6 +56,11 @@ use crate::{validate, Error, Result};
 
 /// Settings of the guard and the watchdog, shared by A1's master and slave.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct SafetySettings {
     /// Silence (no fresh packet) after which a side enters its safe state, s (`> 0`;
     /// `∞` turns the watchdog off).

@@ -29,6 +29,11 @@ use crate::{validate, Error, Result};
 
 /// Settings of the VIM's environment identification and virtual slave.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct VimSettings {
     /// Received `T̂_e` (N·m) above which the slave is taken to be in contact and the sample
     /// is fitted (`≥ 0`).

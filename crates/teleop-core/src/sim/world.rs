@@ -296,6 +296,11 @@ impl Operator {
 /// `T_e = max(0, k_e (q − position) + b_e q̇)`, else 0. It pushes back, never pulls (the
 /// damper cannot hold a slave that leaves fast).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct Wall {
     /// Where contact starts, rad (finite).
     pub position: f64,

@@ -40,6 +40,11 @@ use crate::{validate, Error, Result};
 
 /// How the printed `K_p`, `K_v` are read *\[inferred\]*: the paper prints numbers, not units.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "lowercase")
+)]
 pub enum GainDimension {
     /// Acceleration per rad and per rad/s, `ẍ_ref = K_p e + K_v ė` (Ohnishi's acceleration
     /// dimension; the default).
@@ -52,6 +57,11 @@ pub enum GainDimension {
 /// Settings of A2. Its printed `K_p = 0.5`, `K_v = 5`, `K_f = 0.8` are section IV.A's, and
 /// are taken from [`Common::gains`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct CdobSettings {
     /// DOB cut-off `g_d`, rad/s (printed: 25).
     pub g_d: f64,
@@ -68,6 +78,10 @@ pub struct CdobSettings {
     /// The inertia that turns torques into accelerations in the bilateral law, kg·m²
     /// (*\[inferred\]*); `None`: [`Common::master_inertia`]. One value for both sides, so
     /// that the force channel asks the same acceleration of both.
+    #[cfg_attr(
+        feature = "serde",
+        serde(default, with = "crate::scenario::none_as_false")
+    )]
     pub j_f: Option<f64>,
     /// How `K_p`, `K_v` are read (*\[inferred\]*: [`GainDimension::Acceleration`]).
     pub gain_dimension: GainDimension,

@@ -64,8 +64,14 @@ const PAPER_ROW: [f64; UNITS] = [0.1 * -1.5, -0.1, 0.1 * -0.5, 0.0, 0.1 * 0.5, 0
 
 /// Settings of A3, the same on both sides (the paper prints master and slave alike).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct RbfnnSettings {
     /// `Λ` of `r = ė + Λe`, 1/s (`> 0`). Printed: 5.
+    #[cfg_attr(feature = "serde", serde(rename = "lambda_"))]
     pub lambda: f64,
     /// `K_v`, N·m·s/rad (`≥ 0`). Printed: 50 (`k_mv = k_sv`).
     pub k_v: f64,

@@ -51,6 +51,11 @@ use crate::{validate, Error, Result};
 
 /// Settings of the TDPA baseline.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct TdpaSettings {
     /// Run the passivity controllers (`false`: the observers only, i.e. plain
     /// position–force reflection with its energies logged).

@@ -41,6 +41,11 @@ pub const MAX_RATE_WINDOW: usize = 100_000;
 
 /// Settings of a [`JointObserver`].
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct ObserverSettings {
     /// `ω_o`, rad/s (`> 0`): the three poles of the estimation error sit at
     /// `exp(−ω_o dt)`. *\[inferred\]* 80 rad/s: with the 4.2·10⁻⁴ rad encoder and the PD's
@@ -209,6 +214,11 @@ pub(crate) fn drift_gain_for_tick(field: &str, gain: f64, dt: f64) -> Result<()>
 /// Settings of the wave-variable baseline. Nothing here is printed in the paper: every
 /// value is *\[inferred\]* (`docs/baselines/wave.md` gives the measurements behind them).
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct WaveSettings {
     /// Wave impedance `b`, N·m·s/rad (`> 0`). *\[inferred\]* 0.1: the operator feels about
     /// `2bT ≈ 0.011 kg·m²` of extra inertia at the mean effective delay (twice the
