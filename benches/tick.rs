@@ -17,7 +17,8 @@ use nalgebra::Vector1;
 use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings};
 use teleop_core::estimation::ieaob::{PhantomJoint1Ieaob, Side};
 use teleop_core::model::PhantomJoint1;
-use teleop_core::sim::scenarios::{paper_tuned, tuned_slave_observer};
+use teleop_core::scenario::tuned_observers;
+use teleop_core::sim::scenarios::paper_tuned;
 use teleop_core::sim::system::System;
 
 fn warm_exchange() -> Exchange {
@@ -42,7 +43,7 @@ fn ieaob(c: &mut Criterion) {
     let mut o = PhantomJoint1Ieaob::new(
         PhantomJoint1::default(),
         Side::Slave,
-        tuned_slave_observer(),
+        tuned_observers()[1].settings(Side::Slave, 1e-3),
     )
     .unwrap();
     let mut k = 0usize;

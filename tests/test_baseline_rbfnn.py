@@ -54,7 +54,7 @@ def test_paper_settings_are_the_printed_values() -> None:
 @pytest.mark.parametrize(
     ("change", "name"),
     [
-        ({"lambda_": 0.0}, "a3.lambda"),
+        ({"lambda_": 0.0}, "a3.lambda_"),
         ({"k_v": -1.0}, "a3.k_v"),
         ({"gamma_n": math.nan}, "a3.gamma_n"),
         ({"gamma": -2.5}, "a3.gamma"),

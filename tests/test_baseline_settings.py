@@ -172,8 +172,9 @@ def test_bad_values_are_refused_by_the_core(
         ("wave", "rate_window", 1.5, "wave.rate_window"),
         ("wave", "observer", 3.0, "wave.observer"),
         ("a3", "centres", [[0.0] * 7] * 4, "a3.centres"),
-        ("a3", "centres", [[0.0] * 6] * 5, "a3.centres"),
-        ("a3", "centres", [0.0] * 35, "a3.centres"),
+        # (the core names the first row that does not fit)
+        ("a3", "centres", [[0.0] * 6] * 5, "a3.centres[0]"),
+        ("a3", "centres", [0.0] * 35, "a3.centres[0]"),
     ],
 )
 def test_unknown_keys_and_wrong_types_are_refused_by_the_core(

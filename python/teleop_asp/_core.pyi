@@ -149,8 +149,14 @@ _RunTuple = tuple[
     dict[str, npt.NDArray[np.float64]], dict[str, float], str | None, list[tuple[int, str, str]]
 ]
 
+def validate_scenario(scenario: Mapping[str, Any] | _HasToDict | str) -> None:
+    """Check every setting of a scenario (a Scenario, its dict or TOML text) in the core."""
+
+def scenario_toml(name: str | None = None, seed: int = 0) -> str:
+    """The core's defaults (``name`` None) or its preset ``name``, as TOML text."""
+
 def simulate(
-    config: Mapping[str, Any] | _HasToDict,
+    config: Mapping[str, Any] | _HasToDict | str,
 ) -> _RunTuple:
     """Run one scenario (Scenario.to_dict()) in the core: (arrays, counters, fault, events)."""
 
@@ -230,7 +236,7 @@ class FeedbackPacket:
 class Master:
     """The master controller of a scenario: (24a) with the Smith predictor and SMC."""
 
-    def __new__(cls, scenario: Mapping[str, Any] | _HasToDict) -> Master: ...
+    def __new__(cls, scenario: Mapping[str, Any] | _HasToDict | str) -> Master: ...
     def step(
         self, y: float, packet: FeedbackPacket | None = None
     ) -> tuple[float, ForwardPacket]: ...
@@ -248,7 +254,7 @@ class Master:
 class Slave:
     """The slave controller of a scenario: IEAOB_s and the PD law (24b)."""
 
-    def __new__(cls, scenario: Mapping[str, Any] | _HasToDict) -> Slave: ...
+    def __new__(cls, scenario: Mapping[str, Any] | _HasToDict | str) -> Slave: ...
     def step(
         self, y: float, packet: ForwardPacket | None = None
     ) -> tuple[float, FeedbackPacket]: ...
@@ -263,7 +269,7 @@ class Slave:
     def tick(self) -> int: ...
 
 def simulate_many(
-    configs: Sequence[Mapping[str, Any] | _HasToDict],
+    configs: Sequence[Mapping[str, Any] | _HasToDict | str],
     threads: int | None = None,
     columns: Sequence[str] | None = None,
 ) -> list[_RunTuple]:
@@ -276,6 +282,6 @@ def _simulate_preset(
     """Run a preset of the core ("paper", "paper_tuned", "direct") for duration s."""
 
 def soak(
-    scenario: Mapping[str, Any] | _HasToDict, ticks: int, every: int = 10000
+    scenario: Mapping[str, Any] | _HasToDict | str, ticks: int, every: int = 10000
 ) -> dict[str, Any]:
     """Run ticks ticks keeping checks, extremes and a sample every `every` ticks: a dict."""

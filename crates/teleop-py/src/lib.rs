@@ -7,12 +7,12 @@
 
 use pyo3::prelude::*;
 
-mod config;
 mod delay_observer_py;
 pub mod errors;
 mod ieaob_py;
 mod interrupt;
 mod pade_py;
+mod scenario_py;
 mod soak_py;
 mod system_py;
 
@@ -36,6 +36,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     pade_py::register(m)?;
     delay_observer_py::register(m)?;
     ieaob_py::register(m)?;
+    scenario_py::register(m)?;
     system_py::register(m)?;
     soak_py::register(m)?;
     Ok(())

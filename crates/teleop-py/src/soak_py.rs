@@ -6,9 +6,9 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyList};
 use teleop_core::sim::soak::{soak_with, SoakReport, NAN_BY_DESIGN, OBSERVERS, PARAMS};
 
-use crate::config::{self, Table};
 use crate::errors::input_err;
 use crate::interrupt::run_detached;
+use crate::scenario_py;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(soak, m)?)?;
@@ -65,7 +65,7 @@ fn soak<'py>(
         None => 10_000,
         Some(e) => count(py, e, "every")?,
     };
-    let settings = config::system(&Table::root(scenario)?)?;
+    let settings = scenario_py::system(scenario)?;
     let report = run_detached(py, |halt| soak_with(&settings, ticks, every, halt))?;
     report_to_py(py, report)
 }

@@ -13,9 +13,9 @@ use teleop_core::control::safety::Supervisor;
 use teleop_core::control::slave::SlaveOutputs;
 use teleop_core::sim::system::{simulate_with as core_simulate, Event};
 
-use crate::config::{self, Table};
 use crate::errors::{caught, input_err, read_arg, read_array1, readers, what, IntoPyResult};
 use crate::interrupt::run_detached;
+use crate::scenario_py;
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
@@ -39,7 +39,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// ("duration"). Ctrl-C stops it (KeyboardInterrupt) within about 50 ms.
 #[pyfunction]
 fn simulate<'py>(py: Python<'py>, config: &Bound<'py, PyAny>) -> PyResult<RunTuple<'py>> {
-    let settings = config::system(&Table::root(config)?)?;
+    let settings = scenario_py::system(config)?;
     let log = run_detached(py, |halt| core_simulate(&settings, halt))?;
     log_to_py(py, log)
 }
@@ -82,7 +82,7 @@ fn simulate_many<'py>(
         .transpose()?;
     let settings = configs
         .iter()
-        .map(|c| config::system(&Table::root(c)?))
+        .map(|c| scenario_py::system(c))
         .collect::<PyResult<Vec<_>>>()?;
     if let Some(cols) = &columns {
         if let Some(bad) = cols
@@ -564,7 +564,7 @@ pub struct Master(CoreMaster);
 impl Master {
     #[new]
     fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let s = config::system(&Table::root(scenario)?)?;
+        let s = scenario_py::system(scenario)?;
         CoreMaster::new(s.master, s.baseline.as_ref())
             .map(Self)
             .py_err(py)
@@ -654,7 +654,7 @@ pub struct Slave(CoreSlave);
 impl Slave {
     #[new]
     fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let s = config::system(&Table::root(scenario)?)?;
+        let s = scenario_py::system(scenario)?;
         CoreSlave::new(s.slave, s.baseline.as_ref())
             .map(Self)
             .py_err(py)

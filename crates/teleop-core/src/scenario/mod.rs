@@ -902,9 +902,21 @@ impl Scenario {
     }
 
     /// The settings of the simulation and the controllers (see the module
-    /// documentation); a comparison controller's settings are checked here, naming
-    /// `"a2.g_d"` and so on.
+    /// documentation), with the comparison controller's settings checked (errors name
+    /// `"a2.g_d"` and so on; the rest is checked where it is used, [`Scenario::validate`]).
     pub fn to_system(&self) -> Result<SystemSettings> {
+        match self.controller {
+            Controller::A1 | Controller::Direct => {}
+            Controller::A2 => self.a2.validate("a2")?,
+            Controller::A3 => self.a3.validate("a3")?,
+            Controller::Wave => self.wave.validate_for("wave", self.dt)?,
+            Controller::Tdpa => self.tdpa.validate_for("tdpa", self.dt)?,
+        }
+        Ok(self.system())
+    }
+
+    /// [`Scenario::to_system`] without its checks (for the presets, which hold).
+    pub fn system(&self) -> SystemSettings {
         let dt = self.dt;
         let asp = self.controller != Controller::Direct;
         let smc = (asp && self.smc.enabled).then_some(SmcSettings {
@@ -952,25 +964,13 @@ impl Scenario {
             slave_sensor: self.slave_device.faults(),
         };
         let kind = match self.controller {
-            Controller::A1 | Controller::Direct => return Ok(s),
-            Controller::A2 => {
-                self.a2.validate("a2")?;
-                BaselineKind::Cdob(self.a2)
-            }
-            Controller::A3 => {
-                self.a3.validate("a3")?;
-                BaselineKind::Rbfnn(self.a3)
-            }
-            Controller::Wave => {
-                self.wave.validate_for("wave", dt)?;
-                BaselineKind::Wave(self.wave)
-            }
-            Controller::Tdpa => {
-                self.tdpa.validate_for("tdpa", dt)?;
-                BaselineKind::Tdpa(self.tdpa)
-            }
+            Controller::A1 | Controller::Direct => return s,
+            Controller::A2 => BaselineKind::Cdob(self.a2),
+            Controller::A3 => BaselineKind::Rbfnn(self.a3),
+            Controller::Wave => BaselineKind::Wave(self.wave),
+            Controller::Tdpa => BaselineKind::Tdpa(self.tdpa),
         };
-        Ok(crate::sim::scenarios::with_baseline(s, kind))
+        crate::sim::scenarios::with_baseline(s, kind)
     }
 
     /// Check every setting: the error names the first invalid one by its dotted path and
@@ -983,19 +983,30 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::scenarios;
 
     #[test]
-    fn the_presets_are_the_core_presets() {
-        for seed in [0, 7] {
-            let a = Scenario::paper_tuned(seed).to_system().unwrap();
-            let b = scenarios::paper_tuned(seed);
-            assert_eq!(format!("{a:?}"), format!("{b:?}"));
-            let a = Scenario::paper(seed).to_system().unwrap();
-            let b = scenarios::paper(seed);
+    fn the_presets_are_valid_and_checked_fan_out_is_the_unchecked_one() {
+        for s in [
+            Scenario::paper(7),
+            Scenario::paper_tuned(7),
+            Scenario::default(),
+        ] {
+            s.validate().unwrap();
+            let (a, b) = (s.to_system().unwrap(), s.system());
             assert_eq!(format!("{a:?}"), format!("{b:?}"));
         }
         assert_eq!(Scenario::default().name, "custom");
-        Scenario::default().validate().unwrap();
+        assert_eq!(
+            Scenario {
+                name: "paper_tuned".into(),
+                ..Scenario::default()
+            },
+            Scenario::paper_tuned(0)
+        );
+        // A comparison controller's settings are checked, named as in the file.
+        let mut s = Scenario::paper_tuned(0);
+        s.controller = Controller::A2;
+        s.a2.g_d = -1.0;
+        assert!(matches!(s.to_system(), Err(Error::Config { ref field, .. }) if field == "a2.g_d"));
     }
 }

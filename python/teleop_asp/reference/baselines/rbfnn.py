@@ -221,14 +221,14 @@ class RbfnnSettings:
         return cls()
 
     def validate(self, prefix: str) -> None:
-        """Raise :class:`ConfigError` naming ``"{prefix}.lambda"`` and so on.
+        """Raise :class:`ConfigError` naming ``"{prefix}.lambda_"`` and so on.
 
         Raises
         ------
         ConfigError
             The first invalid setting, checked in the Rust order.
         """
-        _checks.positive(f"{prefix}.lambda", self.lambda_)
+        _checks.positive(f"{prefix}.lambda_", self.lambda_)
         _checks.nonnegative(f"{prefix}.k_v", self.k_v)
         _checks.nonnegative(f"{prefix}.gamma_n", self.gamma_n)
         _checks.nonnegative(f"{prefix}.gamma", self.gamma)

@@ -130,9 +130,9 @@ impl RbfnnSettings {
         }
     }
 
-    /// Check every value; errors name `"{prefix}.lambda"`, `"{prefix}.centres[i][j]"`, ...
+    /// Check every value; errors name `"{prefix}.lambda_"` (the key in a scenario file: `lambda` is a Python keyword), `"{prefix}.centres[i][j]"`, ...
     pub fn validate(&self, prefix: &str) -> Result<()> {
-        validate::positive(&format!("{prefix}.lambda"), self.lambda)?;
+        validate::positive(&format!("{prefix}.lambda_"), self.lambda)?;
         for (name, v) in [
             ("k_v", self.k_v),
             ("gamma_n", self.gamma_n),
@@ -432,7 +432,7 @@ pub struct RbfnnMaster {
 }
 
 impl RbfnnMaster {
-    /// Build a master, validating `settings` (errors name `"rbfnn.lambda"`, ...) and
+    /// Build a master, validating `settings` (errors name `"rbfnn.lambda_"`, ...) and
     /// `common` (`"common.dt"`, ...). Uses `common`'s tick, `K_f`, the master's model and
     /// torque limit.
     pub fn new(settings: &RbfnnSettings, common: &Common) -> Result<Self> {
@@ -590,7 +590,7 @@ pub struct RbfnnSlave {
 }
 
 impl RbfnnSlave {
-    /// Build a slave, validating `settings` (errors name `"rbfnn.lambda"`, ...) and
+    /// Build a slave, validating `settings` (errors name `"rbfnn.lambda_"`, ...) and
     /// `common` (`"common.dt"`, ...). Uses `common`'s tick, the slave's model (20 % low in
     /// the paper) for its observer, and its torque limit.
     pub fn new(settings: &RbfnnSettings, common: &Common) -> Result<Self> {
@@ -817,7 +817,7 @@ mod tests {
             f(&mut s);
             field_of(s.validate("a3"))
         };
-        assert_eq!(bad(&|s| s.lambda = 0.0), "a3.lambda");
+        assert_eq!(bad(&|s| s.lambda = 0.0), "a3.lambda_");
         assert_eq!(bad(&|s| s.k_v = -1.0), "a3.k_v");
         assert_eq!(bad(&|s| s.gamma_n = f64::NAN), "a3.gamma_n");
         assert_eq!(bad(&|s| s.gamma = -2.5), "a3.gamma");
