@@ -1134,10 +1134,9 @@ def test_a_round_trip_beyond_a_minute_is_refused_not_an_abort(tau_max: float) ->
 
 def test_max_tau_is_accepted_and_agrees() -> None:
     """60 s is a valid round trip in the scenario, the core and the twin alike."""
-    from teleop_asp import scenario as scenario_mod
     from teleop_asp.reference import delay_observer as ref
 
-    assert scenario_mod.MAX_TAU == _core.MAX_TAU == ref.MAX_TAU == 60.0
+    assert _core.MAX_TAU == ref.MAX_TAU == 60.0
     s = SHORT.replace(**{"delay_observer.tau_max": 60.0})
     assert isinstance(ta.Teleop(s).run(), ta.Run)
     assert ta.DelayObserver(tau_max=60.0).tau_max == 60.0

@@ -63,6 +63,27 @@ def test_defaults_validate_and_hold_the_stated_values() -> None:
     assert b.ieaob_m.q[0] == 1e-14
 
 
+def _keys(d: Any, at: str = "") -> set[str]:
+    return {f"{at}{k}" for k in d} | {
+        key for k, v in d.items() if isinstance(v, dict) for key in _keys(v, f"{at}{k}.")
+    }
+
+
+def test_the_defaults_and_presets_are_the_cores() -> None:
+    # The core states the defaults and the presets (teleop_core::scenario); the dataclasses
+    # restate them for their readers, and must agree field by field.
+    from teleop_asp import _core
+
+    core = _parse_toml(_core.scenario_toml())
+    assert _keys(core) == _keys(Scenario().to_dict())
+    assert Scenario.from_toml(_core.scenario_toml()) == Scenario()
+    for name, make in (("paper", scenarios.paper), ("paper_tuned", scenarios.paper_tuned)):
+        assert Scenario.from_toml(_core.scenario_toml(name, 5)) == make(seed=5), name
+    with pytest.raises(ConfigError) as e:
+        _core.scenario_toml("papr")
+    assert e.value.field == "name"
+
+
 def test_a_partial_file_is_a_change_of_paper_tuned() -> None:
     # Issue 11: a partial file used a third set of observer settings, neither paper's nor
     # paper_tuned's, which ran away against a stiffer wall. Every gap, at any depth, is
@@ -162,7 +183,7 @@ BAD: list[tuple[dict[str, Any], str]] = [
     ({"dt": NAN}, "dt"),
     ({"duration": 0.0}, "duration"),
     ({"duration": INF}, "duration"),
-    ({"duration": 5e-4}, "duration"),  # shorter than one tick
+    ({"duration": 4e-4}, "duration"),  # shorter than half a tick: no tick
     ({"seed": -1}, "seed"),
     ({"seed": 2**63}, "seed"),
     ({"seed": 1.5}, "seed"),

@@ -26,7 +26,7 @@ import math
 import numbers
 import re
 import typing
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,39 +68,17 @@ FIG4_POSITIONS: tuple[float, ...] = (
     0.0, 0.0, 0.45, 0.45, 0.0, 0.0, 0.45, 0.45, 0.0, 0.0, 0.45, 0.45, 0.0, 0.0,
 )  # fmt: skip
 
-INTENT_KINDS = ("waypoints", "sine", "trace")
-DELAY_KINDS = ("uniform", "constant", "piecewise", "random_walk", "trace")
-LOSS_KINDS = ("none", "bernoulli", "gilbert_elliott")
+#: The controllers a scenario can run (``Scenario.controller``).
 CONTROLLERS = ("a1", "direct", "a2", "a3", "wave", "tdpa")
-#: The sensor faults a :class:`Device` can inject (``Device.fault``).
-SENSOR_FAULTS = ("none", "nan", "inf", "frozen", "offset")
-#: Number of states of the IEAOB of a 1-DOF joint, ``X = [q, q̇, M, v_v, v_c, T_ext]``.
-IEAOB_STATES = 6
-#: Largest Padé order of the delay observer (``teleop_asp._core.PADE_MAX_ORDER``).
-MAX_PADE_ORDER = 10
-#: The IEAOB's floor of the inertia estimate (``m_min`` of ``teleop_asp.Ieaob``), kg·m².
-M_MIN = 1e-5
 #: Seeds are written to TOML, whose integers are 64-bit signed.
 SEED_MAX = 2**63 - 1
-#: Most integration substeps per tick of a device or of the VIM's virtual slave.
-MAX_SUBSTEPS = 1000
-#: Counts the core holds as 32-bit unsigned integers.
-U32_MAX = 2**32 - 1
-#: Most ticks in one run.
-MAX_TICKS = 10**10
-#: Most models in the delay observer's re-acquisition bank (as the NumPy twin).
-MAX_BANK_SIZE = 10_000
-#: What a scenario's name may be: a slug, safe as one component of a path (it names the
-#: directory ``teleop-asp run`` writes), 1 to 64 characters; ``..`` is refused besides.
+#: The core's rule for a scenario's name (``teleop_core::scenario``), for documentation: a
+#: slug, safe as one component of a path (it names the directory ``teleop-asp run``
+#: writes), 1 to 64 characters; ``..`` is refused besides.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 #: Largest scenario file :meth:`Scenario.load` reads, bytes (1 MiB: a delay trace of
 #: some 45 000 samples).
 MAX_FILE_BYTES = 2**20
-#: Largest ``delay_observer.tau_max`` (s), as ``teleop_asp._core.MAX_TAU``. ``tau`` is a
-#: round trip (the Earth–Moon one is 2.6 s); the buffers sized by it (the Smith
-#: predictor's history holds ``tau_max / dt`` samples) stay physical.
-MAX_TAU = 60.0
-
 
 # --- the parts --------------------------------------------------------------------------
 
@@ -155,25 +133,6 @@ class Device:
     fault_end: float = 0.0
     fault_offset: float = 0.0
 
-    def _check(self, at: str) -> None:
-        _one_of(_join(at, "fault"), self.fault, SENSOR_FAULTS)
-        _finite(_join(at, "fault_start"), self.fault_start)
-        _finite(_join(at, "fault_end"), self.fault_end)
-        _finite(_join(at, "fault_offset"), self.fault_offset)
-        if self.fault != "none" and not self.fault_end > self.fault_start:
-            raise _refuse(_join(at, "fault_end"), self.fault_end, "must be > fault_start")
-        _positive(_join(at, "m"), self.m)
-        _finite(_join(at, "v_v"), self.v_v)
-        _nonneg(_join(at, "v_c"), self.v_c)
-        _int_in(_join(at, "substeps"), self.substeps, 1, MAX_SUBSTEPS)
-        _positive(_join(at, "stiction_velocity"), self.stiction_velocity)
-        _nonneg(_join(at, "encoder_resolution"), self.encoder_resolution)
-        _nonneg(_join(at, "noise_sigma"), self.noise_sigma)
-        if not self.torque_limit > 0.0:  # also refuses NaN; +inf is no limit
-            raise _refuse(_join(at, "torque_limit"), self.torque_limit, "must be > 0 (inf allowed)")
-        _finite(_join(at, "q0"), self.q0)
-        _finite(_join(at, "qd0"), self.qd0)
-
 
 @dataclass
 class Intent:
@@ -213,21 +172,6 @@ class Intent:
     offset: float = 0.0
     trace_dt: float = 1e-3
 
-    def _check(self, at: str) -> None:
-        _one_of(_join(at, "kind"), self.kind, INTENT_KINDS)
-        _all_finite(_join(at, "times"), self.times)
-        _all_finite(_join(at, "positions"), self.positions)
-        _finite(_join(at, "amplitude"), self.amplitude)
-        _positive(_join(at, "period"), self.period)
-        _finite(_join(at, "phase"), self.phase)
-        _finite(_join(at, "offset"), self.offset)
-        _positive(_join(at, "trace_dt"), self.trace_dt)
-        if self.kind == "waypoints":
-            _times(_join(at, "times"), self.times, first=None)
-            _same_length(_join(at, "positions"), self.positions, _join(at, "times"), self.times)
-        elif self.kind == "trace":
-            _nonempty(_join(at, "positions"), self.positions)
-
 
 @dataclass
 class Operator:
@@ -248,11 +192,6 @@ class Operator:
     k_h: float = 0.5
     b_h: float = 0.02
     intent: Intent = field(default_factory=Intent)
-
-    def _check(self, at: str) -> None:
-        _nonneg(_join(at, "k_h"), self.k_h)
-        _nonneg(_join(at, "b_h"), self.b_h)
-        self.intent._check(_join(at, "intent"))
 
 
 @dataclass
@@ -275,11 +214,6 @@ class Wall:
     position: float = 0.25
     k_e: float = 1.0
     b_e: float = 0.005
-
-    def _check(self, at: str) -> None:
-        _finite(_join(at, "position"), self.position)
-        _nonneg(_join(at, "k_e"), self.k_e)
-        _nonneg(_join(at, "b_e"), self.b_e)
 
 
 @dataclass
@@ -317,29 +251,6 @@ class Delay:
     sigma: float = 0.01
     trace: list[float] = field(default_factory=list)
 
-    def _check(self, at: str) -> None:
-        _one_of(_join(at, "kind"), self.kind, DELAY_KINDS)
-        _nonneg(_join(at, "value"), self.value)
-        _nonneg(_join(at, "low"), self.low)
-        _nonneg(_join(at, "high"), self.high)
-        if self.low > self.high:
-            raise _refuse(_join(at, "low"), self.low, f"must be <= high = {self.high!r}")
-        _all_finite(_join(at, "times"), self.times)
-        _all_nonneg(_join(at, "delays"), self.delays)
-        _nonneg(_join(at, "sigma"), self.sigma)
-        _all_nonneg(_join(at, "trace"), self.trace)
-        if self.kind == "piecewise":
-            _times(_join(at, "times"), self.times, first=0.0)
-            _same_length(_join(at, "delays"), self.delays, _join(at, "times"), self.times)
-        elif self.kind == "random_walk" and not self.low <= self.value <= self.high:
-            raise _refuse(
-                _join(at, "value"),
-                self.value,
-                f"must lie in [low, high] = [{self.low!r}, {self.high!r}]",
-            )
-        elif self.kind == "trace":
-            _nonempty(_join(at, "trace"), self.trace)
-
 
 @dataclass
 class Loss:
@@ -361,11 +272,6 @@ class Loss:
     p_bad_to_good: float = 1.0
     loss_good: float = 0.0
     loss_bad: float = 1.0
-
-    def _check(self, at: str) -> None:
-        _one_of(_join(at, "kind"), self.kind, LOSS_KINDS)
-        for name in ("p", "p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad"):
-            _probability(_join(at, name), getattr(self, name))
 
 
 @dataclass
@@ -393,18 +299,6 @@ class Channel:
     outages: list[list[float]] = field(default_factory=list)
     corrupt: float = 0.0
 
-    def _check(self, at: str) -> None:
-        self.delay._check(_join(at, "delay"))
-        self.loss._check(_join(at, "loss"))
-        _probability(_join(at, "duplicate"), self.duplicate)
-        for i, w in enumerate(self.outages):
-            where = f"{_join(at, 'outages')}[{i}]"
-            _length(where, w, 2, "[start, end]")
-            _all_finite(where, w)
-            if not w[0] < w[1]:
-                raise _refuse(where, w, "must have start < end")
-        _probability(_join(at, "corrupt"), self.corrupt)
-
 
 @dataclass
 class Gains:
@@ -423,11 +317,6 @@ class Gains:
     k_p: float = 0.5
     k_v: float = 5.0
     k_f: float = 0.8
-
-    def _check(self, at: str) -> None:
-        _nonneg(_join(at, "k_p"), self.k_p)
-        _nonneg(_join(at, "k_v"), self.k_v)
-        _positive(_join(at, "k_f"), self.k_f)
 
 
 @dataclass
@@ -450,11 +339,6 @@ class Smc:
     k_l: float = 1.2
     k_s: float = 1.2
     phi: float = 0.0
-
-    def _check(self, at: str) -> None:
-        _nonneg(_join(at, "k_l"), self.k_l)
-        _nonneg(_join(at, "k_s"), self.k_s)
-        _nonneg(_join(at, "phi"), self.phi)
 
 
 @dataclass
@@ -532,31 +416,6 @@ class Observer:
         return cls(
             q=[1e-7] * 5 + [1e-6], r=1e-4, p0=[1e-6] * 5 + [1e-4], detect=False
         )
-
-    def _check(self, at: str) -> None:
-        if self.x0 is not None:
-            _length(_join(at, "x0"), self.x0, IEAOB_STATES)
-            _all_finite(_join(at, "x0"), self.x0)
-            if self.x0[2] < M_MIN:
-                raise _refuse(
-                    f"{_join(at, 'x0')}[2]", self.x0[2], f"inertia must be >= m_min = {M_MIN!r}"
-                )
-        _length(_join(at, "q"), self.q, IEAOB_STATES)
-        _all_nonneg(_join(at, "q"), self.q)
-        _positive(_join(at, "r"), self.r)
-        _length(_join(at, "p0"), self.p0, IEAOB_STATES)
-        _all_positive(_join(at, "p0"), self.p0)
-        _positive(_join(at, "eps"), self.eps)
-        _nonneg(_join(at, "cusum_drift"), self.cusum_drift)
-        _positive(_join(at, "cusum_threshold"), self.cusum_threshold)
-        _nonneg(_join(at, "jump_var_q"), self.jump_var_q)
-        _nonneg(_join(at, "jump_var_qd"), self.jump_var_qd)
-        _nonneg(_join(at, "jump_var_t"), self.jump_var_t)
-        _int_in(_join(at, "refractory"), self.refractory, 0, U32_MAX)
-        if self.learn_gate is not None:
-            _nonneg(_join(at, "learn_gate"), self.learn_gate)
-        if self.contact_q_t is not None:
-            _nonneg(_join(at, "contact_q_t"), self.contact_q_t)
 
 
 @dataclass
@@ -638,39 +497,6 @@ class DelayObserverCfg:
             reacquire=False,
         )
 
-    def _check(self, at: str) -> None:
-        _int_in(_join(at, "order"), self.order, 1, MAX_PADE_ORDER)
-        _positive(_join(at, "tau_min"), self.tau_min)
-        _positive(_join(at, "tau_max"), self.tau_max)
-        if self.tau_max > MAX_TAU:
-            raise _refuse(
-                _join(at, "tau_max"),
-                self.tau_max,
-                f"must be <= {MAX_TAU} s (MAX_TAU: a round trip; Earth-Moon is 2.6 s)",
-            )
-        if not self.tau_min < self.tau_max:
-            raise _refuse(
-                _join(at, "tau_min"), self.tau_min, f"must be < tau_max = {self.tau_max!r}"
-            )
-        _finite(_join(at, "tau0"), self.tau0)
-        if not self.tau_min <= self.tau0 <= self.tau_max:
-            raise _refuse(
-                _join(at, "tau0"),
-                self.tau0,
-                f"must lie in [tau_min, tau_max] = [{self.tau_min!r}, {self.tau_max!r}]",
-            )
-        n = self.order + 1
-        _length(_join(at, "q"), self.q, n, "order + 1")
-        _all_nonneg(_join(at, "q"), self.q)
-        _positive(_join(at, "r"), self.r)
-        _length(_join(at, "p0"), self.p0, n, "order + 1")
-        _all_positive(_join(at, "p0"), self.p0)
-        _int_in(_join(at, "bank_size"), self.bank_size, 3, MAX_BANK_SIZE)
-        _positive(_join(at, "bank_window"), self.bank_window)
-        _positive(_join(at, "detect_window"), self.detect_window)
-        _positive(_join(at, "detect_threshold"), self.detect_threshold)
-        _nonneg(_join(at, "holdoff"), self.holdoff)
-
 
 @dataclass
 class Vim:
@@ -704,17 +530,6 @@ class Vim:
     b_max: float = 10.0
     max_catchup: int = 250
     substeps: int = 4
-
-    def _check(self, at: str) -> None:
-        _nonneg(_join(at, "contact_threshold"), self.contact_threshold)
-        _finite(_join(at, "forgetting"), self.forgetting)
-        if not 0.0 < self.forgetting <= 1.0:
-            raise _refuse(_join(at, "forgetting"), self.forgetting, "must lie in (0, 1]")
-        _positive(_join(at, "p0"), self.p0)
-        _positive(_join(at, "k_max"), self.k_max)
-        _nonneg(_join(at, "b_max"), self.b_max)
-        _int_in(_join(at, "max_catchup"), self.max_catchup, 1, U32_MAX)
-        _int_in(_join(at, "substeps"), self.substeps, 1, MAX_SUBSTEPS)
 
 
 # --- the comparison controllers (docs/baselines/) ---------------------------------------
@@ -776,13 +591,6 @@ class CdobCfg:
     j_f: float | None = None
     gain_dimension: str = "acceleration"
     cdob: bool = True
-
-    def _check(self, at: str) -> None:
-        for name in ("g_d", "g_reac", "g_c", "g_v", "friction_eps"):
-            _positive(_join(at, name), getattr(self, name))
-        if self.j_f is not None:
-            _positive(_join(at, "j_f"), self.j_f)
-        _one_of(_join(at, "gain_dimension"), self.gain_dimension, GAIN_DIMENSIONS)
 
 
 @dataclass
@@ -849,22 +657,6 @@ class RbfnnCfg:
     friction_eps: float = 1e-3
     admittance_damping: float = 0.0
 
-    def _check(self, at: str) -> None:
-        _positive(_join(at, "lambda_"), self.lambda_)
-        for name in ("k_v", "gamma_n", "gamma", "kappa"):
-            _nonneg(_join(at, name), getattr(self, name))
-        _positive(_join(at, "width"), self.width)
-        c = _join(at, "centres")
-        _length(c, self.centres, RBFNN_INPUTS)
-        for i, row in enumerate(self.centres):
-            _length(f"{c}[{i}]", row, RBFNN_UNITS)
-            _all_finite(f"{c}[{i}]", row)
-        for name in ("d_d", "c_d", "g_d"):
-            _finite(_join(at, name), getattr(self, name))
-        for name in ("velocity_cutoff", "reference_cutoff", "observer_cutoff", "friction_eps"):
-            _positive(_join(at, name), getattr(self, name))
-        _nonneg(_join(at, "admittance_damping"), self.admittance_damping)
-
 
 @dataclass
 class WaveObserverCfg:
@@ -885,10 +677,6 @@ class WaveObserverCfg:
 
     bandwidth: float = 80.0
     eps: float = 1e-3
-
-    def _check(self, at: str) -> None:
-        _positive(_join(at, "bandwidth"), self.bandwidth)
-        _positive(_join(at, "eps"), self.eps)
 
 
 @dataclass
@@ -924,13 +712,6 @@ class WaveCfg:
     energy_limit: bool = True
     observer: WaveObserverCfg = field(default_factory=WaveObserverCfg)
 
-    def _check(self, at: str) -> None:
-        _positive(_join(at, "b"), self.b)
-        _int_in(_join(at, "rate_window"), self.rate_window, 0, MAX_RATE_WINDOW)
-        _nonneg(_join(at, "filter_cutoff"), self.filter_cutoff)
-        _nonneg(_join(at, "drift_gain"), self.drift_gain)
-        self.observer._check(_join(at, "observer"))
-
 
 @dataclass
 class TdpaCfg:
@@ -953,10 +734,6 @@ class TdpaCfg:
     passivity_control: bool = True
     drift_gain: float = 1.0
     observer: WaveObserverCfg = field(default_factory=WaveObserverCfg)
-
-    def _check(self, at: str) -> None:
-        _nonneg(_join(at, "drift_gain"), self.drift_gain)
-        self.observer._check(_join(at, "observer"))
 
 
 @dataclass
@@ -1012,27 +789,6 @@ class Safety:
     reacquire: int = 20
     frozen_ticks: int = 0
     recovery_limit: float = 5.0
-
-    def _check(self, at: str) -> None:
-        if not self.t_max > 0.0:
-            raise _refuse(_join(at, "t_max"), self.t_max, "must be > 0 (inf allowed)")
-        _nonneg(_join(at, "damping"), self.damping)
-        _nonneg(_join(at, "ramp"), self.ramp)
-        _positive(_join(at, "q_range"), self.q_range)
-        _positive(_join(at, "q_limit"), self.q_limit)
-        if not self.q_limit < self.q_range:
-            raise _refuse(
-                _join(at, "q_limit"), self.q_limit, f"must be < q_range = {self.q_range!r}"
-            )
-        if not self.chi2 > 0.0:
-            raise _refuse(_join(at, "chi2"), self.chi2, "must be > 0 (inf allowed)")
-        _nonneg(_join(at, "gate_floor"), self.gate_floor)
-        _int_in(_join(at, "reacquire"), self.reacquire, 1, 2**32 - 1)
-        _int_in(_join(at, "frozen_ticks"), self.frozen_ticks, 0, 2**32 - 1)
-        if not self.recovery_limit > 0.0:
-            raise _refuse(
-                _join(at, "recovery_limit"), self.recovery_limit, "must be > 0 (inf allowed)"
-            )
 
 
 # --- the defaults: the paper's experiment with the tuned observers ----------------------
@@ -1199,14 +955,20 @@ class Scenario:
 
     @property
     def n_ticks(self) -> int:
-        """Number of ticks of the run, ``round(duration / dt)``."""
-        return round(self.duration / self.dt)
+        """Number of ticks of the run, ``duration / dt`` rounded half away from zero (as the
+        core rounds it)."""
+        x = self.duration / self.dt
+        if not math.isfinite(x):
+            return 0  # not a run (validate() says why)
+        q = math.floor(x)
+        return q + 1 if x - q >= 0.5 else q  # x - q is exact: no rounding up of 0.49999...
 
     def validate(self) -> None:
-        """Check every setting.
+        """Check every setting, in the core (``teleop_core::scenario``, the one place the
+        rules are stated).
 
-        First the type of every field (a number where a number belongs, lists of the right
-        kind), then the values, part by part in the order of the fields.
+        The types of the fields first (a number where a number belongs, lists of the
+        right kind; :meth:`to_dict`), then every value, each table whole.
 
         Raises
         ------
@@ -1214,97 +976,10 @@ class Scenario:
             Naming the first invalid setting by its dotted path (``.field``, e.g.
             ``"forward.delay.low"`` or ``"ieaob_s.q[5]"``) and its value (``.value``).
         """
-        _coerce(Scenario, self, "", instances=True)  # types
-        _safe_name("name", self.name)
-        _one_of("controller", self.controller, CONTROLLERS)
-        _positive("duration", self.duration)
-        _positive("dt", self.dt)
-        # duration / dt overflows to inf for a huge duration over a tiny dt: refused, not
-        # an OverflowError from round(inf)
-        if not (math.isfinite(self.duration / self.dt) and 1 <= self.n_ticks <= MAX_TICKS):
-            raise _refuse("duration", self.duration, "must hold between 1 and 1e10 ticks")
-        _int_in("seed", self.seed, 0, SEED_MAX)
-        self.master_device._check("master_device")
-        self.slave_device._check("slave_device")
-        self.operator._check("operator")
-        self.wall._check("wall")
-        self.forward._check("forward")
-        self.feedback._check("feedback")
-        self.gains._check("gains")
-        self.smc._check("smc")
-        self.ieaob_m._check("ieaob_m")
-        self.ieaob_s._check("ieaob_s")
-        self.ieaob_v._check("ieaob_v")
-        self.delay_observer._check("delay_observer")
-        self.vim._check("vim")
-        self.a2._check("a2")
-        self.a3._check("a3")
-        self.wave._check("wave")
-        self.tdpa._check("tdpa")
-        self.safety._check("safety")
-        # settings that depend on the tick
-        for part, gain in (("wave", self.wave.drift_gain), ("tdpa", self.tdpa.drift_gain)):
-            if gain * self.dt > 1.0:
-                raise _refuse(
-                    f"{part}.drift_gain", gain, f"must be <= 1/dt = {1.0 / self.dt!r}"
-                )
-        for name in ("bank_window", "detect_window"):
-            v = getattr(self.delay_observer, name)
-            if v < self.dt:
-                raise _refuse(f"delay_observer.{name}", v, f"must be >= dt = {self.dt!r}")
-        self._check_start()
+        from . import _core
 
-    def _check_start(self) -> None:
-        """The devices start inside the working range, the safe states are passive and the
-        integrator resolves the wall and the operator (the core checks the same)."""
-        for side in ("master_device", "slave_device"):
-            d: Device = getattr(self, side)
-            if not self.safety.damping > -d.v_v:
-                raise _refuse(
-                    "safety.damping",
-                    self.safety.damping,
-                    f"must be > -{side}.v_v = {-d.v_v!r}: with less, a safe state that "
-                    "damps leaves the active joint to speed up",
-                )
-            reach = abs(d.q0)
-            if d.q0 * d.qd0 >= 0.0:
-                reach += d.qd0**2 * d.m / (2.0 * d.torque_limit)
-            if reach > self.safety.q_limit:
-                name = "q0" if abs(d.q0) > self.safety.q_limit else "qd0"
-                raise _refuse(
-                    f"{side}.{name}",
-                    getattr(d, name),
-                    f"the joint must start where it can stop inside safety.q_limit = "
-                    f"{self.safety.q_limit!r} (it would stop at {reach!r} rad)",
-                )
-        # The devices' semi-implicit Euler resolves a spring k and a damper b on inertia m
-        # over a substep h while k h²/m <= 1 and b h/m <= 1 (stable to 4 and 2).
-        for spring, damper, side in (
-            ("wall.k_e", "wall.b_e", "slave_device"),
-            ("operator.k_h", "operator.b_h", "master_device"),
-        ):
-            d = getattr(self, side)
-            h = self.dt / d.substeps
-            for name, ratio, what in (
-                (spring, _walk(self, spring) * h * h / d.m, "k h²/m"),
-                (damper, _walk(self, damper) * h / d.m, "b h/m"),
-            ):
-                if ratio > 1.0:
-                    raise _refuse(
-                        name,
-                        _walk(self, name),
-                        f"too stiff for the simulation: {what} = {ratio!r} > 1 with h = dt / "
-                        f"{side}.substeps and m = {side}.m; raise {side}.substeps",
-                    )
-        s, w = self.slave_device, self.wall
-        if w.k_e * (s.q0 - w.position) > s.torque_limit:
-            raise _refuse(
-                "slave_device.q0",
-                s.q0,
-                f"the slave must not start pressed into the wall harder than its motor can "
-                f"push (k_e (q0 - position) = {w.k_e * (s.q0 - w.position)!r} N·m > "
-                f"torque_limit = {s.torque_limit!r})",
-            )
+        _coerce(Scenario, self, "", instances=True)  # the parts as instances of their types
+        _core.validate_scenario(self.to_dict())
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a nested dict of builtins, keyed by the field names.
@@ -1468,14 +1143,6 @@ def _join(at: str, name: str) -> str:
     return f"{at}.{name}" if at else name
 
 
-def _safe_name(field: str, v: str) -> None:
-    if NAME_PATTERN.fullmatch(v) is None or ".." in v:
-        raise ConfigError(
-            f"invalid setting {field} = {v!r}: must be 1 to 64 letters, digits, '.', '_' or "
-            "'-', starting with a letter or a digit, without '..' (it names a directory)",
-            field=field,
-            value=v,
-        )
 
 
 def _text(value: object) -> str:
@@ -1489,83 +1156,32 @@ def _refuse(field: str, value: object, reason: str) -> ConfigError:
     return ConfigError(f"invalid setting {field} = {text}: {reason}", field=field, value=text)
 
 
-def _finite(field: str, v: float) -> None:
-    if not math.isfinite(v):
-        raise _refuse(field, v, "must be finite")
 
 
-def _positive(field: str, v: float) -> None:
-    if not (math.isfinite(v) and v > 0.0):
-        raise _refuse(field, v, "must be finite and > 0")
 
 
-def _nonneg(field: str, v: float) -> None:
-    if not (math.isfinite(v) and v >= 0.0):
-        raise _refuse(field, v, "must be finite and >= 0")
 
 
-def _probability(field: str, v: float) -> None:
-    if not (math.isfinite(v) and 0.0 <= v <= 1.0):
-        raise _refuse(field, v, "must be a probability in [0, 1]")
 
 
-def _int_at_least(field: str, v: int, lo: int) -> None:
-    if v < lo:
-        raise _refuse(field, v, f"must be an integer >= {lo}")
 
 
-def _int_in(field: str, v: int, lo: int, hi: int) -> None:
-    if not lo <= v <= hi:
-        raise _refuse(field, v, f"must be an integer in {lo}..={hi}")
 
 
-def _one_of(field: str, v: str, allowed: Sequence[str]) -> None:
-    if v not in allowed:
-        raise _refuse(field, v, "must be one of " + ", ".join(repr(a) for a in allowed))
 
 
-def _length(field: str, xs: Sequence[Any], n: int, what: str | None = None) -> None:
-    if len(xs) != n:
-        need = f"{what} = {n}" if what else str(n)
-        raise _refuse(field, f"<{len(xs)} values>", f"must have {need} values")
 
 
-def _nonempty(field: str, xs: Sequence[float]) -> None:
-    if not xs:
-        raise _refuse(field, "[]", "must not be empty")
 
 
-def _same_length(field: str, xs: Sequence[float], other: str, ys: Sequence[float]) -> None:
-    if len(xs) != len(ys):
-        raise _refuse(
-            field, f"<{len(xs)} values>", f"must have as many values as {other} ({len(ys)})"
-        )
 
 
-def _all_finite(field: str, xs: Iterable[float]) -> None:
-    for i, v in enumerate(xs):
-        _finite(f"{field}[{i}]", v)
 
 
-def _all_nonneg(field: str, xs: Iterable[float]) -> None:
-    for i, v in enumerate(xs):
-        _nonneg(f"{field}[{i}]", v)
 
 
-def _all_positive(field: str, xs: Iterable[float]) -> None:
-    for i, v in enumerate(xs):
-        _positive(f"{field}[{i}]", v)
 
 
-def _times(field: str, ts: Sequence[float], *, first: float | None) -> None:
-    """Non-empty, finite, strictly increasing, and starting at ``first`` unless None."""
-    _nonempty(field, ts)
-    _finite(f"{field}[0]", ts[0])
-    if first is not None and ts[0] != first:
-        raise _refuse(f"{field}[0]", ts[0], f"must be {first!r}")
-    for i in range(1, len(ts)):
-        if not ts[i] > ts[i - 1]:
-            raise _refuse(f"{field}[{i}]", ts[i], f"must be > {field}[{i - 1}] = {ts[i - 1]!r}")
 
 
 # --- types: one walk for validation, to_dict, from_dict and replace ---------------------

@@ -18,6 +18,7 @@
 //! [`Observer`], [`DelayObserverCfg`]) because the file states them flat (a `kind` and the
 //! settings of every kind, the diagonals of covariances).
 
+mod check;
 #[cfg(feature = "serde")]
 mod text;
 
@@ -28,9 +29,9 @@ use crate::control::baselines::cdob::CdobSettings;
 use crate::control::baselines::rbfnn::RbfnnSettings;
 use crate::control::baselines::tdpa::TdpaSettings;
 use crate::control::baselines::wave::WaveSettings;
-use crate::control::master::MasterSettings;
+use crate::control::master::{Master, MasterSettings};
 use crate::control::safety::SafetySettings;
-use crate::control::slave::SlaveSettings;
+use crate::control::slave::{Slave, SlaveSettings};
 use crate::control::smc::SmcSettings;
 use crate::control::vim::VimSettings;
 use crate::control::Gains;
@@ -41,7 +42,7 @@ use crate::estimation::ieaob::{
 use crate::model::PhantomJoint1;
 use crate::sim::channel::{ChannelSettings, DelayProcess, LossModel};
 use crate::sim::device::DeviceSettings;
-use crate::sim::system::{SensorFault, SensorFaultKind, System, SystemSettings};
+use crate::sim::system::{run_ticks, SensorFault, SensorFaultKind, System, SystemSettings};
 use crate::sim::world::{self, Operator as WorldOperator, Wall};
 use crate::{Error, Result};
 
@@ -973,10 +974,35 @@ impl Scenario {
         crate::sim::scenarios::with_baseline(s, kind)
     }
 
-    /// Check every setting: the error names the first invalid one by its dotted path and
-    /// says why. The system is built (and dropped) to check what only its parts know.
+    /// Check every setting, each table whole (a bad value is refused whether its kind or
+    /// its controller is in use or not): the error names the first invalid one by its
+    /// dotted path and says why. The scenario's own tables are checked here, the rest by
+    /// the parts they fan out to: A1's master and slave (built, whichever controller runs),
+    /// and the system (built and dropped: the devices, the world, the channels, where the
+    /// devices start).
     pub fn validate(&self) -> Result<()> {
-        System::new(&self.to_system()?).map(drop)
+        check::name(&self.name)?;
+        run_ticks(self.dt, self.duration)?;
+        self.master_device.check("master_device")?;
+        self.slave_device.check("slave_device")?;
+        self.operator.intent.check("operator.intent")?;
+        self.forward.check("forward")?;
+        self.feedback.check("feedback")?;
+        self.delay_observer.check("delay_observer")?;
+        SmcSettings {
+            k_l: self.smc.k_l,
+            k_s: self.smc.k_s,
+            phi: self.smc.phi,
+        }
+        .validate("smc")?;
+        self.a2.validate("a2")?;
+        self.a3.validate("a3")?;
+        self.wave.validate_for("wave", self.dt)?;
+        self.tdpa.validate_for("tdpa", self.dt)?;
+        let s = self.system();
+        Master::new(s.master.clone())?;
+        Slave::new(s.slave.clone())?;
+        System::new(&s).map(drop)
     }
 }
 

@@ -337,16 +337,7 @@ pub struct System {
 impl System {
     /// Build a system, validating every setting.
     pub fn new(s: &SystemSettings) -> Result<Self> {
-        validate::positive("dt", s.dt)?;
-        validate::positive("duration", s.duration)?;
-        let ticks = (s.duration / s.dt).round();
-        if !(1.0..=1e10).contains(&ticks) {
-            return Err(Error::config(
-                "duration",
-                s.duration,
-                "must hold between 1 and 1e10 ticks",
-            ));
-        }
+        let ticks = run_ticks(s.dt, s.duration)?;
         s.operator.validate("operator")?;
         s.wall.validate("wall")?;
         for (i, f) in s.master_sensor.iter().enumerate() {
@@ -663,6 +654,22 @@ impl System {
         ]);
         out
     }
+}
+
+/// The ticks of a run of `duration` at the tick `dt`: both `> 0`, `round(duration / dt)`
+/// between 1 and 10¹⁰ (errors name `"dt"`, `"duration"`).
+pub fn run_ticks(dt: f64, duration: f64) -> Result<f64> {
+    validate::positive("dt", dt)?;
+    validate::positive("duration", duration)?;
+    let ticks = (duration / dt).round();
+    if !(1.0..=1e10).contains(&ticks) {
+        return Err(Error::config(
+            "duration",
+            duration,
+            "must hold between 1 and 1e10 ticks",
+        ));
+    }
+    Ok(ticks)
 }
 
 /// The devices start inside the working range (`safety.q_limit`, where a joint braking at

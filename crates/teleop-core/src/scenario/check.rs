@@ -1,0 +1,234 @@
+//! What only the scenario's own tables can check, named as the file names them: every
+//! setting of a flat table, the kind in use or not (a file with a bad value anywhere is
+//! refused), the sensor fault's window, the name. The rest is checked by the parts the
+//! settings fan out to ([`super::Scenario::validate`]).
+
+use super::{
+    Channel, Delay, DelayKind, DelayObserverCfg, Device, FaultKind, Intent, IntentKind, Loss,
+};
+use crate::{validate, Error, Result};
+
+fn join(at: &str, name: &str) -> String {
+    format!("{at}.{name}")
+}
+
+fn finite_list(field: &str, xs: &[f64]) -> Result<()> {
+    for (i, &v) in xs.iter().enumerate() {
+        validate::finite(&format!("{field}[{i}]"), v)?;
+    }
+    Ok(())
+}
+
+fn nonnegative_list(field: &str, xs: &[f64]) -> Result<()> {
+    for (i, &v) in xs.iter().enumerate() {
+        validate::nonnegative(&format!("{field}[{i}]"), v)?;
+    }
+    Ok(())
+}
+
+fn probability(field: &str, v: f64) -> Result<()> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::config(field, v, "must be a probability in [0, 1]"))
+    }
+}
+
+/// Non-empty, strictly increasing, and starting at `first` unless `None` (`ts` finite).
+fn times(field: &str, ts: &[f64], first: Option<f64>) -> Result<()> {
+    let Some(&t0) = ts.first() else {
+        return Err(Error::config(field, "[]", "must not be empty"));
+    };
+    if let Some(f) = first {
+        if t0 != f {
+            return Err(Error::config(
+                format!("{field}[0]"),
+                t0,
+                format!("must be {f}"),
+            ));
+        }
+    }
+    for i in 1..ts.len() {
+        if ts[i] <= ts[i - 1] {
+            return Err(Error::config(
+                format!("{field}[{i}]"),
+                ts[i],
+                format!("must be > {field}[{}] = {}", i - 1, ts[i - 1]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+fn same_length(field: &str, n: usize, other: &str, m: usize) -> Result<()> {
+    if n == m {
+        Ok(())
+    } else {
+        Err(Error::config(
+            field,
+            format!("<{n} values>"),
+            format!("must have as many values as {other} ({m})"),
+        ))
+    }
+}
+
+/// A scenario's name names the directory `teleop-asp run` writes: a slug of 1 to 64
+/// letters, digits, `.`, `_` or `-`, starting with a letter or a digit, without `..`.
+pub(super) fn name(name: &str) -> Result<()> {
+    let mut chars = name.chars();
+    let first_ok = chars.next().is_some_and(|c| c.is_ascii_alphanumeric());
+    let rest_ok = chars.all(|c| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-'));
+    if first_ok && rest_ok && name.len() <= 64 && !name.contains("..") {
+        Ok(())
+    } else {
+        Err(Error::config(
+            "name",
+            name,
+            "must be 1 to 64 letters, digits, '.', '_' or '-', starting with a letter or a \
+             digit, without '..' (it names a directory)",
+        ))
+    }
+}
+
+impl Device {
+    /// The device's settings, and its sensor fault's.
+    pub(super) fn check(&self, at: &str) -> Result<()> {
+        self.settings().validate(at)?;
+        validate::finite(&join(at, "fault_start"), self.fault_start)?;
+        validate::finite(&join(at, "fault_end"), self.fault_end)?;
+        validate::finite(&join(at, "fault_offset"), self.fault_offset)?;
+        if self.fault != FaultKind::None && self.fault_end <= self.fault_start {
+            return Err(Error::config(
+                join(at, "fault_end"),
+                self.fault_end,
+                "must be > fault_start",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl Intent {
+    /// Every setting of every kind, and the structure of the kind in use.
+    pub(super) fn check(&self, at: &str) -> Result<()> {
+        finite_list(&join(at, "times"), &self.times)?;
+        finite_list(&join(at, "positions"), &self.positions)?;
+        validate::finite(&join(at, "amplitude"), self.amplitude)?;
+        validate::positive(&join(at, "period"), self.period)?;
+        validate::finite(&join(at, "phase"), self.phase)?;
+        validate::finite(&join(at, "offset"), self.offset)?;
+        validate::positive(&join(at, "trace_dt"), self.trace_dt)?;
+        match self.kind {
+            IntentKind::Waypoints => {
+                times(&join(at, "times"), &self.times, None)?;
+                same_length(
+                    &join(at, "positions"),
+                    self.positions.len(),
+                    &join(at, "times"),
+                    self.times.len(),
+                )
+            }
+            IntentKind::Trace if self.positions.is_empty() => Err(Error::config(
+                join(at, "positions"),
+                "[]",
+                "must not be empty",
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Delay {
+    /// Every setting of every kind, and the structure of the kind in use.
+    fn check(&self, at: &str) -> Result<()> {
+        validate::nonnegative(&join(at, "value"), self.value)?;
+        validate::nonnegative(&join(at, "low"), self.low)?;
+        validate::nonnegative(&join(at, "high"), self.high)?;
+        if self.low > self.high {
+            return Err(Error::config(
+                join(at, "low"),
+                self.low,
+                format!("must be <= high = {}", self.high),
+            ));
+        }
+        finite_list(&join(at, "times"), &self.times)?;
+        nonnegative_list(&join(at, "delays"), &self.delays)?;
+        validate::nonnegative(&join(at, "sigma"), self.sigma)?;
+        nonnegative_list(&join(at, "trace"), &self.trace)?;
+        match self.kind {
+            DelayKind::Piecewise => {
+                times(&join(at, "times"), &self.times, Some(0.0))?;
+                same_length(
+                    &join(at, "delays"),
+                    self.delays.len(),
+                    &join(at, "times"),
+                    self.times.len(),
+                )
+            }
+            DelayKind::RandomWalk if !(self.low..=self.high).contains(&self.value) => {
+                Err(Error::config(
+                    join(at, "value"),
+                    self.value,
+                    format!("must lie in [low, high] = [{}, {}]", self.low, self.high),
+                ))
+            }
+            DelayKind::Trace if self.trace.is_empty() => {
+                Err(Error::config(join(at, "trace"), "[]", "must not be empty"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+impl Loss {
+    /// Every probability, the model in use or not.
+    fn check(&self, at: &str) -> Result<()> {
+        for (name, v) in [
+            ("p", self.p),
+            ("p_good_to_bad", self.p_good_to_bad),
+            ("p_bad_to_good", self.p_bad_to_good),
+            ("loss_good", self.loss_good),
+            ("loss_bad", self.loss_bad),
+        ] {
+            probability(&join(at, name), v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Channel {
+    /// The delay's and the loss's settings of every kind (the rest is checked by the
+    /// simulated channel).
+    pub(super) fn check(&self, at: &str) -> Result<()> {
+        self.delay.check(&join(at, "delay"))?;
+        self.loss.check(&join(at, "loss"))
+    }
+}
+
+impl DelayObserverCfg {
+    /// The diagonals, each entry named (`order + 1` of each; the order and the rest are
+    /// checked by the delay observer).
+    pub(super) fn check(&self, at: &str) -> Result<()> {
+        validate::order_in(
+            &join(at, "order"),
+            self.order,
+            1,
+            crate::estimation::pade::MAX_ORDER,
+        )?;
+        let n = self.order + 1;
+        for (name, d) in [("q", &self.q), ("p0", &self.p0)] {
+            if d.len() != n {
+                return Err(Error::config(
+                    join(at, name),
+                    format!("<{} values>", d.len()),
+                    format!("must have order + 1 = {n} values"),
+                ));
+            }
+        }
+        nonnegative_list(&join(at, "q"), &self.q)?;
+        for (i, &v) in self.p0.iter().enumerate() {
+            validate::positive(&format!("{}[{i}]", join(at, "p0")), v)?;
+        }
+        Ok(())
+    }
+}
