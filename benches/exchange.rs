@@ -6,6 +6,7 @@
 //! `Exchange::constant()` uses a constant 55 ms each way instead: a packet every tick, the
 //! VIM's observer's worst case.
 
+use teleop_core::control::link::Controller;
 use teleop_core::control::master::Master;
 use teleop_core::control::packet::{FeedbackPacket, ForwardPacket};
 use teleop_core::control::slave::Slave;

@@ -12,6 +12,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use exchange::Exchange;
+use teleop_core::control::link::Controller;
 
 fn main() {
     let ticks: usize = std::env::args()

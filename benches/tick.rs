@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use criterion::{criterion_group, criterion_main, Criterion};
 use exchange::Exchange;
 use nalgebra::Vector1;
+use teleop_core::control::link::Controller;
 use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings};
 use teleop_core::estimation::ieaob::{PhantomJoint1Ieaob, Side};
 use teleop_core::model::PhantomJoint1;

@@ -8,6 +8,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+use teleop_core::control::link::Controller;
 use teleop_core::sim::channel::{Channel, ChannelSettings, DelayProcess, LossModel, Sequenced};
 use teleop_core::sim::device::{Device, DeviceSettings};
 use teleop_core::sim::rng::{self, Rng};

@@ -5,6 +5,7 @@ use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use teleop_core::control::any::{AnyMaster as CoreMaster, AnySlave as CoreSlave};
+use teleop_core::control::link::Controller;
 use teleop_core::control::master::MasterOutputs;
 use teleop_core::control::packet::{
     Echo, FeedbackPacket as CoreFeedback, ForwardPacket as CoreForward, AUX,

@@ -10,6 +10,7 @@ use crate::control::baselines::tdpa::{TdpaMaster, TdpaSettings, TdpaSlave};
 use crate::control::baselines::wave::{WaveMaster, WaveSettings, WaveSlave};
 use crate::control::baselines::Common;
 use crate::control::limits::{HoldKind, Limits, Stop};
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::{Master, MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::{Slave, SlaveOutputs, SlaveSettings};
@@ -106,22 +107,6 @@ impl AnyMaster {
         })
     }
 
-    /// One tick (see [`Master::step`]), behind the soft limits: once they stop the side
-    /// (an [`crate::Error::Safety`]) or the controller fails, every later tick is an error too, and
-    /// the device is to be held with [`AnyMaster::hold`].
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
-        self.limits.check(y)?;
-        let r = dispatch!(MasterCtl, &mut self.ctl, c => c.step(y, packet));
-        if r.is_err() {
-            self.limits.stop_for_controller();
-        }
-        r
-    }
-
     /// The torque that holds a stopped master from reading `y` (damping, the brake at
     /// the working range; [`crate::control::limits`]).
     pub fn hold(&mut self, y: f64) -> f64 {
@@ -139,32 +124,34 @@ impl AnyMaster {
         &self.limits
     }
 
-    /// This tick's outputs (NaN where the controller has no such value).
-    pub fn outputs(&self) -> &MasterOutputs {
-        dispatch!(MasterCtl, &self.ctl, c => c.outputs())
-    }
-
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        dispatch!(MasterCtl, &self.ctl, c => c.held())
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        dispatch!(MasterCtl, &self.ctl, c => c.tick())
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        dispatch!(MasterCtl, &self.ctl, c => c.rejected())
-    }
-
     /// A1's master, if this is A1.
     pub fn a1(&self) -> Option<&Master> {
         match &self.ctl {
             MasterCtl::A1(m) => Some(m),
             _ => None,
         }
+    }
+}
+
+impl Controller for AnyMaster {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
+
+    /// One tick (see [`Master::step`]), behind the soft limits: once they stop the side
+    /// (an [`crate::Error::Safety`]) or the controller fails, every later tick is an error too, and
+    /// the device is to be held with [`AnyMaster::hold`].
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
+        self.limits.check(y)?;
+        let r = dispatch!(MasterCtl, &mut self.ctl, c => c.step(y, packet));
+        if r.is_err() {
+            self.limits.stop_for_controller();
+        }
+        r
+    }
+
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        dispatch!(MasterCtl, &self.ctl, c => c.link())
     }
 }
 
@@ -222,20 +209,6 @@ impl AnySlave {
         })
     }
 
-    /// One tick (see [`Slave::step`]), behind the soft limits (see [`AnyMaster::step`]).
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
-        self.limits.check(y)?;
-        let r = dispatch!(SlaveCtl, &mut self.ctl, c => c.step(y, packet));
-        if r.is_err() {
-            self.limits.stop_for_controller();
-        }
-        r
-    }
-
     /// The torque that holds a stopped slave from reading `y` (its position at the stop,
     /// the brake at the working range; [`crate::control::limits`]).
     pub fn hold(&mut self, y: f64) -> f64 {
@@ -253,31 +226,31 @@ impl AnySlave {
         &self.limits
     }
 
-    /// This tick's outputs (NaN where the controller has no such value).
-    pub fn outputs(&self) -> &SlaveOutputs {
-        dispatch!(SlaveCtl, &self.ctl, c => c.outputs())
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        dispatch!(SlaveCtl, &self.ctl, c => c.held())
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        dispatch!(SlaveCtl, &self.ctl, c => c.tick())
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        dispatch!(SlaveCtl, &self.ctl, c => c.rejected())
-    }
-
     /// A1's slave, if this is A1.
     pub fn a1(&self) -> Option<&Slave> {
         match &self.ctl {
             SlaveCtl::A1(s) => Some(s),
             _ => None,
         }
+    }
+}
+
+impl Controller for AnySlave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
+
+    /// One tick (see [`Slave::step`]), behind the soft limits (see [`AnyMaster::step`]).
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
+        self.limits.check(y)?;
+        let r = dispatch!(SlaveCtl, &mut self.ctl, c => c.step(y, packet));
+        if r.is_err() {
+            self.limits.stop_for_controller();
+        }
+        r
+    }
+
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        dispatch!(SlaveCtl, &self.ctl, c => c.link())
     }
 }

@@ -29,7 +29,8 @@
 use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
-use crate::control::packet::{FeedbackPacket, ForwardPacket, Held, Receipt, AUX};
+use crate::control::link::{Controller, LinkEnd};
+use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
@@ -134,19 +135,16 @@ impl MasterOutputs {
 /// The master side of A1 (or of direct force reflection, with the predictor off).
 #[derive(Debug, Clone)]
 pub struct Master {
+    link: LinkEnd<FeedbackPacket, MasterOutputs>,
     gains: Gains,
     asp: bool,
     torque_limit: f64,
-    dt: f64,
     ieaob: PhantomJoint1Ieaob,
     delay: AnyDelayObserver,
     vim: Vim,
     smc: Option<SlidingMode>,
     line: DelayLine,
-    held: Held<FeedbackPacket>,
     torque: f64,
-    tick: u64,
-    out: MasterOutputs,
     sup: Supervisor,
 }
 
@@ -194,19 +192,42 @@ impl Master {
             gains: settings.gains,
             asp: settings.asp,
             torque_limit: settings.torque_limit,
-            dt,
+            link: LinkEnd::new(dt, MasterOutputs::default()),
             ieaob,
             delay,
             vim,
             smc,
             line,
-            held: Held::new(),
             torque: 0.0,
-            tick: 0,
-            out: MasterOutputs::default(),
             sup: Supervisor::new(&settings.safety, dt),
         })
     }
+
+    /// IEAOB_m.
+    pub fn observer(&self) -> &PhantomJoint1Ieaob {
+        &self.ieaob
+    }
+
+    /// The delay observer.
+    pub fn delay_observer(&self) -> &AnyDelayObserver {
+        &self.delay
+    }
+
+    /// The VIM.
+    pub fn vim(&self) -> &Vim {
+        &self.vim
+    }
+
+    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
+    }
+}
+
+impl Controller for Master {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
 
     /// One tick: `y` the encoder reading (one the measurement guard refuses is not
     /// fused), `packet` a slave packet that arrived this tick, if any (one no fresher than
@@ -214,11 +235,7 @@ impl Master {
     /// torque to apply and the packet to send. An error is left only for what the
     /// recoveries cannot mend (the VIM's or the delay observer's numerical failure); the
     /// caller should then apply no torque (`crate::sim` goes to its fault state).
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         if self.sup.trip.tripped() {
             return Err(tripped());
         }
@@ -228,8 +245,8 @@ impl Master {
                 && p.echo
                     .is_none_or(|e| e.q.abs() <= self.sup.settings.q_range);
             if !plausible {
-                self.sup.rejected = self.sup.rejected.saturating_add(1);
-            } else if self.held.receive(p, false, &mut self.sup.rejected) == Receipt::Fresh {
+                self.link.reject();
+            } else if self.link.receive(Some(p), false) {
                 fresh = true;
                 self.vim.observe(p)?;
             }
@@ -240,16 +257,16 @@ impl Master {
         let x = self.sup.fuse(&mut self.ieaob, y);
         let (q, qd, m, vv, vc, t_h) = (x[0], x[1], x[2], x[3], x[4], x[5]);
         let qdd = self.ieaob.acceleration(&u_prev)?[0];
-        let peer_up = self.held.is_none_or(|p| p.link_up);
+        let peer_up = self.link.held.is_none_or(|p| p.link_up);
         let mode = self
             .sup
             .watchdog
-            .decide(self.tick, peer_up, self.sup.guard.unfused_run());
+            .decide(self.link.tick, peer_up, self.sup.guard.unfused_run());
         let safe = matches!(mode, Mode::Safe(_));
 
         // (19)–(20): the echo held is the master sample the round trip ago; in the safe
         // state it is stale (the link is down one way or the other) and not used.
-        let echo = match (safe, self.held.and_then(|p| p.echo)) {
+        let echo = match (safe, self.link.held.and_then(|p| p.echo)) {
             (false, Some(e)) => e.q,
             _ => f64::NAN,
         };
@@ -258,14 +275,14 @@ impl Master {
         let t_ve = self.vim.step(q, qd)?;
         self.line.push(t_ve);
         let t_ve_delayed = self.line.at(tau);
-        let t_e_recv = self.held.map_or(0.0, |p| p.t_e);
+        let t_e_recv = self.link.held.map_or(0.0, |p| p.t_e);
 
         let (t_fb, t_sliding) = if self.asp {
             let t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed);
             let t_sl = match self.smc.as_mut() {
                 // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve.
                 Some(s) if matches!(mode, Mode::Normal) => {
-                    s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.dt)?
+                    s.step(m * qdd / self.gains.k_f - t_h + t_ve, self.link.dt)?
                 }
                 // Off in the safe state and the blend back, from σ = 0 after: what σ
                 // would integrate with the loop open is no tracking error.
@@ -303,7 +320,7 @@ impl Master {
         self.sup
             .after_propagation(&mut self.ieaob, self.vim.observer().recoveries())?;
         self.torque = torque;
-        self.out = MasterOutputs {
+        self.link.out = MasterOutputs {
             q_hat: q,
             qd_hat: qd,
             t_h_hat: t_h,
@@ -323,55 +340,19 @@ impl Master {
             vim: *self.vim.outputs(),
         };
         let out = ForwardPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd,
             aux: [0.0; AUX],
             link_up: self.sup.watchdog.link_up(),
         };
-        self.tick += 1;
+        self.link.tick += 1;
         Ok((torque, out))
     }
 
-    /// This tick's outputs.
-    pub fn outputs(&self) -> &MasterOutputs {
-        &self.out
-    }
-
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        self.held.as_ref()
-    }
-
-    /// IEAOB_m.
-    pub fn observer(&self) -> &PhantomJoint1Ieaob {
-        &self.ieaob
-    }
-
-    /// The delay observer.
-    pub fn delay_observer(&self) -> &AnyDelayObserver {
-        &self.delay
-    }
-
-    /// The VIM.
-    pub fn vim(&self) -> &Vim {
-        &self.vim
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.sup
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.sup.rejected
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        &self.link
     }
 }
 

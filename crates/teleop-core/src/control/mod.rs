@@ -11,6 +11,7 @@ pub mod any;
 pub mod asp;
 pub mod baselines;
 pub mod limits;
+pub mod link;
 pub mod master;
 pub mod packet;
 pub mod safety;

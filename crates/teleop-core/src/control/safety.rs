@@ -311,15 +311,13 @@ impl EstimatorTrip {
 }
 
 /// What A1's master and slave each keep for their fault handling: the settings, the
-/// measurement guard, the link watchdog, the estimator trip and the counts of dropped
-/// packets and of health faults.
+/// measurement guard, the link watchdog, the estimator trip and the count of health faults.
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     pub(crate) settings: SafetySettings,
     pub(crate) guard: Guard,
     pub(crate) watchdog: Watchdog,
     pub(crate) trip: EstimatorTrip,
-    pub(crate) rejected: u64,
     pub(crate) health_faults: u64,
     /// The posterior velocity of the last tick whose reading was fused, rad/s.
     last_fused_qd: f64,
@@ -335,7 +333,6 @@ impl Supervisor {
             guard: Guard::new(settings),
             watchdog: Watchdog::new(settings, dt),
             trip: EstimatorTrip::new(settings, dt),
-            rejected: 0,
             health_faults: 0,
             last_fused_qd: 0.0,
             blind_ticks: settings.t_max.min(crate::control::limits::BLIND) / dt,
@@ -420,11 +417,6 @@ impl Supervisor {
     /// The estimator trip: once it has fired, every `step` is an error.
     pub fn trip(&self) -> &EstimatorTrip {
         &self.trip
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
     }
 
     /// Ticks on which the observer's health check failed (each followed by its

@@ -15,8 +15,9 @@
 
 use nalgebra::Vector1;
 
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::propagate_recovering;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt, AUX};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
@@ -91,14 +92,11 @@ impl SlaveOutputs {
 /// The slave side of A1.
 #[derive(Debug, Clone)]
 pub struct Slave {
+    link: LinkEnd<ForwardPacket, SlaveOutputs>,
     gains: Gains,
     torque_limit: f64,
-    dt: f64,
     ieaob: PhantomJoint1Ieaob,
-    held: Held<ForwardPacket>,
     impulse: f64,
-    tick: u64,
-    out: SlaveOutputs,
     sup: Supervisor,
     hold: Option<f64>,
     entries_seen: u64,
@@ -120,49 +118,58 @@ impl Slave {
         Ok(Self {
             gains: settings.gains,
             torque_limit: settings.torque_limit,
-            dt,
+            link: LinkEnd::new(dt, SlaveOutputs::default()),
             ieaob,
-            held: Held::new(),
             impulse: 0.0,
-            tick: 0,
-            out: SlaveOutputs::default(),
             sup: Supervisor::new(&settings.safety, dt),
             hold: None,
             entries_seen: 0,
         })
     }
 
+    /// IEAOB_s.
+    pub fn observer(&self) -> &PhantomJoint1Ieaob {
+        &self.ieaob
+    }
+
+    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
+    }
+}
+
+impl Controller for Slave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
+
     /// One tick: `y` the encoder reading (one the measurement guard refuses is not
     /// fused), `packet` a packet that arrived this tick, if any (an older one than held
     /// is ignored, an implausible one dropped and counted). Returns the torque to apply
     /// and the packet to send.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         if self.sup.trip.tripped() {
             return Err(tripped());
         }
         let mut fresh = false;
         if let Some(p) = packet {
             if p.q.abs() > self.sup.settings.q_range {
-                self.sup.rejected = self.sup.rejected.saturating_add(1);
+                self.link.reject();
             } else {
-                fresh = self.held.receive(p, false, &mut self.sup.rejected) == Receipt::Fresh;
+                fresh = self.link.receive(Some(p), false);
             }
         }
         self.sup.watchdog.heard(fresh);
         let x = self.sup.fuse(&mut self.ieaob, y);
         let (q, qd, m, vv, vc, t_e) = (x[0], x[1], x[2], x[3], x[4], x[5]);
-        let peer_up = self.held.is_none_or(|p| p.link_up);
+        let peer_up = self.link.held.is_none_or(|p| p.link_up);
         let mode = self
             .sup
             .watchdog
-            .decide(self.tick, peer_up, self.sup.guard.unfused_run());
+            .decide(self.link.tick, peer_up, self.sup.guard.unfused_run());
         let f = friction(vv, vc, qd, self.ieaob.eps());
         // Before the first master sample: hold the current position.
-        let (q_ref, qd_ref) = self.held.map_or((q, 0.0), |p| (p.q, p.qd));
+        let (q_ref, qd_ref) = self.link.held.map_or((q, 0.0), |p| (p.q, p.qd));
         // (24b).
         let raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd) + t_e + f;
         let safe = matches!(mode, Mode::Safe(_));
@@ -201,7 +208,7 @@ impl Slave {
         let qdd = self.ieaob.acceleration(&u)?;
         propagate_recovering(&mut self.ieaob, torque)?;
         self.sup.after_propagation(&mut self.ieaob, 0)?;
-        self.out = SlaveOutputs {
+        self.link.out = SlaveOutputs {
             q_hat: q,
             qd_hat: qd,
             t_e_hat: t_e,
@@ -210,20 +217,20 @@ impl Slave {
             vc_hat: vc,
             qdd_hat: qdd[0],
             param_sd: param_sd(self.ieaob.p()),
-            q_ref: self.held.map_or(f64::NAN, |p| p.q),
-            qd_ref: self.held.map_or(f64::NAN, |p| p.qd),
+            q_ref: self.link.held.map_or(f64::NAN, |p| p.q),
+            qd_ref: self.link.held.map_or(f64::NAN, |p| p.qd),
             torque,
             safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
         };
         let out = FeedbackPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd,
             t_e,
             torque,
             impulse: self.impulse,
-            echo: self.held.map(|p| Echo {
+            echo: self.link.held.map(|p| Echo {
                 seq: p.seq,
                 sent: p.sent,
                 q: p.q,
@@ -231,39 +238,13 @@ impl Slave {
             aux: [0.0; AUX],
             link_up: self.sup.watchdog.link_up(),
         };
-        self.impulse += torque * self.dt;
-        self.tick += 1;
+        self.impulse += torque * self.link.dt;
+        self.link.tick += 1;
         Ok((torque, out))
     }
 
-    /// This tick's outputs.
-    pub fn outputs(&self) -> &SlaveOutputs {
-        &self.out
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        self.held.as_ref()
-    }
-
-    /// IEAOB_s.
-    pub fn observer(&self) -> &PhantomJoint1Ieaob {
-        &self.ieaob
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The fault handling: the guard, the watchdog, the estimator trip, the counts.
-    pub fn supervisor(&self) -> &Supervisor {
-        &self.sup
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.sup.rejected
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        &self.link
     }
 }
 

@@ -19,6 +19,7 @@
 //! readings before the controllers see them.
 
 use crate::control::any::{AnyMaster, AnySlave, Baseline};
+use crate::control::link::Controller;
 use crate::control::master::{MasterOutputs, MasterSettings};
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::{SlaveOutputs, SlaveSettings};
@@ -593,7 +594,10 @@ impl System {
                 ),
                 ("ieaob_v_health_faults", m.vim().health_faults() as f64),
             ]);
-            for (side, sup) in [("master", m.supervisor()), ("slave", sl.supervisor())] {
+            for (side, sup, rejected) in [
+                ("master", m.supervisor(), m.rejected()),
+                ("slave", sl.supervisor(), sl.rejected()),
+            ] {
                 let names: [&'static str; 8] = if side == "master" {
                     [
                         "master_non_finite",
@@ -624,7 +628,7 @@ impl System {
                     g.frozen,
                     g.gated,
                     g.reacquired,
-                    sup.rejected(),
+                    rejected,
                     w.entries(),
                     w.safe_ticks(),
                 ];

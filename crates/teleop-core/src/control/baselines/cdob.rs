@@ -32,8 +32,9 @@
 //! filter is discretised by backward Euler. Nothing allocates per tick.
 
 use crate::control::baselines::Common;
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, AUX, PACKET_MAX};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction, Gains};
 use crate::{validate, Error, Result};
@@ -413,17 +414,13 @@ fn scales(settings: &CdobSettings, common: &Common) -> Result<(f64, f64)> {
 /// `T̂_h = −τ̂_reac,m`. Sends `aux = [T̂_h, q̃_s, q̃̇_s, d̂_q]`.
 #[derive(Debug, Clone)]
 pub struct CdobMaster {
+    link: LinkEnd<FeedbackPacket, MasterOutputs>,
     gains: Gains,
     j_f: f64,
     p_scale: f64,
     cdob_on: bool,
-    dt: f64,
     joint: AccelerationJoint,
     cdob: NetworkDisturbanceObserver,
-    held: Held<FeedbackPacket>,
-    rejected: u64,
-    tick: u64,
-    out: MasterOutputs,
 }
 
 impl CdobMaster {
@@ -435,7 +432,7 @@ impl CdobMaster {
             j_f,
             p_scale,
             cdob_on: settings.cdob,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
             joint: AccelerationJoint::new(
                 settings,
                 common.master_inertia,
@@ -445,32 +442,41 @@ impl CdobMaster {
                 common.dt,
             )?,
             cdob: NetworkDisturbanceObserver::new(settings.g_c, common.dt)?,
-            held: Held::new(),
-            rejected: 0,
-            tick: 0,
-            out: MasterOutputs::nan(),
         })
     }
+
+    /// The CDOB and its virtual slave.
+    pub fn cdob(&self) -> &NetworkDisturbanceObserver {
+        &self.cdob
+    }
+
+    /// The side's velocity, DOB and RTOB.
+    pub fn joint(&self) -> &AccelerationJoint {
+        &self.joint
+    }
+}
+
+impl Controller for CdobMaster {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
 
     /// One tick: `y` the encoder reading (non-finite: missing, the last estimate is held),
     /// `packet` a slave packet that arrived this tick, if any (one no fresher than the one
     /// held is ignored; one holding a non-finite value is refused with no change of
     /// state). The torque to apply, within the limit, and the packet to send.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, false, &mut self.rejected);
-        }
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
+        self.link.receive(packet, false);
         let g = self.gains;
         let (q, v, dis, reac) = self.joint.observe(y);
         // The master's reaction torque is −T_h (M q̈ = T_m + T_h − T_f = τ − τ_reac − T_f).
         let t_h = -reac;
         let (q_v, v_v) = self.cdob.advance(q);
         // [inferred] Before the first packet the delayed state is the virtual slave's: d = 0.
-        let (q_rx, v_rx, t_e_rx) = self.held.map_or((q_v, v_v, 0.0), |p| (p.q, p.qd, p.t_e));
+        let (q_rx, v_rx, t_e_rx) = self
+            .link
+            .held
+            .map_or((q_v, v_v, 0.0), |p| (p.q, p.qd, p.t_e));
         let (q_s, v_s, d_q) = if self.cdob_on {
             let (q_s, v_s, d_q, _) = self.cdob.correct(q_rx, v_rx);
             (q_s, v_s, d_q)
@@ -490,7 +496,7 @@ impl CdobMaster {
         let acc_p_v = self.p_scale * (g.k_p * (q - q_v) + g.k_v * (v - v_v));
         self.cdob.drive(0.5 * (acc_f + acc_p_v));
         let torque = self.joint.command(acc_ref, dis)?;
-        self.out = MasterOutputs {
+        self.link.out = MasterOutputs {
             q_hat: q,
             qd_hat: v,
             t_h_hat: t_h,
@@ -502,46 +508,19 @@ impl CdobMaster {
             ..MasterOutputs::nan()
         };
         let out = ForwardPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd: v,
             aux: [t_h, q_s, v_s, d_q],
             link_up: true,
         };
-        self.tick += 1;
+        self.link.tick += 1;
         Ok((torque, out))
     }
 
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_h_hat`, `t_e_recv`, `t_fb`, `torque`;
-    /// the rest NaN.
-    pub fn outputs(&self) -> &MasterOutputs {
-        &self.out
-    }
-
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The CDOB and its virtual slave.
-    pub fn cdob(&self) -> &NetworkDisturbanceObserver {
-        &self.cdob
-    }
-
-    /// The side's velocity, DOB and RTOB.
-    pub fn joint(&self) -> &AccelerationJoint {
-        &self.joint
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        &self.link
     }
 }
 
@@ -551,16 +530,12 @@ impl CdobMaster {
 /// `T̂_e = τ̂_reac,s`. Sends `aux = [ẍ_s,ref, τ̂_dis,s, 0, 0]`.
 #[derive(Debug, Clone)]
 pub struct CdobSlave {
+    link: LinkEnd<ForwardPacket, SlaveOutputs>,
     gains: Gains,
     j_f: f64,
     p_scale: f64,
-    dt: f64,
     joint: AccelerationJoint,
-    held: Held<ForwardPacket>,
-    rejected: u64,
     impulse: f64,
-    tick: u64,
-    out: SlaveOutputs,
 }
 
 impl CdobSlave {
@@ -571,7 +546,7 @@ impl CdobSlave {
             gains: common.gains,
             j_f,
             p_scale,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             joint: AccelerationJoint::new(
                 settings,
                 common.slave_inertia,
@@ -580,61 +555,65 @@ impl CdobSlave {
                 common.slave_torque_limit,
                 common.dt,
             )?,
-            held: Held::new(),
-            rejected: 0,
             impulse: 0.0,
-            tick: 0,
-            out: SlaveOutputs::nan(),
         })
     }
+
+    /// The side's velocity, DOB and RTOB.
+    pub fn joint(&self) -> &AccelerationJoint {
+        &self.joint
+    }
+}
+
+impl Controller for CdobSlave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
 
     /// One tick: `y` the encoder reading (non-finite: missing), `packet` a master packet
     /// that arrived this tick, if any (an older one than held is ignored; one holding a
     /// non-finite value is refused with no change of state). The torque and the packet.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         let packet = packet.filter(|p| {
             // Of the aux slots the slave reads only `T̂_h`.
             let ok = p.aux[0].abs() <= PACKET_MAX;
             if !ok {
-                self.rejected = self.rejected.saturating_add(1);
+                self.link.rejected = self.link.rejected.saturating_add(1);
             }
             ok
         });
-        if let Some(p) = packet {
-            self.held.receive(p, false, &mut self.rejected);
-        }
+        self.link.receive(packet, false);
         let g = self.gains;
         let (q, v, dis, t_e) = self.joint.observe(y);
         // [inferred] Before the first master sample: hold the position, no operator torque.
-        let (q_ref, v_ref, t_h_rx) = self.held.map_or((q, 0.0, 0.0), |p| (p.q, p.qd, p.aux[0]));
+        let (q_ref, v_ref, t_h_rx) = self
+            .link
+            .held
+            .map_or((q, 0.0, 0.0), |p| (p.q, p.qd, p.aux[0]));
         // The slave's half of both modes: +½ C_p on the delayed master state, +½ of the
         // force channel with its own T̂_e.
         let acc_p = self.p_scale * (g.k_p * (q_ref - q) + g.k_v * (v_ref - v));
         let acc_f = g.k_f * (t_h_rx - t_e) / self.j_f;
         let acc_ref = 0.5 * (acc_f + acc_p);
         let torque = self.joint.command(acc_ref, dis)?;
-        self.out = SlaveOutputs {
+        self.link.out = SlaveOutputs {
             q_hat: q,
             qd_hat: v,
             t_e_hat: t_e,
-            q_ref: self.held.map_or(f64::NAN, |p| p.q),
-            qd_ref: self.held.map_or(f64::NAN, |p| p.qd),
+            q_ref: self.link.held.map_or(f64::NAN, |p| p.q),
+            qd_ref: self.link.held.map_or(f64::NAN, |p| p.qd),
             torque,
             ..SlaveOutputs::nan()
         };
         let out = FeedbackPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd: v,
             t_e,
             torque,
             impulse: self.impulse,
-            echo: self.held.map(|p| Echo {
+            echo: self.link.held.map(|p| Echo {
                 seq: p.seq,
                 sent: p.sent,
                 q: p.q,
@@ -642,35 +621,13 @@ impl CdobSlave {
             aux: [acc_ref, dis, 0.0, 0.0],
             link_up: true,
         };
-        self.impulse += torque * self.dt;
-        self.tick += 1;
+        self.impulse += torque * self.link.dt;
+        self.link.tick += 1;
         Ok((torque, out))
     }
 
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_e_hat`, `q_ref`, `qd_ref`, `torque`; the
-    /// rest NaN.
-    pub fn outputs(&self) -> &SlaveOutputs {
-        &self.out
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The side's velocity, DOB and RTOB.
-    pub fn joint(&self) -> &AccelerationJoint {
-        &self.joint
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        &self.link
     }
 }
 

@@ -42,8 +42,9 @@
 //! weight norm (after it). Nothing allocates per tick.
 
 use crate::control::baselines::Common;
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -409,7 +410,7 @@ impl LewisLaw {
 /// law (see the [module documentation](self)).
 #[derive(Debug, Clone)]
 pub struct RbfnnMaster {
-    dt: f64,
+    link: LinkEnd<FeedbackPacket, MasterOutputs>,
     k_f: f64,
     m_a: f64,
     b_a: f64,
@@ -417,8 +418,6 @@ pub struct RbfnnMaster {
     law: LewisLaw,
     vel: DirtyDerivative,
     dob: ExternalTorqueObserver,
-    held: Held<FeedbackPacket>,
-    rejected: u64,
     primed: bool,
     q: f64,
     qd: f64,
@@ -426,9 +425,7 @@ pub struct RbfnnMaster {
     q_d: f64,
     qd_d: f64,
     torque: f64,
-    tick: u64,
     terms: LawTerms,
-    out: MasterOutputs,
 }
 
 impl RbfnnMaster {
@@ -440,7 +437,7 @@ impl RbfnnMaster {
         common.validate("common")?;
         let dt = common.dt;
         Ok(Self {
-            dt,
+            link: LinkEnd::new(dt, MasterOutputs::nan()),
             k_f: common.gains.k_f,
             m_a: common.master_inertia,
             b_a: settings.admittance_damping,
@@ -455,8 +452,6 @@ impl RbfnnMaster {
                 settings.friction_eps,
                 dt,
             ),
-            held: Held::new(),
-            rejected: 0,
             primed: false,
             q: 0.0,
             qd: 0.0,
@@ -464,75 +459,8 @@ impl RbfnnMaster {
             q_d: 0.0,
             qd_d: 0.0,
             torque: 0.0,
-            tick: 0,
             terms: LawTerms::nan(),
-            out: MasterOutputs::nan(),
         })
-    }
-
-    /// One tick: `y` the encoder reading (NaN: missing, the estimates are held),
-    /// `packet` the slave packet that arrived this tick, if any (one no fresher than the
-    /// one held is ignored). Returns the torque, within the limit, and the packet to send.
-    /// A packet holding a non-finite value is refused before anything changes.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, false, &mut self.rejected);
-        }
-        if super::wave::plausible_reading(y) {
-            if !self.primed {
-                // The admittance starts where the master is.
-                self.vel.reset(y);
-                self.q_d = y;
-                self.qd_d = 0.0;
-                self.primed = true;
-            }
-            self.q = y;
-            self.qd = self.vel.update(y);
-            // The torque of the previous tick produced this tick's velocity.
-            self.t_h = self.dob.update(self.qd, self.torque);
-        }
-        let t_e_recv = self.held.map_or(0.0, |p| p.t_e);
-        // The admittance M q̈_d = T̂_h − K_f T̂_e,recv − B_a q̇_d [inferred], semi-implicit
-        // Euler; its q̈_d is exact, not differenced.
-        let qdd_d = (self.t_h - self.k_f * t_e_recv - self.b_a * self.qd_d) / self.m_a;
-        self.qd_d += self.dt * qdd_d;
-        self.q_d += self.dt * self.qd_d;
-        let terms = self.law.step(self.q, self.qd, self.q_d, self.qd_d, qdd_d);
-        if !terms.raw.is_finite() {
-            return Err(Error::numerical("rbfnn master torque is not finite"));
-        }
-        let torque = clamp_torque(terms.raw, self.torque_limit);
-        self.torque = torque;
-        self.terms = terms;
-        self.out = MasterOutputs {
-            q_hat: self.q,
-            qd_hat: self.qd,
-            t_h_hat: self.t_h,
-            t_e_recv,
-            t_fb: t_e_recv,
-            torque,
-            ..MasterOutputs::nan()
-        };
-        let out = ForwardPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
-            q: self.q,
-            qd: self.qd,
-            aux: [self.q_d, terms.r, terms.network, self.law.weight_norm()],
-            link_up: true,
-        };
-        self.tick += 1;
-        Ok((torque, out))
-    }
-
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_h_hat`, `t_e_recv`, `t_fb` (the
-    /// environment torque fed back, rendered as `K_f·t_fb`) and `torque`; the rest NaN.
-    pub fn outputs(&self) -> &MasterOutputs {
-        &self.out
     }
 
     /// This tick's law terms (NaN before the first tick).
@@ -549,44 +477,88 @@ impl RbfnnMaster {
     pub fn law(&self) -> &LewisLaw {
         &self.law
     }
+}
 
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        self.held.as_ref()
+impl Controller for RbfnnMaster {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
+
+    /// One tick: `y` the encoder reading (NaN: missing, the estimates are held),
+    /// `packet` the slave packet that arrived this tick, if any (one no fresher than the
+    /// one held is ignored). Returns the torque, within the limit, and the packet to send.
+    /// A packet holding a non-finite value is refused before anything changes.
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
+        self.link.receive(packet, false);
+        if super::wave::plausible_reading(y) {
+            if !self.primed {
+                // The admittance starts where the master is.
+                self.vel.reset(y);
+                self.q_d = y;
+                self.qd_d = 0.0;
+                self.primed = true;
+            }
+            self.q = y;
+            self.qd = self.vel.update(y);
+            // The torque of the previous tick produced this tick's velocity.
+            self.t_h = self.dob.update(self.qd, self.torque);
+        }
+        let t_e_recv = self.link.held.map_or(0.0, |p| p.t_e);
+        // The admittance M q̈_d = T̂_h − K_f T̂_e,recv − B_a q̇_d [inferred], semi-implicit
+        // Euler; its q̈_d is exact, not differenced.
+        let qdd_d = (self.t_h - self.k_f * t_e_recv - self.b_a * self.qd_d) / self.m_a;
+        self.qd_d += self.link.dt * qdd_d;
+        self.q_d += self.link.dt * self.qd_d;
+        let terms = self.law.step(self.q, self.qd, self.q_d, self.qd_d, qdd_d);
+        if !terms.raw.is_finite() {
+            return Err(Error::numerical("rbfnn master torque is not finite"));
+        }
+        let torque = clamp_torque(terms.raw, self.torque_limit);
+        self.torque = torque;
+        self.terms = terms;
+        self.link.out = MasterOutputs {
+            q_hat: self.q,
+            qd_hat: self.qd,
+            t_h_hat: self.t_h,
+            t_e_recv,
+            t_fb: t_e_recv,
+            torque,
+            ..MasterOutputs::nan()
+        };
+        let out = ForwardPacket {
+            seq: self.link.tick,
+            sent: self.link.sent(),
+            q: self.q,
+            qd: self.qd,
+            aux: [self.q_d, terms.r, terms.network, self.law.weight_norm()],
+            link_up: true,
+        };
+        self.link.tick += 1;
+        Ok((torque, out))
     }
 
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        &self.link
     }
 }
 
 /// The slave side of A3: the law tracking the master position as received.
 #[derive(Debug, Clone)]
 pub struct RbfnnSlave {
-    dt: f64,
+    link: LinkEnd<ForwardPacket, SlaveOutputs>,
     torque_limit: f64,
     law: LewisLaw,
     vel: DirtyDerivative,
     ref_v: DirtyDerivative,
     ref_a: DirtyDerivative,
     dob: ExternalTorqueObserver,
-    held: Held<ForwardPacket>,
-    rejected: u64,
     primed: bool,
     q: f64,
     qd: f64,
     t_e: f64,
     torque: f64,
     impulse: f64,
-    tick: u64,
     terms: LawTerms,
-    out: SlaveOutputs,
 }
 
 impl RbfnnSlave {
@@ -598,7 +570,7 @@ impl RbfnnSlave {
         common.validate("common")?;
         let dt = common.dt;
         Ok(Self {
-            dt,
+            link: LinkEnd::new(dt, SlaveOutputs::nan()),
             torque_limit: common.slave_torque_limit,
             law: LewisLaw::new(settings, dt),
             vel: DirtyDerivative::new(settings.velocity_cutoff, dt),
@@ -612,19 +584,31 @@ impl RbfnnSlave {
                 settings.friction_eps,
                 dt,
             ),
-            held: Held::new(),
-            rejected: 0,
             primed: false,
             q: 0.0,
             qd: 0.0,
             t_e: 0.0,
             torque: 0.0,
             impulse: 0.0,
-            tick: 0,
             terms: LawTerms::nan(),
-            out: SlaveOutputs::nan(),
         })
     }
+
+    /// This tick's law terms (NaN before the first tick).
+    pub fn terms(&self) -> &LawTerms {
+        &self.terms
+    }
+
+    /// The law and its weights.
+    pub fn law(&self) -> &LewisLaw {
+        &self.law
+    }
+}
+
+impl Controller for RbfnnSlave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
 
     /// One tick: `y` the encoder reading (NaN: missing, the estimates are held),
     /// `packet` the master packet that arrived this tick, if any (one no fresher than the
@@ -632,14 +616,11 @@ impl RbfnnSlave {
     /// Before the first master packet the slave holds its position (`q_d = q̂`, no
     /// reference derivatives). A packet holding a non-finite value is refused before
     /// anything changes.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         if let Some(p) = packet {
-            let first = self.held.is_none();
-            if self.held.receive(p, false, &mut self.rejected) == Receipt::Fresh && first {
+            let first = self.link.held.is_none();
+            if self.link.held.receive(p, false, &mut self.link.rejected) == Receipt::Fresh && first
+            {
                 // No spike from the jump to the first reference.
                 self.ref_v.reset(p.q);
                 self.ref_a.reset(0.0);
@@ -655,7 +636,7 @@ impl RbfnnSlave {
             // d = −T_e on the slave (DESIGN §2).
             self.t_e = -self.dob.update(self.qd, self.torque);
         }
-        let (q_d, qd_d, qdd_d) = match *self.held {
+        let (q_d, qd_d, qdd_d) = match *self.link.held {
             None => (self.q, 0.0, 0.0),
             Some(p) => {
                 // q_d = q̂_m(t − t1), held between packets; its derivatives by filtered
@@ -672,8 +653,8 @@ impl RbfnnSlave {
         let torque = clamp_torque(terms.raw, self.torque_limit);
         self.torque = torque;
         self.terms = terms;
-        let reference = self.held.map(|_| (q_d, qd_d));
-        self.out = SlaveOutputs {
+        let reference = self.link.held.map(|_| (q_d, qd_d));
+        self.link.out = SlaveOutputs {
             q_hat: self.q,
             qd_hat: self.qd,
             t_e_hat: self.t_e,
@@ -683,14 +664,14 @@ impl RbfnnSlave {
             ..SlaveOutputs::nan()
         };
         let out = FeedbackPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q: self.q,
             qd: self.qd,
             t_e: self.t_e,
             torque,
             impulse: self.impulse,
-            echo: self.held.map(|p| Echo {
+            echo: self.link.held.map(|p| Echo {
                 seq: p.seq,
                 sent: p.sent,
                 q: p.q,
@@ -698,40 +679,13 @@ impl RbfnnSlave {
             aux: [q_d, terms.r, terms.network, self.law.weight_norm()],
             link_up: true,
         };
-        self.impulse += torque * self.dt;
-        self.tick += 1;
+        self.impulse += torque * self.link.dt;
+        self.link.tick += 1;
         Ok((torque, out))
     }
 
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_e_hat`, `q_ref`, `qd_ref` (NaN before the
-    /// first packet) and `torque`; the rest NaN.
-    pub fn outputs(&self) -> &SlaveOutputs {
-        &self.out
-    }
-
-    /// This tick's law terms (NaN before the first tick).
-    pub fn terms(&self) -> &LawTerms {
-        &self.terms
-    }
-
-    /// The law and its weights.
-    pub fn law(&self) -> &LewisLaw {
-        &self.law
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        &self.link
     }
 }
 

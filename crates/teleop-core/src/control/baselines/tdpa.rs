@@ -43,8 +43,9 @@
 
 use super::wave::{drift_gain_for_tick, JointObserver, ObserverSettings};
 use crate::control::baselines::Common;
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, Gains};
 use crate::{validate, Error, Result};
@@ -159,16 +160,12 @@ pub fn admittance_pc(port: &mut PortEnergy, f: f64, v: f64, dt: f64, control: bo
 /// The master side.
 #[derive(Debug, Clone)]
 pub struct TdpaMaster {
+    link: LinkEnd<FeedbackPacket, MasterOutputs>,
     control: bool,
     k_f: f64,
-    dt: f64,
     torque_limit: f64,
     observer: JointObserver,
     port: PortEnergy,
-    held: Held<FeedbackPacket>,
-    rejected: u64,
-    tick: u64,
-    out: MasterOutputs,
 }
 
 impl TdpaMaster {
@@ -180,7 +177,7 @@ impl TdpaMaster {
         Ok(Self {
             control: settings.passivity_control,
             k_f: common.gains.k_f,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
             torque_limit: common.master_torque_limit,
             observer: JointObserver::new(
                 &settings.observer,
@@ -191,31 +188,37 @@ impl TdpaMaster {
                 "tdpa.observer",
             )?,
             port: PortEnergy::default(),
-            held: Held::new(),
-            rejected: 0,
-            tick: 0,
-            out: MasterOutputs::nan(),
         })
     }
+
+    /// The port's energies.
+    pub fn port(&self) -> &PortEnergy {
+        &self.port
+    }
+
+    /// The joint observer.
+    pub fn observer(&self) -> &JointObserver {
+        &self.observer
+    }
+}
+
+impl Controller for TdpaMaster {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
 
     /// One tick: `y` the encoder reading (NaN: the observer's prediction stands),
     /// `packet` a slave packet that arrived this tick, if any (one no fresher than the
     /// one held is ignored). Returns the torque and the packet to send.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, true, &mut self.rejected);
-        }
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
+        self.link.receive(packet, true);
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
-        let f = self.held.map_or(0.0, |h| h.t_e);
-        if let Some(h) = *self.held {
+        let f = self.link.held.map_or(0.0, |h| h.t_e);
+        if let Some(h) = *self.link.held {
             self.port.e_remote_in = h.aux[0];
         }
-        let (f_pc, alpha) = impedance_pc(&mut self.port, f, qd, self.dt, self.control);
+        let (f_pc, alpha) = impedance_pc(&mut self.port, f, qd, self.link.dt, self.control);
         // The slave's force pushes the master back (M q̈ + T_f = T_m + T_h).
         let raw = -self.k_f * f_pc;
         if !raw.is_finite() {
@@ -230,69 +233,38 @@ impl TdpaMaster {
         out.t_e_recv = f;
         out.t_fb = f_pc;
         out.torque = torque;
-        self.out = out;
+        self.link.out = out;
         let pkt = ForwardPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd,
             aux: [self.port.e_in, self.port.e_out, self.port.e_pc, alpha],
             link_up: true,
         };
-        self.tick += 1;
+        self.link.tick += 1;
         Ok((torque, pkt))
     }
 
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_h_hat` (`d̂`), `t_e_recv` (the `F`
-    /// received), `t_fb` (`F'` after the PC, before `K_f`), `torque`; the rest NaN.
-    pub fn outputs(&self) -> &MasterOutputs {
-        &self.out
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The port's energies.
-    pub fn port(&self) -> &PortEnergy {
-        &self.port
-    }
-
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The joint observer.
-    pub fn observer(&self) -> &JointObserver {
-        &self.observer
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        &self.link
     }
 }
 
 /// The slave side.
 #[derive(Debug, Clone)]
 pub struct TdpaSlave {
+    link: LinkEnd<ForwardPacket, SlaveOutputs>,
     control: bool,
     drift_gain: f64,
     gains: Gains,
-    dt: f64,
     torque_limit: f64,
     observer: JointObserver,
     port: PortEnergy,
-    held: Held<ForwardPacket>,
-    rejected: u64,
     hold_q: f64,
     delta: f64,
     f_prev: f64,
     impulse: f64,
-    tick: u64,
-    out: SlaveOutputs,
 }
 
 impl TdpaSlave {
@@ -305,7 +277,7 @@ impl TdpaSlave {
             control: settings.passivity_control,
             drift_gain: settings.drift_gain,
             gains: common.gains,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             torque_limit: common.slave_torque_limit,
             observer: JointObserver::new(
                 &settings.observer,
@@ -316,32 +288,43 @@ impl TdpaSlave {
                 "tdpa.observer",
             )?,
             port: PortEnergy::default(),
-            held: Held::new(),
-            rejected: 0,
             hold_q: f64::NAN,
             delta: 0.0,
             f_prev: 0.0,
             impulse: 0.0,
-            tick: 0,
-            out: SlaveOutputs::nan(),
         })
     }
+
+    /// The port's energies.
+    pub fn port(&self) -> &PortEnergy {
+        &self.port
+    }
+
+    /// The offset `δ` of the reference from the master's position, rad.
+    pub fn drift(&self) -> f64 {
+        self.delta
+    }
+
+    /// The joint observer.
+    pub fn observer(&self) -> &JointObserver {
+        &self.observer
+    }
+}
+
+impl Controller for TdpaSlave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
 
     /// One tick: `y` the encoder reading, `packet` a master packet that arrived this
     /// tick, if any. Returns the torque and the packet to send. Before the first master
     /// packet the PD holds where the slave started.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, true, &mut self.rejected);
-        }
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
+        self.link.receive(packet, true);
         self.observer.update(y);
         let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
         let t_e = -d;
-        let (q_ref, qd_ref, beta) = match *self.held {
+        let (q_ref, qd_ref, beta) = match *self.link.held {
             None => {
                 if self.hold_q.is_nan() {
                     self.hold_q = q;
@@ -352,8 +335,8 @@ impl TdpaSlave {
                 self.port.e_remote_in = h.aux[0];
                 let v = h.qd - self.drift_gain * self.delta;
                 let (v_pc, beta) =
-                    admittance_pc(&mut self.port, self.f_prev, v, self.dt, self.control);
-                self.delta += (v_pc - h.qd) * self.dt;
+                    admittance_pc(&mut self.port, self.f_prev, v, self.link.dt, self.control);
+                self.delta += (v_pc - h.qd) * self.link.dt;
                 (h.q + self.delta, v_pc, beta)
             }
         };
@@ -370,16 +353,16 @@ impl TdpaSlave {
         out.q_ref = q_ref;
         out.qd_ref = qd_ref;
         out.torque = torque;
-        self.out = out;
+        self.link.out = out;
         let pkt = FeedbackPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
+            seq: self.link.tick,
+            sent: self.link.sent(),
             q,
             qd,
             t_e,
             torque,
             impulse: self.impulse,
-            echo: self.held.map(|h| Echo {
+            echo: self.link.held.map(|h| Echo {
                 seq: h.seq,
                 sent: h.sent,
                 q: h.q,
@@ -388,45 +371,13 @@ impl TdpaSlave {
             link_up: true,
         };
         self.f_prev = t_e;
-        self.impulse += torque * self.dt;
-        self.tick += 1;
+        self.impulse += torque * self.link.dt;
+        self.link.tick += 1;
         Ok((torque, pkt))
     }
 
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_e_hat` (`−d̂`), `q_ref`, `qd_ref` (the
-    /// reference after the PC), `torque`; the rest NaN.
-    pub fn outputs(&self) -> &SlaveOutputs {
-        &self.out
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The port's energies.
-    pub fn port(&self) -> &PortEnergy {
-        &self.port
-    }
-
-    /// The offset `δ` of the reference from the master's position, rad.
-    pub fn drift(&self) -> f64 {
-        self.delta
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
-    }
-
-    /// The joint observer.
-    pub fn observer(&self) -> &JointObserver {
-        &self.observer
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        &self.link
     }
 }
 

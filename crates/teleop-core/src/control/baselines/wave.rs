@@ -28,8 +28,9 @@
 //! [`WaveMaster::step`]).
 
 use crate::control::baselines::Common;
+use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, PACKET_MAX};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -486,18 +487,14 @@ fn held_wave(sent: f64, aux: &[f64; 4]) -> HeldWave {
 /// The master end of the wave-variable baseline.
 #[derive(Debug, Clone)]
 pub struct WaveMaster {
+    link: LinkEnd<FeedbackPacket, MasterOutputs>,
     b: f64,
-    dt: f64,
     torque_limit: f64,
     observer: JointObserver,
     sender: WaveSender,
     receiver: WaveReceiver,
-    held: Held<FeedbackPacket>,
-    rejected: u64,
     q0: f64,
     impulse: f64,
-    tick: u64,
-    out: MasterOutputs,
 }
 
 impl WaveMaster {
@@ -507,7 +504,7 @@ impl WaveMaster {
         settings.validate_for("wave", common.dt)?;
         Ok(Self {
             b: settings.b,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
             torque_limit: common.master_torque_limit,
             observer: JointObserver::new(
                 &settings.observer,
@@ -519,91 +516,9 @@ impl WaveMaster {
             )?,
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
-            held: Held::new(),
-            rejected: 0,
             q0: f64::NAN,
             impulse: 0.0,
-            tick: 0,
-            out: MasterOutputs::nan(),
         })
-    }
-
-    /// One tick: `y` the encoder reading (NaN: the observer's prediction stands),
-    /// `packet` a slave packet that arrived this tick, if any (one no fresher than the
-    /// one held is ignored). Returns the torque and the packet to send.
-    ///
-    /// The wave integral sent (aux slot 1) is the one the master's *position* implies,
-    /// `∫u dt = (b (q̂_m − q̂_m(0)) + ∫τ_m dt)/√(2b)` *\[inferred\]*, not `Σ u dt`: the
-    /// integral of the velocity estimate wanders from the position estimate, and the
-    /// slave's drift correction steers its reference towards this one (Niemeyer and
-    /// Slotine send wave integrals so that position, not only velocity, gets across).
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&FeedbackPacket>,
-    ) -> Result<(f64, ForwardPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, true, &mut self.rejected);
-        }
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
-        let v = self
-            .receiver
-            .step(self.held.map(|h| held_wave(h.sent, &h.aux)));
-        let (tau, u) = wave_master_force(self.b, qd, v);
-        // The channel resists the master with τ_m: the motor applies −τ_m.
-        let raw = -tau;
-        if !raw.is_finite() {
-            return Err(Error::numerical("wave master torque is not finite"));
-        }
-        let torque = clamp_torque(raw, self.torque_limit);
-        self.observer.propagate(torque);
-        let a = self.sender.send(u);
-        if self.q0.is_nan() {
-            self.q0 = q;
-        }
-        self.impulse += tau * self.dt;
-        let w_int = (self.b * (q - self.q0) + self.impulse) / (2.0 * self.b).sqrt();
-        let mut out = MasterOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_h_hat = d;
-        out.t_e_recv = self.held.map_or(0.0, |h| h.t_e);
-        out.t_fb = tau;
-        out.torque = torque;
-        self.out = out;
-        let pkt = ForwardPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
-            q,
-            qd,
-            aux: [a[0], w_int, a[2], tau],
-            link_up: true,
-        };
-        self.tick += 1;
-        Ok((torque, pkt))
-    }
-
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_h_hat` (the observer's `d̂`),
-    /// `t_e_recv` (the slave's `T̂_e` held, for logging: the law does not use it),
-    /// `t_fb = τ_m`, `torque`; the rest NaN.
-    pub fn outputs(&self) -> &MasterOutputs {
-        &self.out
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The freshest slave packet held.
-    pub fn held(&self) -> Option<&FeedbackPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
     }
 
     /// The joint observer.
@@ -622,23 +537,79 @@ impl WaveMaster {
     }
 }
 
+impl Controller for WaveMaster {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
+
+    /// One tick: `y` the encoder reading (NaN: the observer's prediction stands),
+    /// `packet` a slave packet that arrived this tick, if any (one no fresher than the
+    /// one held is ignored). Returns the torque and the packet to send.
+    ///
+    /// The wave integral sent (aux slot 1) is the one the master's *position* implies,
+    /// `∫u dt = (b (q̂_m − q̂_m(0)) + ∫τ_m dt)/√(2b)` *\[inferred\]*, not `Σ u dt`: the
+    /// integral of the velocity estimate wanders from the position estimate, and the
+    /// slave's drift correction steers its reference towards this one (Niemeyer and
+    /// Slotine send wave integrals so that position, not only velocity, gets across).
+    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
+        self.link.receive(packet, true);
+        self.observer.update(y);
+        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        let v = self
+            .receiver
+            .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
+        let (tau, u) = wave_master_force(self.b, qd, v);
+        // The channel resists the master with τ_m: the motor applies −τ_m.
+        let raw = -tau;
+        if !raw.is_finite() {
+            return Err(Error::numerical("wave master torque is not finite"));
+        }
+        let torque = clamp_torque(raw, self.torque_limit);
+        self.observer.propagate(torque);
+        let a = self.sender.send(u);
+        if self.q0.is_nan() {
+            self.q0 = q;
+        }
+        self.impulse += tau * self.link.dt;
+        let w_int = (self.b * (q - self.q0) + self.impulse) / (2.0 * self.b).sqrt();
+        let mut out = MasterOutputs::nan();
+        out.q_hat = q;
+        out.qd_hat = qd;
+        out.t_h_hat = d;
+        out.t_e_recv = self.link.held.map_or(0.0, |h| h.t_e);
+        out.t_fb = tau;
+        out.torque = torque;
+        self.link.out = out;
+        let pkt = ForwardPacket {
+            seq: self.link.tick,
+            sent: self.link.sent(),
+            q,
+            qd,
+            aux: [a[0], w_int, a[2], tau],
+            link_up: true,
+        };
+        self.link.tick += 1;
+        Ok((torque, pkt))
+    }
+
+    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+        &self.link
+    }
+}
+
 /// The slave end of the wave-variable baseline.
 #[derive(Debug, Clone)]
 pub struct WaveSlave {
+    link: LinkEnd<ForwardPacket, SlaveOutputs>,
     b: f64,
     k_p: f64,
     k_v: f64,
-    dt: f64,
     torque_limit: f64,
     observer: JointObserver,
     sender: WaveSender,
     receiver: WaveReceiver,
-    held: Held<ForwardPacket>,
-    rejected: u64,
     q_sd: f64,
     impulse: f64,
-    tick: u64,
-    out: SlaveOutputs,
 }
 
 impl WaveSlave {
@@ -651,7 +622,7 @@ impl WaveSlave {
             b: settings.b,
             k_p: common.gains.k_p,
             k_v: common.gains.k_v,
-            dt: common.dt,
+            link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             torque_limit: common.slave_torque_limit,
             observer: JointObserver::new(
                 &settings.observer,
@@ -663,91 +634,9 @@ impl WaveSlave {
             )?,
             sender: WaveSender::new(common.dt),
             receiver: WaveReceiver::new(settings, common.dt),
-            held: Held::new(),
-            rejected: 0,
             q_sd: f64::NAN,
             impulse: 0.0,
-            tick: 0,
-            out: SlaveOutputs::nan(),
         })
-    }
-
-    /// One tick: `y` the encoder reading, `packet` a master packet that arrived this
-    /// tick, if any. Returns the torque and the packet to send. Before the first master
-    /// packet the wave is 0 and the servo holds where the slave started.
-    pub fn step(
-        &mut self,
-        y: f64,
-        packet: Option<&ForwardPacket>,
-    ) -> Result<(f64, FeedbackPacket)> {
-        if let Some(p) = packet {
-            self.held.receive(p, true, &mut self.rejected);
-        }
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
-        if self.q_sd.is_nan() {
-            self.q_sd = q;
-        }
-        let u = self
-            .receiver
-            .step(self.held.map(|h| held_wave(h.sent, &h.aux)));
-        let (tau, qd_sd, v) = wave_decode_slave(self.b, self.k_p, self.k_v, u, self.q_sd, q, qd);
-        if !tau.is_finite() {
-            return Err(Error::numerical("wave slave torque is not finite"));
-        }
-        let torque = clamp_torque(tau, self.torque_limit);
-        self.observer.propagate(torque);
-        let a = self.sender.send(v);
-        let t_e = -d;
-        let mut out = SlaveOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_e_hat = t_e;
-        out.q_ref = self.q_sd;
-        out.qd_ref = qd_sd;
-        out.torque = torque;
-        self.out = out;
-        let pkt = FeedbackPacket {
-            seq: self.tick,
-            sent: self.tick as f64 * self.dt,
-            q,
-            qd,
-            t_e,
-            torque,
-            impulse: self.impulse,
-            echo: self.held.map(|h| Echo {
-                seq: h.seq,
-                sent: h.sent,
-                q: h.q,
-            }),
-            aux: [a[0], a[1], a[2], tau],
-            link_up: true,
-        };
-        self.q_sd += self.dt * qd_sd;
-        self.impulse += torque * self.dt;
-        self.tick += 1;
-        Ok((torque, pkt))
-    }
-
-    /// This tick's outputs: `q_hat`, `qd_hat`, `t_e_hat` (`−d̂`), `q_ref = q_sd`,
-    /// `qd_ref = q̇_sd`, `torque`; the rest NaN.
-    pub fn outputs(&self) -> &SlaveOutputs {
-        &self.out
-    }
-
-    /// Ticks done.
-    pub fn tick(&self) -> u64 {
-        self.tick
-    }
-
-    /// The freshest master packet held.
-    pub fn held(&self) -> Option<&ForwardPacket> {
-        self.held.as_ref()
-    }
-
-    /// Packets dropped as implausible.
-    pub fn rejected(&self) -> u64 {
-        self.rejected
     }
 
     /// The joint observer.
@@ -763,6 +652,67 @@ impl WaveSlave {
     /// The sender of `v`.
     pub fn sender(&self) -> &WaveSender {
         &self.sender
+    }
+}
+
+impl Controller for WaveSlave {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
+
+    /// One tick: `y` the encoder reading, `packet` a master packet that arrived this
+    /// tick, if any. Returns the torque and the packet to send. Before the first master
+    /// packet the wave is 0 and the servo holds where the slave started.
+    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
+        self.link.receive(packet, true);
+        self.observer.update(y);
+        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        if self.q_sd.is_nan() {
+            self.q_sd = q;
+        }
+        let u = self
+            .receiver
+            .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
+        let (tau, qd_sd, v) = wave_decode_slave(self.b, self.k_p, self.k_v, u, self.q_sd, q, qd);
+        if !tau.is_finite() {
+            return Err(Error::numerical("wave slave torque is not finite"));
+        }
+        let torque = clamp_torque(tau, self.torque_limit);
+        self.observer.propagate(torque);
+        let a = self.sender.send(v);
+        let t_e = -d;
+        let mut out = SlaveOutputs::nan();
+        out.q_hat = q;
+        out.qd_hat = qd;
+        out.t_e_hat = t_e;
+        out.q_ref = self.q_sd;
+        out.qd_ref = qd_sd;
+        out.torque = torque;
+        self.link.out = out;
+        let pkt = FeedbackPacket {
+            seq: self.link.tick,
+            sent: self.link.sent(),
+            q,
+            qd,
+            t_e,
+            torque,
+            impulse: self.impulse,
+            echo: self.link.held.map(|h| Echo {
+                seq: h.seq,
+                sent: h.sent,
+                q: h.q,
+            }),
+            aux: [a[0], a[1], a[2], tau],
+            link_up: true,
+        };
+        self.q_sd += self.link.dt * qd_sd;
+        self.impulse += torque * self.link.dt;
+        self.link.tick += 1;
+        Ok((torque, pkt))
+    }
+
+    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+        &self.link
     }
 }
 
