@@ -10,6 +10,7 @@
 pub mod any;
 pub mod asp;
 pub mod baselines;
+pub mod filters;
 pub mod limits;
 pub mod link;
 pub mod master;

@@ -195,7 +195,7 @@ impl PseudoDerivative {
     /// and velocity.
     pub fn update(&mut self, y: f64) -> (f64, f64) {
         self.gap += 1;
-        if super::wave::plausible_reading(y) {
+        if crate::control::filters::plausible_reading(y) {
             if self.valid {
                 let dq = (y - self.q) / self.gap as f64;
                 self.v = (self.v + self.g * dq) / self.den;

@@ -490,7 +490,7 @@ impl Controller for RbfnnMaster {
     /// A packet holding a non-finite value is refused before anything changes.
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, false);
-        if super::wave::plausible_reading(y) {
+        if crate::control::filters::plausible_reading(y) {
             if !self.primed {
                 // The admittance starts where the master is.
                 self.vel.reset(y);
@@ -626,7 +626,7 @@ impl Controller for RbfnnSlave {
                 self.ref_a.reset(0.0);
             }
         }
-        if super::wave::plausible_reading(y) {
+        if crate::control::filters::plausible_reading(y) {
             if !self.primed {
                 self.vel.reset(y);
                 self.primed = true;

@@ -41,8 +41,8 @@
 //! Aux slots: forward `[E_in,m, E_out,m, E_PC,m, α]`, feedback
 //! `[E_in,s, E_out,s, E_PC,s, β]` (cumulative, J; `α` N·m·s/rad, `β` rad/(N·m·s)).
 
-use super::wave::{drift_gain_for_tick, JointObserver, ObserverSettings};
 use crate::control::baselines::Common;
+use crate::control::filters::{drift_gain_for_tick, JointObserver, ObserverSettings};
 use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket};
