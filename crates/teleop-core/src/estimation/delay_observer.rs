@@ -52,10 +52,16 @@ pub const MAX_TAU: f64 = 60.0;
 
 /// Every setting of a [`DelayObserver`]. [`DelayObserverSettings::new`] gives the defaults.
 #[derive(Debug, Clone, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
 pub struct DelayObserverSettings {
     /// Padé order `n`, `1..=10`.
     pub order: usize,
-    /// Tick in seconds.
+    /// Tick in seconds (not in a scenario file: the scenario's `dt`).
+    #[cfg_attr(feature = "serde", serde(skip))]
     pub dt: f64,
     /// Initial delay estimate (s), within `[tau_min, tau_max]`.
     pub tau0: f64,
@@ -64,11 +70,15 @@ pub struct DelayObserverSettings {
     /// Upper bound of the estimate (s), `> tau_min`, at most [`MAX_TAU`].
     pub tau_max: f64,
     /// Process-noise covariance added per tick on `[w; τ]`, `(n+1) × (n+1)`, symmetric
-    /// positive semi-definite (`w` in the units of `u`, `τ` in s).
+    /// positive semi-definite (`w` in the units of `u`, `τ` in s). A scenario file states
+    /// its diagonal.
+    #[cfg_attr(feature = "serde", serde(with = "crate::scenario::diagonal"))]
     pub q: DMatrix<f64>,
     /// Variance of one echo measurement (units of `u` squared), `> 0`.
     pub r: f64,
-    /// Initial covariance, `(n+1) × (n+1)`, symmetric positive definite.
+    /// Initial covariance, `(n+1) × (n+1)`, symmetric positive definite. A scenario file
+    /// states its diagonal.
+    #[cfg_attr(feature = "serde", serde(with = "crate::scenario::diagonal"))]
     pub p0: DMatrix<f64>,
     /// Enable the change detector and the model bank.
     pub reacquire: bool,

@@ -3,9 +3,8 @@
 //! refused), the sensor fault's window, the name. The rest is checked by the parts the
 //! settings fan out to ([`super::Scenario::validate`]).
 
-use super::{
-    Channel, Delay, DelayKind, DelayObserverCfg, Device, FaultKind, Intent, IntentKind, Loss,
-};
+use super::{Channel, Delay, DelayKind, Device, FaultKind, Intent, IntentKind, Loss};
+use crate::estimation::delay_observer::DelayObserverSettings;
 use crate::{validate, Error, Result};
 
 fn join(at: &str, name: &str) -> String {
@@ -205,30 +204,29 @@ impl Channel {
     }
 }
 
-impl DelayObserverCfg {
-    /// The diagonals, each entry named (`order + 1` of each; the order and the rest are
-    /// checked by the delay observer).
-    pub(super) fn check(&self, at: &str) -> Result<()> {
-        validate::order_in(
-            &join(at, "order"),
-            self.order,
-            1,
-            crate::estimation::pade::MAX_ORDER,
-        )?;
-        let n = self.order + 1;
-        for (name, d) in [("q", &self.q), ("p0", &self.p0)] {
-            if d.len() != n {
-                return Err(Error::config(
-                    join(at, name),
-                    format!("<{} values>", d.len()),
-                    format!("must have order + 1 = {n} values"),
-                ));
-            }
+/// The delay observer's covariances, by their diagonals as the file states them
+/// (`order + 1` of each, each entry named; the order and the rest are checked by the delay
+/// observer).
+pub(super) fn delay_observer(d: &DelayObserverSettings, at: &str) -> Result<()> {
+    validate::order_in(
+        &join(at, "order"),
+        d.order,
+        1,
+        crate::estimation::pade::MAX_ORDER,
+    )?;
+    let n = d.order + 1;
+    for (name, m) in [("q", &d.q), ("p0", &d.p0)] {
+        if m.nrows() != n || m.ncols() != n {
+            return Err(Error::config(
+                join(at, name),
+                format!("<{} values>", m.nrows()),
+                format!("must have order + 1 = {n} values"),
+            ));
         }
-        nonnegative_list(&join(at, "q"), &self.q)?;
-        for (i, &v) in self.p0.iter().enumerate() {
-            validate::positive(&format!("{}[{i}]", join(at, "p0")), v)?;
-        }
-        Ok(())
     }
+    nonnegative_list(&join(at, "q"), d.q.diagonal().as_slice())?;
+    for (i, &v) in d.p0.diagonal().iter().enumerate() {
+        validate::positive(&format!("{}[{i}]", join(at, "p0")), v)?;
+    }
+    Ok(())
 }

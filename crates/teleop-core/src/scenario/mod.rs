@@ -15,14 +15,15 @@
 //! Parts the core already has a settings type for use it as it is ([`Gains`], [`Wall`],
 //! [`VimSettings`], [`SafetySettings`], and the comparison controllers'); the others are
 //! flat tables here ([`Device`], [`Intent`], [`Delay`], [`Loss`], [`Channel`], [`Smc`],
-//! [`Observer`], [`DelayObserverCfg`]) because the file states them flat (a `kind` and the
-//! settings of every kind, the diagonals of covariances).
+//! [`Observer`]) because the file states them flat (a `kind` and the settings of every
+//! kind, the jump detector's settings beside the observer's). Covariances a file states by
+//! their diagonals.
 
 mod check;
 #[cfg(feature = "serde")]
 mod text;
 
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
 use crate::control::any::BaselineKind;
 use crate::control::baselines::cdob::CdobSettings;
@@ -45,6 +46,25 @@ use crate::sim::device::DeviceSettings;
 use crate::sim::system::{run_ticks, SensorFault, SensorFaultKind, System, SystemSettings};
 use crate::sim::world::{self, Operator as WorldOperator, Wall};
 use crate::{Error, Result};
+
+/// Serde for a covariance a file states by its diagonal (a full matrix written loses its
+/// off-diagonal terms).
+#[cfg(feature = "serde")]
+pub(crate) mod diagonal {
+    use nalgebra::{DMatrix, DVector};
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// The diagonal, as a list.
+    pub fn serialize<S: Serializer>(m: &DMatrix<f64>, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(m.diagonal().iter())
+    }
+
+    /// A list, as the diagonal matrix.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<DMatrix<f64>, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        Ok(DMatrix::from_diagonal(&DVector::from_vec(v)))
+    }
+}
 
 /// Serde for an optional setting: `None` is `false` in a file (TOML has no null, and a
 /// missing key takes the default, which need not be `None`).
@@ -644,92 +664,6 @@ impl Observer {
     }
 }
 
-/// Settings of the round-trip delay observer (16)–(20), as a file states them.
-#[derive(Debug, Clone, PartialEq)]
-#[cfg_attr(
-    feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
-    serde(deny_unknown_fields)
-)]
-pub struct DelayObserverCfg {
-    /// Padé order (`1..=10`).
-    pub order: usize,
-    /// Initial estimate, s.
-    pub tau0: f64,
-    /// Lower clamp, s.
-    pub tau_min: f64,
-    /// Upper clamp, s.
-    pub tau_max: f64,
-    /// Diagonal of the process noise (`order + 1` values).
-    pub q: Vec<f64>,
-    /// Variance of the echo, rad².
-    pub r: f64,
-    /// Diagonal of the initial covariance (`order + 1` values).
-    pub p0: Vec<f64>,
-    /// Re-acquisition by a bank of models on a detected jump.
-    pub reacquire: bool,
-    /// Models in the bank.
-    pub bank_size: usize,
-    /// Time constant of the bank's scores, s.
-    pub bank_window: f64,
-    /// Time constant of the jump detector, s.
-    pub detect_window: f64,
-    /// The jump detector's threshold.
-    pub detect_threshold: f64,
-    /// Time after a re-acquisition without another, s.
-    pub holdoff: f64,
-}
-
-impl DelayObserverCfg {
-    /// The defaults of [`DelayObserverSettings::new`] (order 2).
-    pub fn tuned() -> Self {
-        Self::of(&DelayObserverSettings::new(2))
-    }
-
-    /// The settings printed in section IV.A ([`DelayObserverSettings::paper`]).
-    pub fn paper() -> Self {
-        Self::of(&DelayObserverSettings::paper(1e-3))
-    }
-
-    fn of(s: &DelayObserverSettings) -> Self {
-        Self {
-            order: s.order,
-            tau0: s.tau0,
-            tau_min: s.tau_min,
-            tau_max: s.tau_max,
-            q: s.q.diagonal().iter().copied().collect(),
-            r: s.r,
-            p0: s.p0.diagonal().iter().copied().collect(),
-            reacquire: s.reacquire,
-            bank_size: s.bank_size,
-            bank_window: s.bank_window,
-            detect_window: s.detect_window,
-            detect_threshold: s.detect_threshold,
-            holdoff: s.holdoff,
-        }
-    }
-
-    /// The core's settings at the tick `dt`.
-    pub fn settings(&self, dt: f64) -> DelayObserverSettings {
-        DelayObserverSettings {
-            order: self.order,
-            dt,
-            tau0: self.tau0,
-            tau_min: self.tau_min,
-            tau_max: self.tau_max,
-            q: DMatrix::from_diagonal(&DVector::from_column_slice(&self.q)),
-            r: self.r,
-            p0: DMatrix::from_diagonal(&DVector::from_column_slice(&self.p0)),
-            reacquire: self.reacquire,
-            bank_size: self.bank_size,
-            bank_window: self.bank_window,
-            detect_window: self.detect_window,
-            detect_threshold: self.detect_threshold,
-            holdoff: self.holdoff,
-        }
-    }
-}
-
 fn diagonal(m: &SMatrix<f64, 6, 6>) -> [f64; 6] {
     core::array::from_fn(|i| m[(i, i)])
 }
@@ -808,8 +742,9 @@ pub struct Scenario {
     pub ieaob_s: Observer,
     /// The VIM's IEAOB.
     pub ieaob_v: Observer,
-    /// The round-trip delay observer.
-    pub delay_observer: DelayObserverCfg,
+    /// The round-trip delay observer (its `dt` is not its own: [`Scenario::to_system`]
+    /// gives it the scenario's, and a file does not state it).
+    pub delay_observer: DelayObserverSettings,
     /// The virtual internal model.
     pub vim: VimSettings,
     /// A2 (`controller = "a2"`).
@@ -859,9 +794,9 @@ impl Scenario {
             ieaob_m,
             ieaob_s,
             ieaob_v,
-            delay_observer: DelayObserverCfg {
+            delay_observer: DelayObserverSettings {
                 r: TUNED_DELAY_R,
-                ..DelayObserverCfg::tuned()
+                ..DelayObserverSettings::new(2)
             },
             vim: VimSettings::default(),
             a2: CdobSettings::paper(),
@@ -880,7 +815,7 @@ impl Scenario {
             ieaob_m: o,
             ieaob_s: o,
             ieaob_v: o,
-            delay_observer: DelayObserverCfg::paper(),
+            delay_observer: DelayObserverSettings::paper(1e-3),
             smc: Smc {
                 phi: 0.0,
                 ..Smc::default()
@@ -929,7 +864,10 @@ impl Scenario {
             gains: self.gains,
             ieaob: self.ieaob_m.settings(Side::Master, dt),
             ieaob_v: self.ieaob_v.settings(Side::Slave, dt),
-            delay: self.delay_observer.settings(dt),
+            delay: DelayObserverSettings {
+                dt,
+                ..self.delay_observer.clone()
+            },
             vim: self.vim,
             smc,
             asp,
@@ -988,7 +926,7 @@ impl Scenario {
         self.operator.intent.check("operator.intent")?;
         self.forward.check("forward")?;
         self.feedback.check("feedback")?;
-        self.delay_observer.check("delay_observer")?;
+        check::delay_observer(&self.delay_observer, "delay_observer")?;
         SmcSettings {
             k_l: self.smc.k_l,
             k_s: self.smc.k_s,

@@ -26,7 +26,7 @@ impl Scenario {
             .map_err(|e| Error::numerical(format!("the defaults do not serialize: {e}")))?;
         merge(&mut full, file);
         let shown = full.clone();
-        serde_path_to_error::deserialize(full).map_err(|e| {
+        let mut s: Scenario = serde_path_to_error::deserialize(full).map_err(|e| {
             let path = e.path().to_string();
             let inner = e.into_inner();
             let reason = inner.message().to_string();
@@ -38,7 +38,10 @@ impl Scenario {
             };
             let value = lookup(&shown, &field).map_or_else(|| "?".to_string(), show);
             Error::config(field, value, reason)
-        })
+        })?;
+        // Not in the file: the delay observer ticks with the scenario.
+        s.delay_observer.dt = s.dt;
+        Ok(s)
     }
 
     /// The scenario as TOML text (every setting; `None` as `false`).
