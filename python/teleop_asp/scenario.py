@@ -795,9 +795,9 @@ class Safety:
 #
 # A Scenario's defaults are ``teleop_asp.scenarios.paper_tuned()`` (but for its name): the
 # paper's plant, operator, wall and channels, whose parts default to those values already,
-# and the observer and sliding-mode settings below, the one place they are stated. A file
-# or dict that leaves a setting out takes it from here, so a partial scenario is a change
-# of ``paper_tuned``, never a third set of settings (``docs/scenarios.md``).
+# and the observer and sliding-mode settings below. The core states them
+# (``teleop_core::scenario``) and fills a file's gaps from them; these restate them for the
+# dataclasses' readers, held equal to the core's by a test (``docs/scenarios.md``).
 
 #: ``paper_tuned``: per-tick variance of ``T_e`` in the slave and VIM observers. The tuned
 #: default ``1e-12`` suits force *steps* (the jump detector re-opens the variance); a wall

@@ -2,10 +2,12 @@
 
 ``paper`` runs section IV.A's settings as printed (DESIGN §5); ``paper_tuned`` runs the same
 plant, operator, wall and channels with the observer settings that work. Both are reported,
-neither hidden. The tuned settings live in one place, :mod:`teleop_asp.scenario`
-(``tuned_observers`` and the two functions below it, re-exported here), because they are the
-defaults of every :class:`~teleop_asp.scenario.Scenario`: ``Scenario()`` is ``paper_tuned()``
-but for its name, and a scenario file that leaves settings out takes them from it.
+neither hidden. The core states the presets and the defaults (``teleop_core::scenario``);
+the Python side restates the tuned settings in :mod:`teleop_asp.scenario` (``tuned_observers``
+and the two functions below it, re-exported here), because they are the defaults of every
+:class:`~teleop_asp.scenario.Scenario`: ``Scenario()`` is ``paper_tuned()`` but for its name,
+and a scenario file that leaves settings out takes them from it. A test holds both sides
+equal (``tests/test_scenario.py``).
 """
 
 from __future__ import annotations
