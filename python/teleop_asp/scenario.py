@@ -1281,16 +1281,12 @@ def _coerce(
 _KEY = re.compile(r"^([A-Za-z_]\w*)(?:\[(\d+)\])?$")
 
 
-def _walk(obj: Any, key: str | Sequence[str]) -> Any:
-    """What ``obj`` holds at the dotted path ``key`` (a valid one, as text or parts)."""
-    for part in key.split(".") if isinstance(key, str) else key:
-        obj = getattr(obj, part)
-    return obj
-
-
 def _default_at(parts: Sequence[str]) -> Any:
     """The part a default :class:`Scenario` holds at the dotted path ``parts`` (valid)."""
-    return _walk(Scenario(), parts)
+    obj: Any = Scenario()
+    for part in parts:
+        obj = getattr(obj, part)
+    return obj
 
 
 def _set_path(root: Scenario, key: str, value: Any) -> None:

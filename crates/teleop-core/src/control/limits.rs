@@ -37,6 +37,7 @@
 //!   faster, nothing but a brake or the amplifier's cut-off can stop a joint whose position
 //!   is unknown, and that is the hardware's part.
 
+use crate::control::clamp_torque;
 use crate::control::safety::SafetySettings;
 pub use crate::error::Safety as Stop;
 use crate::{validate, Error, Result};
@@ -68,6 +69,35 @@ pub const LOOKAHEAD_TICKS: f64 = 2.0;
 /// Longest time, s, the hold damps on the last consistent velocity without a new one.
 pub const BLIND: f64 = 1.0;
 
+/// The rule of a side that has no trusted reading: damp the last trusted velocity,
+/// `−b q̇_last`, for up to `t_max` of readings (at most [`BLIND`]), then apply nothing. A1's
+/// safe states ([`crate::control::safety::Supervisor`]) and the hold share it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Blind {
+    damping: f64,
+    ticks: f64,
+}
+
+impl Blind {
+    /// The rule for `safety` at the tick `dt`.
+    pub(crate) fn new(safety: &SafetySettings, dt: f64) -> Self {
+        Self {
+            damping: safety.damping,
+            ticks: safety.t_max.min(BLIND) / dt,
+        }
+    }
+
+    /// The torque after `run` ticks without a trusted reading, `v_last` the last trusted
+    /// velocity.
+    pub(crate) fn torque(&self, run: u64, v_last: f64) -> f64 {
+        if run as f64 <= self.ticks {
+            -self.damping * v_last
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Time constant, s, of the low-pass on the difference velocity that the hold's torques act
 /// on: 4 ms, so that one encoder count (0.42 rad/s over a tick at 4.2·10⁻⁴ rad) is a step
 /// of a fifth of that, not a torque pulse at every count; the brake's loop stays stable with
@@ -98,7 +128,7 @@ pub struct Limits {
     decel: f64,
     torque_limit: f64,
     dt: f64,
-    blind_ticks: f64,
+    blind: Blind,
     last: Option<(f64, f64)>,
     /// The low-passed velocity of the hold ([`HOLD_VELOCITY_TAU`]) and its weight a tick.
     v_hold: f64,
@@ -145,7 +175,7 @@ impl Limits {
             decel: torque_limit / inertia,
             torque_limit,
             dt,
-            blind_ticks: safety.t_max.min(BLIND) / dt,
+            blind: Blind::new(safety, dt),
             last: None,
             v_hold: 0.0,
             alpha: dt / (dt + HOLD_VELOCITY_TAU),
@@ -257,12 +287,7 @@ impl Limits {
         };
         let v = self.v_hold;
         let Some((q, qd)) = now else {
-            let t = if (self.since as f64) <= self.blind_ticks {
-                -self.damping * v
-            } else {
-                0.0
-            };
-            return clamp(t, self.torque_limit);
+            return clamp(self.blind.torque(self.since, v), self.torque_limit);
         };
         let q_hold = *self.q_hold.get_or_insert(q);
         let mut t = match self.kind {
@@ -296,11 +321,7 @@ impl Limits {
 
 /// `t` within `±limit`, 0 for a non-finite `t`.
 fn clamp(t: f64, limit: f64) -> f64 {
-    if t.is_finite() {
-        t.clamp(-limit, limit)
-    } else {
-        0.0
-    }
+    clamp_torque(if t.is_finite() { t } else { 0.0 }, limit)
 }
 
 #[cfg(test)]

@@ -321,8 +321,8 @@ pub struct Supervisor {
     pub(crate) health_faults: u64,
     /// The posterior velocity of the last tick whose reading was fused, rad/s.
     last_fused_qd: f64,
-    /// Ticks without a fused reading during which [`Supervisor::blind`] still damps.
-    blind_ticks: f64,
+    /// What [`Supervisor::blind`] applies without a fused reading.
+    blind: crate::control::limits::Blind,
 }
 
 impl Supervisor {
@@ -335,7 +335,7 @@ impl Supervisor {
             trip: EstimatorTrip::new(settings, dt),
             health_faults: 0,
             last_fused_qd: 0.0,
-            blind_ticks: settings.t_max.min(crate::control::limits::BLIND) / dt,
+            blind: crate::control::limits::Blind::new(settings, dt),
         }
     }
 
@@ -346,13 +346,7 @@ impl Supervisor {
     /// (`docs/faults.md`).
     pub(crate) fn blind(&self) -> Option<f64> {
         let run = self.guard.unfused_run();
-        if run == 0 {
-            None
-        } else if run as f64 <= self.blind_ticks {
-            Some(-self.settings.damping * self.last_fused_qd)
-        } else {
-            Some(0.0)
-        }
+        (run > 0).then(|| self.blind.torque(run, self.last_fused_qd))
     }
 
     /// Screen the reading `y` with the guard and fuse it into `ieaob` if it passes

@@ -22,8 +22,7 @@ impl Scenario {
 
     /// Read a scenario from a TOML table (see the module documentation).
     pub fn from_table(file: toml::Table) -> Result<Self> {
-        let mut full = toml::Table::try_from(Scenario::default())
-            .map_err(|e| Error::numerical(format!("the defaults do not serialize: {e}")))?;
+        let mut full = defaults()?.clone();
         merge(&mut full, file);
         let shown = full.clone();
         let mut s: Scenario = serde_path_to_error::deserialize(full).map_err(|e| {
@@ -48,6 +47,15 @@ impl Scenario {
     pub fn to_toml(&self) -> Result<String> {
         toml::to_string(self).map_err(|e| Error::numerical(format!("cannot write TOML: {e}")))
     }
+}
+
+/// [`Scenario::default`] as a table, serialized once.
+fn defaults() -> Result<&'static toml::Table> {
+    static DEFAULTS: std::sync::OnceLock<Option<toml::Table>> = std::sync::OnceLock::new();
+    DEFAULTS
+        .get_or_init(|| toml::Table::try_from(Scenario::default()).ok())
+        .as_ref()
+        .ok_or_else(|| Error::numerical("the defaults do not serialize"))
 }
 
 /// `file`'s values over `base`'s: tables merged key by key, anything else replaced.

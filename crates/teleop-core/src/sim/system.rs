@@ -679,10 +679,9 @@ pub fn run_ticks(dt: f64, duration: f64) -> Result<f64> {
 /// The devices start inside the working range (`safety.q_limit`, where a joint braking at
 /// full torque would stop), the slave not pressed into the wall harder than its motor can
 /// push, the safe states' damping exceeds each device's negative viscous term, and the
-/// integrator can resolve the wall and the operator (the devices' settings validated
-/// first).
+/// integrator can resolve the wall and the operator (the devices' and the safety settings
+/// validated first, by the parts built before).
 fn check_start(s: &SystemSettings) -> Result<()> {
-    s.master.safety.validate("safety")?;
     let safety = &s.master.safety;
     for (name, d) in [
         ("master_device", &s.master_device),
