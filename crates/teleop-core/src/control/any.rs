@@ -2,7 +2,7 @@
 //! the comparison controllers of [`crate::control::baselines`], chosen at run time, each
 //! behind the soft limits of [`crate::control::limits`], which watch the encoder readings
 //! independently of the controller and stop it for good when its joint would leave the
-//! working range; the stopped side is then held with `hold`.
+//! working range; the stopped side is then held with [`Limited::hold`].
 
 use crate::control::baselines::cdob::{CdobMaster, CdobSettings, CdobSlave};
 use crate::control::baselines::rbfnn::{RbfnnMaster, RbfnnSettings, RbfnnSlave};
@@ -40,48 +40,174 @@ pub struct Baseline {
     pub common: Common,
 }
 
-macro_rules! dispatch {
-    ($ty:ident, $self:expr, $c:ident => $body:expr) => {
-        match $self {
-            $ty::A1($c) => $body,
-            $ty::Cdob($c) => $body,
-            $ty::Rbfnn($c) => $body,
-            $ty::Wave($c) => $body,
-            $ty::Tdpa($c) => $body,
+/// One side's controller behind its soft limits: [`AnyMaster`] or [`AnySlave`].
+#[derive(Debug, Clone)]
+pub struct Limited<C> {
+    ctl: C,
+    limits: Limits,
+}
+
+impl<C> Limited<C> {
+    /// `ctl` behind `limits` (errors of the limits prefixed with `side`): the
+    /// controller's own error first, since it names the settings the limits share.
+    fn guard(ctl: Result<C>, limits: Result<Limits>, side: &str) -> Result<Self> {
+        let ctl = ctl?;
+        Ok(Self {
+            ctl,
+            limits: limits.map_err(|e| e.prefixed(side))?,
+        })
+    }
+
+    /// The torque that holds the stopped side from reading `y` (the master damped, the
+    /// slave at its position at the stop, either braking at the working range;
+    /// [`crate::control::limits`]).
+    pub fn hold(&mut self, y: f64) -> f64 {
+        self.limits.stop_for_controller();
+        self.limits.hold(y)
+    }
+
+    /// Why the side stopped, `None` while it runs.
+    pub fn stopped(&self) -> Option<Stop> {
+        self.limits.stopped()
+    }
+
+    /// The soft limits.
+    pub fn limits(&self) -> &Limits {
+        &self.limits
+    }
+
+    /// The controller itself.
+    pub fn controller(&self) -> &C {
+        &self.ctl
+    }
+}
+
+impl<C: Controller> Controller for Limited<C> {
+    type Rx = C::Rx;
+    type Tx = C::Tx;
+    type Outputs = C::Outputs;
+
+    /// One tick of the controller (see [`Master::step`], [`Slave::step`]), behind the
+    /// soft limits: once they stop the side (an [`crate::Error::Safety`]) or the
+    /// controller fails, every later tick is an error too, and the device is to be held
+    /// with [`Limited::hold`].
+    fn step(&mut self, y: f64, packet: Option<&C::Rx>) -> Result<(f64, C::Tx)> {
+        self.limits.check(y)?;
+        let r = self.ctl.step(y, packet);
+        if r.is_err() {
+            self.limits.stop_for_controller();
+        }
+        r
+    }
+
+    fn link(&self) -> &LinkEnd<C::Rx, C::Outputs> {
+        self.ctl.link()
+    }
+}
+
+/// One side's choice of controller: an enum of A1's and each baseline's (the variants
+/// named as in [`BaselineKind`]), built from A1's settings or the baseline's, dispatching
+/// [`Controller`] to the one it holds.
+macro_rules! side {
+    (
+        $(#[$doc:meta])* $name:ident: $rx:ty => $tx:ty, $out:ty;
+        $(#[$a1doc:meta])* A1($a1:ty, $a1s:ty);
+        $($(#[$vdoc:meta])* $v:ident($ty:ty);)*
+    ) => {
+        $(#[$doc])*
+        #[allow(clippy::large_enum_variant)]
+        #[derive(Debug, Clone)]
+        pub enum $name {
+            $(#[$a1doc])*
+            A1($a1),
+            $($(#[$vdoc])* $v($ty),)*
+        }
+
+        impl $name {
+            /// A1's controller from `a1`, or the baseline's if `baseline` is given.
+            fn new(a1: $a1s, baseline: Option<&Baseline>) -> Result<Self> {
+                Ok(match baseline {
+                    None => Self::A1(<$a1>::new(a1)?),
+                    Some(b) => match &b.kind {
+                        $(BaselineKind::$v(s) => Self::$v(<$ty>::new(s, &b.common)?),)*
+                    },
+                })
+            }
+        }
+
+        impl Controller for $name {
+            type Rx = $rx;
+            type Tx = $tx;
+            type Outputs = $out;
+
+            fn step(&mut self, y: f64, packet: Option<&$rx>) -> Result<(f64, $tx)> {
+                match self {
+                    Self::A1(c) => c.step(y, packet),
+                    $(Self::$v(c) => c.step(y, packet),)*
+                }
+            }
+
+            fn link(&self) -> &LinkEnd<$rx, $out> {
+                match self {
+                    Self::A1(c) => c.link(),
+                    $(Self::$v(c) => c.link(),)*
+                }
+            }
+        }
+
+        impl Limited<$name> {
+            /// A1's controller, if this is A1.
+            pub fn a1(&self) -> Option<&$a1> {
+                match &self.ctl {
+                    $name::A1(c) => Some(c),
+                    _ => None,
+                }
+            }
         }
     };
 }
 
-/// The master side of any controller, behind its soft limits.
-#[derive(Debug, Clone)]
-pub struct AnyMaster {
-    ctl: MasterCtl,
-    limits: Limits,
+side! {
+    /// The master controller of [`AnyMaster`].
+    MasterController: FeedbackPacket => ForwardPacket, MasterOutputs;
+    /// A1 or direct force reflection.
+    A1(Master, MasterSettings);
+    /// A2.
+    Cdob(CdobMaster);
+    /// A3.
+    Rbfnn(RbfnnMaster);
+    /// Wave variables.
+    Wave(WaveMaster);
+    /// TDPA.
+    Tdpa(TdpaMaster);
 }
 
-/// The master controller itself.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone)]
-enum MasterCtl {
-    /// A1 or direct force reflection.
-    A1(Master),
+side! {
+    /// The slave controller of [`AnySlave`].
+    SlaveController: ForwardPacket => FeedbackPacket, SlaveOutputs;
+    /// A1's slave (also direct force reflection's).
+    A1(Slave, SlaveSettings);
     /// A2.
-    Cdob(CdobMaster),
+    Cdob(CdobSlave);
     /// A3.
-    Rbfnn(RbfnnMaster),
+    Rbfnn(RbfnnSlave);
     /// Wave variables.
-    Wave(WaveMaster),
+    Wave(WaveSlave);
     /// TDPA.
-    Tdpa(TdpaMaster),
+    Tdpa(TdpaSlave);
 }
+
+/// The master side of any controller, behind its soft limits.
+pub type AnyMaster = Limited<MasterController>;
+
+/// The slave side of any controller, behind its soft limits.
+pub type AnySlave = Limited<SlaveController>;
 
 impl AnyMaster {
     /// A1's master from its settings, or the baseline's if `baseline` is given; the soft
     /// limits from A1's `safety`, model inertia (`ieaob.x0[2]`) and torque limit, which
-    /// every controller shares.
+    /// every controller shares; the stopped master is damped.
     pub fn new(a1: MasterSettings, baseline: Option<&Baseline>) -> Result<Self> {
-        // Checked after the controller, which names its own settings (the limits share
-        // them).
         let limits = Limits::new(
             "master",
             HoldKind::Damp,
@@ -90,100 +216,15 @@ impl AnyMaster {
             a1.torque_limit,
             0.0,
             a1.ieaob.dt,
-        )
-        .map_err(|e| e.prefixed("master"));
-        let ctl = match baseline {
-            None => MasterCtl::A1(Master::new(a1)?),
-            Some(b) => match &b.kind {
-                BaselineKind::Cdob(s) => MasterCtl::Cdob(CdobMaster::new(s, &b.common)?),
-                BaselineKind::Rbfnn(s) => MasterCtl::Rbfnn(RbfnnMaster::new(s, &b.common)?),
-                BaselineKind::Wave(s) => MasterCtl::Wave(WaveMaster::new(s, &b.common)?),
-                BaselineKind::Tdpa(s) => MasterCtl::Tdpa(TdpaMaster::new(s, &b.common)?),
-            },
-        };
-        Ok(Self {
-            ctl,
-            limits: limits?,
-        })
+        );
+        Limited::guard(MasterController::new(a1, baseline), limits, "master")
     }
-
-    /// The torque that holds a stopped master from reading `y` (damping, the brake at
-    /// the working range; [`crate::control::limits`]).
-    pub fn hold(&mut self, y: f64) -> f64 {
-        self.limits.stop_for_controller();
-        self.limits.hold(y)
-    }
-
-    /// Why the side stopped, `None` while it runs.
-    pub fn stopped(&self) -> Option<Stop> {
-        self.limits.stopped()
-    }
-
-    /// The soft limits.
-    pub fn limits(&self) -> &Limits {
-        &self.limits
-    }
-
-    /// A1's master, if this is A1.
-    pub fn a1(&self) -> Option<&Master> {
-        match &self.ctl {
-            MasterCtl::A1(m) => Some(m),
-            _ => None,
-        }
-    }
-}
-
-impl Controller for AnyMaster {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
-    /// One tick (see [`Master::step`]), behind the soft limits: once they stop the side
-    /// (an [`crate::Error::Safety`]) or the controller fails, every later tick is an error too, and
-    /// the device is to be held with [`AnyMaster::hold`].
-    fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
-        self.limits.check(y)?;
-        let r = dispatch!(MasterCtl, &mut self.ctl, c => c.step(y, packet));
-        if r.is_err() {
-            self.limits.stop_for_controller();
-        }
-        r
-    }
-
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
-        dispatch!(MasterCtl, &self.ctl, c => c.link())
-    }
-}
-
-/// The slave side of any controller, behind its soft limits.
-#[derive(Debug, Clone)]
-pub struct AnySlave {
-    ctl: SlaveCtl,
-    limits: Limits,
-}
-
-/// The slave controller itself.
-#[allow(clippy::large_enum_variant)]
-#[derive(Debug, Clone)]
-enum SlaveCtl {
-    /// A1's slave (also direct force reflection's).
-    A1(Slave),
-    /// A2.
-    Cdob(CdobSlave),
-    /// A3.
-    Rbfnn(RbfnnSlave),
-    /// Wave variables.
-    Wave(WaveSlave),
-    /// TDPA.
-    Tdpa(TdpaSlave),
 }
 
 impl AnySlave {
     /// A1's slave from its settings, or the baseline's if `baseline` is given; the soft
     /// limits as [`AnyMaster::new`], the hold's position gain the slave's `K_p`.
     pub fn new(a1: SlaveSettings, baseline: Option<&Baseline>) -> Result<Self> {
-        // Checked after the controller, which names its own settings (the limits share
-        // them).
         let limits = Limits::new(
             "slave",
             HoldKind::Position,
@@ -192,65 +233,7 @@ impl AnySlave {
             a1.torque_limit,
             a1.gains.k_p,
             a1.ieaob.dt,
-        )
-        .map_err(|e| e.prefixed("slave"));
-        let ctl = match baseline {
-            None => SlaveCtl::A1(Slave::new(a1)?),
-            Some(b) => match &b.kind {
-                BaselineKind::Cdob(s) => SlaveCtl::Cdob(CdobSlave::new(s, &b.common)?),
-                BaselineKind::Rbfnn(s) => SlaveCtl::Rbfnn(RbfnnSlave::new(s, &b.common)?),
-                BaselineKind::Wave(s) => SlaveCtl::Wave(WaveSlave::new(s, &b.common)?),
-                BaselineKind::Tdpa(s) => SlaveCtl::Tdpa(TdpaSlave::new(s, &b.common)?),
-            },
-        };
-        Ok(Self {
-            ctl,
-            limits: limits?,
-        })
-    }
-
-    /// The torque that holds a stopped slave from reading `y` (its position at the stop,
-    /// the brake at the working range; [`crate::control::limits`]).
-    pub fn hold(&mut self, y: f64) -> f64 {
-        self.limits.stop_for_controller();
-        self.limits.hold(y)
-    }
-
-    /// Why the side stopped, `None` while it runs.
-    pub fn stopped(&self) -> Option<Stop> {
-        self.limits.stopped()
-    }
-
-    /// The soft limits.
-    pub fn limits(&self) -> &Limits {
-        &self.limits
-    }
-
-    /// A1's slave, if this is A1.
-    pub fn a1(&self) -> Option<&Slave> {
-        match &self.ctl {
-            SlaveCtl::A1(s) => Some(s),
-            _ => None,
-        }
-    }
-}
-
-impl Controller for AnySlave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
-    /// One tick (see [`Slave::step`]), behind the soft limits (see [`AnyMaster::step`]).
-    fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
-        self.limits.check(y)?;
-        let r = dispatch!(SlaveCtl, &mut self.ctl, c => c.step(y, packet));
-        if r.is_err() {
-            self.limits.stop_for_controller();
-        }
-        r
-    }
-
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
-        dispatch!(SlaveCtl, &self.ctl, c => c.link())
+        );
+        Limited::guard(SlaveController::new(a1, baseline), limits, "slave")
     }
 }
