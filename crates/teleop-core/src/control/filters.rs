@@ -1,10 +1,12 @@
 //! The filters and observers the comparison controllers share: the fixed-gain joint
-//! observer of `[q, q̇, d]` of the wave and TDPA baselines ([`JointObserver`]), the test of
-//! a usable reading ([`plausible_reading`]), and the bound on a drift correction's gain
+//! observer of `[q, q̇, d]` of the wave and TDPA baselines ([`JointObserver`]) and the
+//! joint it watches under the side's torque limit ([`ObservedJoint`]), the test of a
+//! usable reading ([`plausible_reading`]), and the bound on a drift correction's gain
 //! ([`drift_gain_for_tick`]).
 
-use crate::control::friction;
+use crate::control::baselines::SideModel;
 use crate::control::packet::PACKET_MAX;
+use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
 
 /// Settings of a [`JointObserver`].
@@ -160,6 +162,53 @@ impl JointObserver {
     /// The gains `[l₁, l₂, l₃]` ([`observer_gains`]).
     pub fn gains(&self) -> [f64; 3] {
         self.l
+    }
+}
+
+/// One side's joint as the wave and TDPA baselines drive it: a [`JointObserver`] on the
+/// side's model, and the torque limit every torque is clamped to before the observer is
+/// propagated with it.
+#[derive(Debug, Clone)]
+pub struct ObservedJoint {
+    observer: JointObserver,
+    torque_limit: f64,
+}
+
+impl ObservedJoint {
+    /// The observer of `side`'s model joint at the tick `dt`; errors as
+    /// [`JointObserver::new`].
+    pub fn new(
+        settings: &ObserverSettings,
+        side: &SideModel,
+        dt: f64,
+        prefix: &str,
+    ) -> Result<Self> {
+        Ok(Self {
+            observer: JointObserver::new(settings, side.inertia, side.vv, side.vc, dt, prefix)?,
+            torque_limit: side.torque_limit,
+        })
+    }
+
+    /// Fuse the encoder reading `y` ([`JointObserver::update`]): `(q̂, q̂̇, d̂)`.
+    pub fn read(&mut self, y: f64) -> (f64, f64, f64) {
+        self.observer.update(y);
+        (self.observer.q(), self.observer.qd(), self.observer.d())
+    }
+
+    /// The law's torque `raw` clamped to the limit, and the observer propagated with it;
+    /// an error naming `what` if `raw` is not finite.
+    pub fn apply(&mut self, raw: f64, what: &str) -> Result<f64> {
+        if !raw.is_finite() {
+            return Err(Error::numerical(format!("{what} torque is not finite")));
+        }
+        let torque = clamp_torque(raw, self.torque_limit);
+        self.observer.propagate(torque);
+        Ok(torque)
+    }
+
+    /// The observer.
+    pub fn observer(&self) -> &JointObserver {
+        &self.observer
     }
 }
 

@@ -2,7 +2,7 @@
 //! freshest packet held, what was dropped, the ticks done, the outputs of the last one) and
 //! the interface a loop drives it through ([`Controller`]).
 
-use crate::control::packet::{Held, Receipt, Sequenced};
+use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt, Sequenced, AUX};
 use crate::Result;
 
 /// One side's end of the link (see the module documentation).
@@ -46,6 +46,57 @@ impl<P: Sequenced, O> LinkEnd<P, O> {
     /// The send time of this tick's packet, s (the sender's clock).
     pub fn sent(&self) -> f64 {
         self.tick as f64 * self.dt
+    }
+}
+
+impl<O> LinkEnd<FeedbackPacket, O> {
+    /// A master's packet of this tick, `(q, q̇)` and `aux`, numbered and stamped with the
+    /// tick, which is then done.
+    pub fn send_forward(&mut self, q: f64, qd: f64, aux: [f64; AUX]) -> ForwardPacket {
+        let p = ForwardPacket {
+            seq: self.tick,
+            sent: self.sent(),
+            q,
+            qd,
+            aux,
+            link_up: true,
+        };
+        self.tick += 1;
+        p
+    }
+}
+
+impl<O> LinkEnd<ForwardPacket, O> {
+    /// A slave's packet of this tick: `(q, q̇)`, `t_e`, the `torque` applied, `impulse`
+    /// (`∫T_s dt` before this tick, which then takes `torque·dt` more), `aux`, and the
+    /// echo of the master packet held; numbered and stamped with the tick, which is then
+    /// done.
+    pub fn send_feedback(
+        &mut self,
+        (q, qd, t_e): (f64, f64, f64),
+        torque: f64,
+        impulse: &mut f64,
+        aux: [f64; AUX],
+    ) -> FeedbackPacket {
+        let p = FeedbackPacket {
+            seq: self.tick,
+            sent: self.sent(),
+            q,
+            qd,
+            t_e,
+            torque,
+            impulse: *impulse,
+            echo: self.held.map(|h| Echo {
+                seq: h.seq,
+                sent: h.sent,
+                q: h.q,
+            }),
+            aux,
+            link_up: true,
+        };
+        *impulse += torque * self.dt;
+        self.tick += 1;
+        p
     }
 }
 

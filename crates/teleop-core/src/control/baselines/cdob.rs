@@ -31,10 +31,10 @@
 //! rest is for logging), the feedback `aux` is `[ẍ_s,ref, τ̂_dis,s, 0, 0]`. Every first-order
 //! filter is discretised by backward Euler. Nothing allocates per tick.
 
-use crate::control::baselines::Common;
+use crate::control::baselines::{Common, SideModel};
 use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
+use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction, Gains};
 use crate::{validate, Error, Result};
@@ -274,17 +274,17 @@ pub struct AccelerationJoint {
 }
 
 impl AccelerationJoint {
-    /// A side of nominal inertia `j_n` and modelled friction `vv`, `vc`, with `settings`'
-    /// `g_v`, `g_d`, `g_reac`, `friction_eps`, clamping its torque to `torque_limit`.
-    /// Errors name `"g"`, `"dt"`, `"j_n"` (validate `settings` first for its names).
-    pub fn new(
-        settings: &CdobSettings,
-        j_n: f64,
-        vv: f64,
-        vc: f64,
-        torque_limit: f64,
-        dt: f64,
-    ) -> Result<Self> {
+    /// A side of nominal inertia `J_n` and modelled friction `v_v`, `v_c` (`side`'s model),
+    /// with `settings`' `g_v`, `g_d`, `g_reac`, `friction_eps`, clamping its torque to
+    /// `side`'s limit. Errors name `"g"`, `"dt"`, `"j_n"` (validate `settings` first for
+    /// its names).
+    pub fn new(settings: &CdobSettings, side: &SideModel, dt: f64) -> Result<Self> {
+        let SideModel {
+            inertia: j_n,
+            vv,
+            vc,
+            torque_limit,
+        } = *side;
         Ok(Self {
             sense: PseudoDerivative::new(settings.g_v, dt)?,
             dob: DisturbanceObserver::new(settings.g_d, j_n, dt)?,
@@ -433,14 +433,7 @@ impl CdobMaster {
             p_scale,
             cdob_on: settings.cdob,
             link: LinkEnd::new(common.dt, MasterOutputs::nan()),
-            joint: AccelerationJoint::new(
-                settings,
-                common.master_inertia,
-                common.master_vv,
-                common.master_vc,
-                common.master_torque_limit,
-                common.dt,
-            )?,
+            joint: AccelerationJoint::new(settings, &common.master(), common.dt)?,
             cdob: NetworkDisturbanceObserver::new(settings.g_c, common.dt)?,
         })
     }
@@ -507,16 +500,7 @@ impl Controller for CdobMaster {
             torque,
             ..MasterOutputs::nan()
         };
-        let out = ForwardPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd: v,
-            aux: [t_h, q_s, v_s, d_q],
-            link_up: true,
-        };
-        self.link.tick += 1;
-        Ok((torque, out))
+        Ok((torque, self.link.send_forward(q, v, [t_h, q_s, v_s, d_q])))
     }
 
     fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
@@ -547,14 +531,7 @@ impl CdobSlave {
             j_f,
             p_scale,
             link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
-            joint: AccelerationJoint::new(
-                settings,
-                common.slave_inertia,
-                common.slave_vv,
-                common.slave_vc,
-                common.slave_torque_limit,
-                common.dt,
-            )?,
+            joint: AccelerationJoint::new(settings, &common.slave(), common.dt)?,
             impulse: 0.0,
         })
     }
@@ -605,24 +582,10 @@ impl Controller for CdobSlave {
             torque,
             ..SlaveOutputs::nan()
         };
-        let out = FeedbackPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd: v,
-            t_e,
-            torque,
-            impulse: self.impulse,
-            echo: self.link.held.map(|p| Echo {
-                seq: p.seq,
-                sent: p.sent,
-                q: p.q,
-            }),
-            aux: [acc_ref, dis, 0.0, 0.0],
-            link_up: true,
-        };
-        self.impulse += torque * self.link.dt;
-        self.link.tick += 1;
+        let aux = [acc_ref, dis, 0.0, 0.0];
+        let out = self
+            .link
+            .send_feedback((q, v, t_e), torque, &mut self.impulse, aux);
         Ok((torque, out))
     }
 

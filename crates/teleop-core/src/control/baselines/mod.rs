@@ -47,7 +47,40 @@ pub struct Common {
     pub slave_torque_limit: f64,
 }
 
+/// One side's model joint and torque limit, as [`Common`] states them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SideModel {
+    /// Model inertia, kg·m².
+    pub inertia: f64,
+    /// Model viscous coefficient.
+    pub vv: f64,
+    /// Model Coulomb coefficient.
+    pub vc: f64,
+    /// Torque limit, N·m.
+    pub torque_limit: f64,
+}
+
 impl Common {
+    /// The master's model and torque limit.
+    pub fn master(&self) -> SideModel {
+        SideModel {
+            inertia: self.master_inertia,
+            vv: self.master_vv,
+            vc: self.master_vc,
+            torque_limit: self.master_torque_limit,
+        }
+    }
+
+    /// The slave's model and torque limit.
+    pub fn slave(&self) -> SideModel {
+        SideModel {
+            inertia: self.slave_inertia,
+            vv: self.slave_vv,
+            vc: self.slave_vc,
+            torque_limit: self.slave_torque_limit,
+        }
+    }
+
     /// The paper's experiment: 1 ms, the printed gains, the master's model exact
     /// (`5e-3, −1.5e-3, 1e-3`), the slave's 20 % low (`4e-3, −1.2e-3, 0.8e-3`), 0.5 N·m.
     pub fn paper() -> Self {

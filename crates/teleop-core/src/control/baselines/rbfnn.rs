@@ -44,7 +44,7 @@
 use crate::control::baselines::Common;
 use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Receipt};
+use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
@@ -525,16 +525,8 @@ impl Controller for RbfnnMaster {
             torque,
             ..MasterOutputs::nan()
         };
-        let out = ForwardPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q: self.q,
-            qd: self.qd,
-            aux: [self.q_d, terms.r, terms.network, self.law.weight_norm()],
-            link_up: true,
-        };
-        self.link.tick += 1;
-        Ok((torque, out))
+        let aux = [self.q_d, terms.r, terms.network, self.law.weight_norm()];
+        Ok((torque, self.link.send_forward(self.q, self.qd, aux)))
     }
 
     fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
@@ -663,24 +655,11 @@ impl Controller for RbfnnSlave {
             torque,
             ..SlaveOutputs::nan()
         };
-        let out = FeedbackPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q: self.q,
-            qd: self.qd,
-            t_e: self.t_e,
-            torque,
-            impulse: self.impulse,
-            echo: self.link.held.map(|p| Echo {
-                seq: p.seq,
-                sent: p.sent,
-                q: p.q,
-            }),
-            aux: [q_d, terms.r, terms.network, self.law.weight_norm()],
-            link_up: true,
-        };
-        self.impulse += torque * self.link.dt;
-        self.link.tick += 1;
+        let aux = [q_d, terms.r, terms.network, self.law.weight_norm()];
+        let state = (self.q, self.qd, self.t_e);
+        let out = self
+            .link
+            .send_feedback(state, torque, &mut self.impulse, aux);
         Ok((torque, out))
     }
 

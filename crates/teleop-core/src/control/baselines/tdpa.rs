@@ -42,13 +42,15 @@
 //! `[E_in,s, E_out,s, E_PC,s, β]` (cumulative, J; `α` N·m·s/rad, `β` rad/(N·m·s)).
 
 use crate::control::baselines::Common;
-use crate::control::filters::{drift_gain_for_tick, JointObserver, ObserverSettings};
+use crate::control::filters::{
+    drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
+};
 use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
-use crate::control::{clamp_torque, Gains};
-use crate::{validate, Error, Result};
+use crate::control::Gains;
+use crate::{validate, Result};
 
 /// Settings of the TDPA baseline.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -163,8 +165,7 @@ pub struct TdpaMaster {
     link: LinkEnd<FeedbackPacket, MasterOutputs>,
     control: bool,
     k_f: f64,
-    torque_limit: f64,
-    observer: JointObserver,
+    joint: ObservedJoint,
     port: PortEnergy,
 }
 
@@ -172,21 +173,11 @@ impl TdpaMaster {
     /// Build the master side (`K_f` from `common.gains`); errors name `"common.…"` or
     /// `"tdpa.…"`.
     pub fn new(settings: &TdpaSettings, common: &Common) -> Result<Self> {
-        common.validate("common")?;
-        settings.validate_for("tdpa", common.dt)?;
         Ok(Self {
+            joint: joint(settings, common, true)?,
             control: settings.passivity_control,
             k_f: common.gains.k_f,
             link: LinkEnd::new(common.dt, MasterOutputs::nan()),
-            torque_limit: common.master_torque_limit,
-            observer: JointObserver::new(
-                &settings.observer,
-                common.master_inertia,
-                common.master_vv,
-                common.master_vc,
-                common.dt,
-                "tdpa.observer",
-            )?,
             port: PortEnergy::default(),
         })
     }
@@ -198,8 +189,21 @@ impl TdpaMaster {
 
     /// The joint observer.
     pub fn observer(&self) -> &JointObserver {
-        &self.observer
+        self.joint.observer()
     }
+}
+
+/// The master's (`master`) or the slave's observed joint, after checking `common` and
+/// `settings` (errors name `"common.…"` or `"tdpa.…"`).
+fn joint(settings: &TdpaSettings, common: &Common, master: bool) -> Result<ObservedJoint> {
+    common.validate("common")?;
+    settings.validate_for("tdpa", common.dt)?;
+    let side = if master {
+        common.master()
+    } else {
+        common.slave()
+    };
+    ObservedJoint::new(&settings.observer, &side, common.dt, "tdpa.observer")
 }
 
 impl Controller for TdpaMaster {
@@ -212,38 +216,25 @@ impl Controller for TdpaMaster {
     /// one held is ignored). Returns the torque and the packet to send.
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, true);
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        let (q, qd, d) = self.joint.read(y);
         let f = self.link.held.map_or(0.0, |h| h.t_e);
         if let Some(h) = *self.link.held {
             self.port.e_remote_in = h.aux[0];
         }
         let (f_pc, alpha) = impedance_pc(&mut self.port, f, qd, self.link.dt, self.control);
         // The slave's force pushes the master back (M q̈ + T_f = T_m + T_h).
-        let raw = -self.k_f * f_pc;
-        if !raw.is_finite() {
-            return Err(Error::numerical("tdpa master torque is not finite"));
-        }
-        let torque = clamp_torque(raw, self.torque_limit);
-        self.observer.propagate(torque);
-        let mut out = MasterOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_h_hat = d;
-        out.t_e_recv = f;
-        out.t_fb = f_pc;
-        out.torque = torque;
-        self.link.out = out;
-        let pkt = ForwardPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            aux: [self.port.e_in, self.port.e_out, self.port.e_pc, alpha],
-            link_up: true,
+        let torque = self.joint.apply(-self.k_f * f_pc, "tdpa master")?;
+        self.link.out = MasterOutputs {
+            q_hat: q,
+            qd_hat: qd,
+            t_h_hat: d,
+            t_e_recv: f,
+            t_fb: f_pc,
+            torque,
+            ..MasterOutputs::nan()
         };
-        self.link.tick += 1;
-        Ok((torque, pkt))
+        let aux = [self.port.e_in, self.port.e_out, self.port.e_pc, alpha];
+        Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
     fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
@@ -258,8 +249,7 @@ pub struct TdpaSlave {
     control: bool,
     drift_gain: f64,
     gains: Gains,
-    torque_limit: f64,
-    observer: JointObserver,
+    joint: ObservedJoint,
     port: PortEnergy,
     hold_q: f64,
     delta: f64,
@@ -271,22 +261,12 @@ impl TdpaSlave {
     /// Build the slave side (`K_p`, `K_v` from `common.gains`); errors name `"common.…"`
     /// or `"tdpa.…"`.
     pub fn new(settings: &TdpaSettings, common: &Common) -> Result<Self> {
-        common.validate("common")?;
-        settings.validate_for("tdpa", common.dt)?;
         Ok(Self {
+            joint: joint(settings, common, false)?,
             control: settings.passivity_control,
             drift_gain: settings.drift_gain,
             gains: common.gains,
             link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
-            torque_limit: common.slave_torque_limit,
-            observer: JointObserver::new(
-                &settings.observer,
-                common.slave_inertia,
-                common.slave_vv,
-                common.slave_vc,
-                common.dt,
-                "tdpa.observer",
-            )?,
             port: PortEnergy::default(),
             hold_q: f64::NAN,
             delta: 0.0,
@@ -307,7 +287,7 @@ impl TdpaSlave {
 
     /// The joint observer.
     pub fn observer(&self) -> &JointObserver {
-        &self.observer
+        self.joint.observer()
     }
 }
 
@@ -321,8 +301,7 @@ impl Controller for TdpaSlave {
     /// packet the PD holds where the slave started.
     fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         self.link.receive(packet, true);
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        let (q, qd, d) = self.joint.read(y);
         let t_e = -d;
         let (q_ref, qd_ref, beta) = match *self.link.held {
             None => {
@@ -341,38 +320,21 @@ impl Controller for TdpaSlave {
             }
         };
         let raw = self.gains.k_p * (q_ref - q) + self.gains.k_v * (qd_ref - qd);
-        if !raw.is_finite() {
-            return Err(Error::numerical("tdpa slave torque is not finite"));
-        }
-        let torque = clamp_torque(raw, self.torque_limit);
-        self.observer.propagate(torque);
-        let mut out = SlaveOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_e_hat = t_e;
-        out.q_ref = q_ref;
-        out.qd_ref = qd_ref;
-        out.torque = torque;
-        self.link.out = out;
-        let pkt = FeedbackPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            t_e,
+        let torque = self.joint.apply(raw, "tdpa slave")?;
+        self.link.out = SlaveOutputs {
+            q_hat: q,
+            qd_hat: qd,
+            t_e_hat: t_e,
+            q_ref,
+            qd_ref,
             torque,
-            impulse: self.impulse,
-            echo: self.link.held.map(|h| Echo {
-                seq: h.seq,
-                sent: h.sent,
-                q: h.q,
-            }),
-            aux: [self.port.e_in, self.port.e_out, self.port.e_pc, beta],
-            link_up: true,
+            ..SlaveOutputs::nan()
         };
+        let aux = [self.port.e_in, self.port.e_out, self.port.e_pc, beta];
+        let pkt = self
+            .link
+            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
         self.f_prev = t_e;
-        self.impulse += torque * self.link.dt;
-        self.link.tick += 1;
         Ok((torque, pkt))
     }
 

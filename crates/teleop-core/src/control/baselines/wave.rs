@@ -27,14 +27,15 @@
 //! including this one; the master's wave integral is the one its position implies, see
 //! [`WaveMaster::step`]).
 
-use crate::control::baselines::Common;
-use crate::control::clamp_torque;
-use crate::control::filters::{drift_gain_for_tick, JointObserver, ObserverSettings};
+use crate::control::baselines::{Common, SideModel};
+use crate::control::filters::{
+    drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
+};
 use crate::control::link::{Controller, LinkEnd};
 use crate::control::master::MasterOutputs;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket};
+use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
-use crate::{validate, Error, Result};
+use crate::{validate, Result};
 
 /// Largest [`WaveSettings::rate_window`], ticks (the receiver keeps that many send times).
 pub const MAX_RATE_WINDOW: usize = 100_000;
@@ -318,33 +319,40 @@ fn held_wave(sent: f64, aux: &[f64; 4]) -> HeldWave {
 pub struct WaveMaster {
     link: LinkEnd<FeedbackPacket, MasterOutputs>,
     b: f64,
-    torque_limit: f64,
-    observer: JointObserver,
+    joint: ObservedJoint,
     sender: WaveSender,
     receiver: WaveReceiver,
     q0: f64,
     impulse: f64,
 }
 
+/// What both ends build from the settings: the side's observed joint, the sender and the
+/// receiver, after checking `common` and `settings` (errors name `"common.…"` or
+/// `"wave.…"`).
+fn end(
+    settings: &WaveSettings,
+    common: &Common,
+    side: SideModel,
+) -> Result<(ObservedJoint, WaveSender, WaveReceiver)> {
+    common.validate("common")?;
+    settings.validate_for("wave", common.dt)?;
+    Ok((
+        ObservedJoint::new(&settings.observer, &side, common.dt, "wave.observer")?,
+        WaveSender::new(common.dt),
+        WaveReceiver::new(settings, common.dt),
+    ))
+}
+
 impl WaveMaster {
     /// Build the master end; errors name `"common.…"` or `"wave.…"`.
     pub fn new(settings: &WaveSettings, common: &Common) -> Result<Self> {
-        common.validate("common")?;
-        settings.validate_for("wave", common.dt)?;
+        let (joint, sender, receiver) = end(settings, common, common.master())?;
         Ok(Self {
-            b: settings.b,
             link: LinkEnd::new(common.dt, MasterOutputs::nan()),
-            torque_limit: common.master_torque_limit,
-            observer: JointObserver::new(
-                &settings.observer,
-                common.master_inertia,
-                common.master_vv,
-                common.master_vc,
-                common.dt,
-                "wave.observer",
-            )?,
-            sender: WaveSender::new(common.dt),
-            receiver: WaveReceiver::new(settings, common.dt),
+            b: settings.b,
+            joint,
+            sender,
+            receiver,
             q0: f64::NAN,
             impulse: 0.0,
         })
@@ -352,7 +360,7 @@ impl WaveMaster {
 
     /// The joint observer.
     pub fn observer(&self) -> &JointObserver {
-        &self.observer
+        self.joint.observer()
     }
 
     /// The receiver of the returning wave `v`.
@@ -382,42 +390,29 @@ impl Controller for WaveMaster {
     /// Slotine send wave integrals so that position, not only velocity, gets across).
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, true);
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        let (q, qd, d) = self.joint.read(y);
         let v = self
             .receiver
             .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
         let (tau, u) = wave_master_force(self.b, qd, v);
         // The channel resists the master with τ_m: the motor applies −τ_m.
-        let raw = -tau;
-        if !raw.is_finite() {
-            return Err(Error::numerical("wave master torque is not finite"));
-        }
-        let torque = clamp_torque(raw, self.torque_limit);
-        self.observer.propagate(torque);
+        let torque = self.joint.apply(-tau, "wave master")?;
         let a = self.sender.send(u);
         if self.q0.is_nan() {
             self.q0 = q;
         }
         self.impulse += tau * self.link.dt;
         let w_int = (self.b * (q - self.q0) + self.impulse) / (2.0 * self.b).sqrt();
-        let mut out = MasterOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_h_hat = d;
-        out.t_e_recv = self.link.held.map_or(0.0, |h| h.t_e);
-        out.t_fb = tau;
-        out.torque = torque;
-        self.link.out = out;
-        let pkt = ForwardPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            aux: [a[0], w_int, a[2], tau],
-            link_up: true,
+        self.link.out = MasterOutputs {
+            q_hat: q,
+            qd_hat: qd,
+            t_h_hat: d,
+            t_e_recv: self.link.held.map_or(0.0, |h| h.t_e),
+            t_fb: tau,
+            torque,
+            ..MasterOutputs::nan()
         };
-        self.link.tick += 1;
+        let pkt = self.link.send_forward(q, qd, [a[0], w_int, a[2], tau]);
         Ok((torque, pkt))
     }
 
@@ -433,8 +428,7 @@ pub struct WaveSlave {
     b: f64,
     k_p: f64,
     k_v: f64,
-    torque_limit: f64,
-    observer: JointObserver,
+    joint: ObservedJoint,
     sender: WaveSender,
     receiver: WaveReceiver,
     q_sd: f64,
@@ -445,24 +439,15 @@ impl WaveSlave {
     /// Build the slave end (the servo's gains are `common.gains`' `K_p`, `K_v`); errors
     /// name `"common.…"` or `"wave.…"`.
     pub fn new(settings: &WaveSettings, common: &Common) -> Result<Self> {
-        common.validate("common")?;
-        settings.validate_for("wave", common.dt)?;
+        let (joint, sender, receiver) = end(settings, common, common.slave())?;
         Ok(Self {
+            link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             b: settings.b,
             k_p: common.gains.k_p,
             k_v: common.gains.k_v,
-            link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
-            torque_limit: common.slave_torque_limit,
-            observer: JointObserver::new(
-                &settings.observer,
-                common.slave_inertia,
-                common.slave_vv,
-                common.slave_vc,
-                common.dt,
-                "wave.observer",
-            )?,
-            sender: WaveSender::new(common.dt),
-            receiver: WaveReceiver::new(settings, common.dt),
+            joint,
+            sender,
+            receiver,
             q_sd: f64::NAN,
             impulse: 0.0,
         })
@@ -470,7 +455,7 @@ impl WaveSlave {
 
     /// The joint observer.
     pub fn observer(&self) -> &JointObserver {
-        &self.observer
+        self.joint.observer()
     }
 
     /// The receiver of the incoming wave `u`.
@@ -494,8 +479,7 @@ impl Controller for WaveSlave {
     /// packet the wave is 0 and the servo holds where the slave started.
     fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         self.link.receive(packet, true);
-        self.observer.update(y);
-        let (q, qd, d) = (self.observer.q(), self.observer.qd(), self.observer.d());
+        let (q, qd, d) = self.joint.read(y);
         if self.q_sd.is_nan() {
             self.q_sd = q;
         }
@@ -503,40 +487,23 @@ impl Controller for WaveSlave {
             .receiver
             .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
         let (tau, qd_sd, v) = wave_decode_slave(self.b, self.k_p, self.k_v, u, self.q_sd, q, qd);
-        if !tau.is_finite() {
-            return Err(Error::numerical("wave slave torque is not finite"));
-        }
-        let torque = clamp_torque(tau, self.torque_limit);
-        self.observer.propagate(torque);
+        let torque = self.joint.apply(tau, "wave slave")?;
         let a = self.sender.send(v);
         let t_e = -d;
-        let mut out = SlaveOutputs::nan();
-        out.q_hat = q;
-        out.qd_hat = qd;
-        out.t_e_hat = t_e;
-        out.q_ref = self.q_sd;
-        out.qd_ref = qd_sd;
-        out.torque = torque;
-        self.link.out = out;
-        let pkt = FeedbackPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            t_e,
+        self.link.out = SlaveOutputs {
+            q_hat: q,
+            qd_hat: qd,
+            t_e_hat: t_e,
+            q_ref: self.q_sd,
+            qd_ref: qd_sd,
             torque,
-            impulse: self.impulse,
-            echo: self.link.held.map(|h| Echo {
-                seq: h.seq,
-                sent: h.sent,
-                q: h.q,
-            }),
-            aux: [a[0], a[1], a[2], tau],
-            link_up: true,
+            ..SlaveOutputs::nan()
         };
+        let aux = [a[0], a[1], a[2], tau];
+        let pkt = self
+            .link
+            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
         self.q_sd += self.link.dt * qd_sd;
-        self.impulse += torque * self.link.dt;
-        self.link.tick += 1;
         Ok((torque, pkt))
     }
 
