@@ -1,51 +1,46 @@
-"""The NumPy twin of the wave-variable baseline (``teleop_asp.reference.baselines.wave``):
-its pieces against known answers, the same as the Rust unit tests in
-``crates/teleop-core/src/control/baselines/wave.rs`` where they overlap, and a short
-closed loop on a model joint."""
+"""The wave-variable laws (``teleop_asp.reference.baselines.wave``) and the joint observer
+they share with TDPA (``...baselines.filters``) against known answers: the cases of
+``crates/teleop-core/src/control/filters.rs`` and ``crates/teleop-core/tests/baselines/wave.rs``
+that are about the maths."""
 
 from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable
+from collections import deque
 
 import numpy as np
 import pytest
 
-from teleop_asp import ConfigError
-from teleop_asp.reference.baselines import wave
+from teleop_asp.reference.baselines import filters, wave
 
 DT = 1e-3
 
 
 def test_observer_gains_put_a_triple_pole_at_exp_minus_bandwidth_dt() -> None:
     m, w = 4e-3, 80.0
-    l1, l2, l3 = wave.observer_gains(w, m, DT)
+    gains = filters.observer_gains(w, m, DT)
     A = np.array([[1.0, DT, DT * DT / (2 * m)], [0.0, 1.0, DT / m], [0.0, 0.0, 1.0]])
-    L = np.array([[l1], [l2], [l3]])
     C = np.array([[1.0, 0.0, 0.0]])
-    F = (np.eye(3) - L @ C) @ A
+    F = (np.eye(3) - gains[:, None] @ C) @ A
     p = math.exp(-w * DT)
     np.testing.assert_allclose(np.poly(F), np.poly([p, p, p]), atol=1e-12)
 
 
 def test_observer_recovers_a_constant_disturbance_exactly() -> None:
-    o = wave.JointObserver(wave.ObserverSettings(), 5e-3, 0.0, 0.0, DT, "obs")
     m, d, u = 5e-3, 0.03, -0.01
+    gains = filters.observer_gains(80.0, m, DT)
     q, qd = 0.1, 0.0
+    x = np.array([q, 0.0, 0.0])
     for _ in range(2000):
-        o.update(q)
-        o.propagate(u)
+        x = filters.joint_observer_predict(x, u, m, 0.0, 0.0, 1e-3, DT)
         a = (u + d) / m
         q += DT * qd + 0.5 * DT * DT * a
         qd += DT * a
-    o.update(q)
-    assert o.d == pytest.approx(d, abs=1e-9)
-    assert o.qd == pytest.approx(qd, rel=1e-9)
-    # A missing reading leaves the prediction.
-    x = list(o.x)
-    o.update(math.nan)
-    assert o.x == x
+        x = filters.joint_observer_update(x, q, gains)
+    assert x[2] == pytest.approx(d, abs=1e-9)
+    assert x[1] == pytest.approx(qd, rel=1e-9)
+    assert x[0] == pytest.approx(q, rel=1e-12)
 
 
 @pytest.mark.parametrize(("b", "qd", "v"), [(0.1, 0.3, -0.2), (2.0, -1.0, 0.7), (0.01, 0.0, 0.05)])
@@ -73,201 +68,97 @@ def test_a_static_contact_force_crosses_unchanged() -> None:
     assert u_m == pytest.approx(u, abs=1e-15)
 
 
-def _bare(
-    window: int = 0, cutoff: float = 0.0, drift: float = 0.0, limit: bool = False
-) -> wave.WaveSettings:
-    return wave.WaveSettings(
-        rate_window=window, filter_cutoff=cutoff, drift_gain=drift, energy_limit=limit
+def test_the_master_sends_the_wave_integral_its_position_implies() -> None:
+    # At rest (q̇ = 0, τ = 0 throughout) a displaced master implies b Δq/√(2b) of wave.
+    assert wave.master_wave_integral(0.1, 0.25, 0.05, 0.0) == pytest.approx(
+        0.1 * 0.2 / math.sqrt(0.2), abs=1e-15
     )
+    # Whatever the motion, u = (b q̇ + τ)/√(2b) integrates to it.
+    b, q, q0, impulse, total = 0.2, 0.0, 0.0, 0.0, 0.0
+    rng = random.Random(1)
+    for _ in range(500):
+        qd, v = rng.uniform(-1, 1), rng.uniform(-1, 1)
+        tau, u = wave.wave_master_force(b, qd, v)
+        q += qd * DT
+        impulse += tau * DT
+        total += u * DT
+    assert wave.master_wave_integral(b, q, q0, impulse) == pytest.approx(total, abs=1e-12)
+
+
+def test_the_sender_sums_the_wave_and_its_energy() -> None:
+    sent = np.zeros(2)
+    for w in (0.5, -1.0, 2.0):
+        sent = wave.send(sent, w, DT)
+    np.testing.assert_allclose(sent, [1.5 * DT, 0.5 * 5.25 * DT], rtol=1e-15)
+
+
+def _receive(
+    r: np.ndarray, x: float, w_int: float = 0.0, energy: float = 0.0, **kw: object
+) -> tuple[np.ndarray, float]:
+    s = {"cutoff": 0.0, "drift_gain": 0.0, "energy_limit": False} | kw
+    return wave.receive(r, x, w_int, energy, dt=DT, **s)
 
 
 def test_the_wave_filter_has_the_backward_euler_step_response() -> None:
     wc = 30.0
-    r = wave.WaveReceiver(_bare(cutoff=wc), DT)
+    r = np.zeros(3)
     g = 1.0 / (1.0 + wc * DT)
     for k in range(1, 201):
-        assert r.step((0.0, 1.0, 0.0, 0.0)) == pytest.approx(1.0 - g**k, abs=1e-12)
+        r, out = _receive(r, 1.0, cutoff=wc)
+        assert out == pytest.approx(1.0 - g**k, abs=1e-12)
 
 
 def test_the_wave_filter_never_adds_energy() -> None:
-    r = wave.WaveReceiver(_bare(cutoff=30.0), DT)
+    r = np.zeros(3)
     rng = random.Random(3)
     e_in = e_out = 0.0
     for _ in range(5000):
         w = rng.uniform(-1.0, 1.0)
-        out = r.step((0.0, w, 0.0, 0.0))
+        r, out = _receive(r, w, cutoff=30.0)
         e_in += w * w
         e_out += out * out
         assert e_out <= e_in
     assert e_out < 0.1 * e_in
 
 
+def _scales(window: int, send_times: list[float]) -> list[float]:
+    held: deque[float] = deque(maxlen=window + 1)
+    out = []
+    for s in send_times:
+        held.append(s)
+        out.append(wave.rate_scale(np.array(held), DT))
+    return out
+
+
 def test_rate_scaling_replays_each_arrivals_energy_in_one_tick() -> None:
-    r = wave.WaveReceiver(_bare(window=1), DT)
+    # One packet every 10 ticks, each covering the 10 ticks since the last.
+    times = [(k // 10) * 10 * DT for k in range(100)]
     w = 0.3
-    e_out = 0.0
-    for k in range(100):
-        out = r.step(((k // 10) * 10 * DT, w, 0.0, 0.0))
-        if k == 0:
-            assert out == w
-        elif k % 10 == 0:
-            assert out == pytest.approx(math.sqrt(10.0) * w, abs=1e-9)
-        else:
-            assert out == 0.0
-        if k >= 10:
-            e_out += 0.5 * out * out * DT
-    assert e_out == pytest.approx(0.5 * w * w * 90 * DT, abs=1e-12)
-    r = wave.WaveReceiver(_bare(window=5), DT)
-    outs = [r.step(((k // 10) * 10 * DT, 1.0, 0.0, 0.0)) for k in range(30)]
+    outs = [s * w for s in _scales(1, times)]
+    assert outs[0] == w
+    for k in range(1, 100):
+        assert outs[k] == (pytest.approx(math.sqrt(10.0) * w, abs=1e-9) if k % 10 == 0 else 0.0)
+    assert sum(0.5 * o * o * DT for o in outs[10:]) == pytest.approx(0.5 * w * w * 90 * DT)
+    # Over 5 ticks the arrival spreads over 5 ticks at √2.
+    outs = _scales(5, times[:30])
     assert outs[10] == pytest.approx(math.sqrt(2.0), abs=1e-12)
     assert outs[14] == pytest.approx(math.sqrt(2.0), abs=1e-12)
     assert outs[15] == 0.0
+    # No window, no scaling.
+    assert _scales(0, times[:30]) == [1.0] * 30
 
 
 def test_the_energy_limit_caps_the_wave_at_what_was_sent() -> None:
-    r = wave.WaveReceiver(_bare(limit=True), DT)
-    out = r.step((0.0, 1.0, 0.0, 1e-4))
+    r, out = _receive(np.zeros(3), 1.0, energy=1e-4, energy_limit=True)
     assert out == pytest.approx(math.sqrt(2e-4 / DT), abs=1e-12)
-    assert abs(r.step((0.0, 1.0, 0.0, 1e-4))) < 1e-6
-    assert r.step((DT, -1.0, 0.0, 1e-3)) == -1.0
+    r, out = _receive(r, 1.0, energy=1e-4, energy_limit=True)
+    assert abs(out) < 1e-6
+    assert _receive(r, -1.0, energy=1e-3, energy_limit=True)[1] == -1.0
 
 
 def test_drift_correction_puts_out_what_the_sender_integrated() -> None:
-    r = wave.WaveReceiver(_bare(drift=5.0), DT)
-    assert r.step((0.0, 0.0, 0.01, 0.0)) == pytest.approx(0.05, abs=1e-15)
+    r, out = _receive(np.zeros(3), 0.0, w_int=0.01, drift_gain=5.0)
+    assert out == pytest.approx(0.05, abs=1e-15)
     for _ in range(3000):
-        r.step((0.0, 0.0, 0.01, 0.0))
-    assert r.integral == pytest.approx(0.01, abs=1e-8)
-
-
-@pytest.mark.parametrize(
-    ("change", "field"),
-    [
-        ({"b": 0.0}, "wave.b"),
-        ({"rate_window": wave.MAX_RATE_WINDOW + 1}, "wave.rate_window"),
-        ({"filter_cutoff": -1.0}, "wave.filter_cutoff"),
-        ({"drift_gain": math.nan}, "wave.drift_gain"),
-        ({"drift_gain": 1001.0}, "wave.drift_gain"),
-        ({"observer": wave.ObserverSettings(bandwidth=0.0)}, "wave.observer.bandwidth"),
-        ({"observer": wave.ObserverSettings(eps=math.inf)}, "wave.observer.eps"),
-    ],
-)
-def test_settings_errors_name_their_fields(change: dict[str, object], field: str) -> None:
-    s = wave.WaveSettings(**change)  # type: ignore[arg-type]
-    with pytest.raises(ConfigError) as e:
-        wave.WaveMaster(s, wave.Common.paper())
-    assert e.value.field == field
-
-
-def test_common_errors_name_their_fields() -> None:
-    with pytest.raises(ConfigError) as e:
-        wave.WaveSlave(wave.WaveSettings(), wave.Common(dt=0.0))
-    assert e.value.field == "common.dt"
-
-
-def _fb(seq: int, v: float) -> wave.FeedbackPacket:
-    return wave.FeedbackPacket(
-        seq=seq,
-        sent=seq * DT,
-        q=0.0,
-        qd=0.0,
-        t_e=0.0,
-        torque=0.0,
-        impulse=0.0,
-        aux=(v, v * DT, 0.5 * v * v * DT, 0.0),
-    )
-
-
-def test_the_master_holds_the_freshest_packet_and_refuses_bad_ones() -> None:
-    m = wave.WaveMaster(_bare(), wave.Common.paper())
-    t0, p0 = m.step(0.0, None)
-    assert (t0, p0.seq, p0.sent) == (0.0, 0, 0.0)
-    t1, _ = m.step(0.0, _fb(5, 0.1))
-    assert t1 == pytest.approx(math.sqrt(0.2) * 0.1, abs=1e-15)
-    m.step(0.0, _fb(3, -0.1))
-    assert m.held is not None and m.held.seq == 5
-    assert m.receiver.out == 0.1
-    bad = wave.FeedbackPacket(9, 9 * DT, 0.0, 0.0, 0.0, 0.0, 0.0, aux=(0, 0, math.nan, 0))
-    m.step(0.0, bad)  # dropped as if lost, counted
-    assert (m.tick, m.rejected) == (4, 1)
-    t, p = m.step(math.nan, _fb(10, 100.0))
-    assert t == 0.5
-    assert math.isfinite(p.q) and math.isfinite(p.qd)
-
-
-def test_the_slave_echoes_and_sends_its_impulse() -> None:
-    s = wave.WaveSlave(_bare(), wave.Common.paper())
-    t0, p0 = s.step(0.0, None)
-    assert (t0, p0.impulse, p0.echo) == (0.0, 0.0, None)
-
-    def fw(seq: int, u: float) -> wave.ForwardPacket:
-        return wave.ForwardPacket(seq, seq * DT, 0.01, 0.0, (u, 0.0, 1.0, 0.0))
-
-    t1, p1 = s.step(0.0, fw(4, 0.05))
-    assert t1 == pytest.approx(5.0 * math.sqrt(0.2) * 0.05 / 0.1 / 51.0, abs=1e-15)
-    assert p1.echo is not None and p1.echo.seq == 4
-    _, p2 = s.step(0.0, fw(2, 9.0))
-    assert p2.echo is not None and p2.echo.seq == 4
-    assert p2.impulse == pytest.approx(t1 * DT, abs=1e-18)
-    assert p2.aux[3] == p2.torque
-
-
-# --- a closed loop on a model joint ---------------------------------------------------------
-
-
-class _Joint:
-    """A Phantom joint (section IV.A), semi-implicit Euler in 10 substeps, Karnopp friction,
-    the 4.2e-4 rad encoder."""
-
-    M, VV, VC, RES = 5e-3, -1.5e-3, 1e-3, 4.2e-4
-
-    def __init__(self) -> None:
-        self.q = 0.0
-        self.qd = 0.0
-
-    def measure(self) -> float:
-        return round(self.q / self.RES) * self.RES
-
-    def step(self, u: float, ext: Callable[[float, float], float]) -> None:
-        u = min(max(u, -0.5), 0.5)
-        h = DT / 10
-        for _ in range(10):
-            f = u + ext(self.q, self.qd) - self.VV * self.qd
-            if abs(self.qd) <= 1e-3:
-                if abs(f) <= self.VC:
-                    self.qd = 0.0
-                    continue
-                self.qd += h * (f - self.VC * math.copysign(1.0, f)) / self.M
-            else:
-                nxt = self.qd + h * (f - self.VC * math.copysign(1.0, self.qd)) / self.M
-                self.qd = 0.0 if nxt * self.qd < 0 else nxt
-            self.q += h * self.qd
-
-
-def _intent(t: float, peak: float) -> tuple[float, float]:
-    """0 → peak over [0.5, 2] s (smoothstep), then held."""
-    if t <= 0.5:
-        return 0.0, 0.0
-    if t >= 2.0:
-        return peak, 0.0
-    s = (t - 0.5) / 1.5
-    return peak * s * s * (3 - 2 * s), peak * 6 * s * (1 - s) / 1.5
-
-
-def test_without_delay_the_slave_follows_free_motion() -> None:
-    c = wave.Common.paper()
-    m, s = wave.WaveMaster(wave.WaveSettings(), c), wave.WaveSlave(wave.WaveSettings(), c)
-    jm, js = _Joint(), _Joint()
-    fb: wave.FeedbackPacket | None = None
-    err = []
-    for k in range(3000):
-        t = k * DT
-        qi, qdi = _intent(t, 0.2)
-        tm, pf = m.step(jm.measure(), fb)
-        ts, fb = s.step(js.measure(), pf)
-        err.append(js.q - jm.q)
-        jm.step(tm, lambda q, qd, qi=qi, qdi=qdi: 0.5 * (qi - q) + 0.02 * (qdi - qd))
-        js.step(ts, lambda q, qd: 0.0)
-    assert 0.15 < jm.q < 0.21
-    # The same figure as the Rust test's free-motion run (< 12 mrad RMS).
-    assert float(np.sqrt(np.mean(np.square(err)))) < 0.012
+        r, _ = _receive(r, 0.0, w_int=0.01, drift_gain=5.0)
+    assert r[1] == pytest.approx(0.01, abs=1e-8)
