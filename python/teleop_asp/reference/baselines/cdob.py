@@ -31,9 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import FloatArray
 from ..controllers import friction
-from .filters import disturbance_observer, low_pass
+from .filters import FloatArray, disturbance_observer, low_pass
 
 __all__ = [
     "acceleration_observers",

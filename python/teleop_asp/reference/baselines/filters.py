@@ -23,17 +23,20 @@ import math
 from typing import TypeVar
 
 import numpy as np
+import numpy.typing as npt
 
-from .._checks import FloatArray
 from ..controllers import friction
 
 __all__ = [
+    "FloatArray",
     "disturbance_observer",
     "joint_observer_predict",
     "joint_observer_update",
     "low_pass",
     "observer_gains",
 ]
+
+FloatArray = npt.NDArray[np.float64]
 
 _T = TypeVar("_T", float, FloatArray)
 

@@ -32,9 +32,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .._checks import FloatArray
 from ..controllers import friction
-from .filters import disturbance_observer
+from .filters import FloatArray, disturbance_observer
 
 __all__ = [
     "LawTerms",
@@ -226,10 +225,9 @@ def external_torque(
         This tick's velocity, rad/s.
     cutoff : float
         ``g`` (``observer_cutoff``), rad/s.
-    inertia, vv, vc : float
-        The side's model.
-    eps : float
-        Smoothing velocity of the Coulomb sign (``friction_eps``), rad/s.
+    inertia, vv, vc, eps : float
+        The side's model, and the smoothing velocity of its Coulomb sign
+        (``friction_eps``, rad/s).
     dt : float
         Tick, s.
 

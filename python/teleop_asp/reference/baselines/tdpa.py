@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._checks import FloatArray
+from .filters import FloatArray
 
 __all__ = ["admittance_pc", "impedance_pc", "passivity_observer", "slave_reference"]
 
@@ -106,18 +106,12 @@ def admittance_pc(
 
     Parameters
     ----------
-    e : ndarray, shape (3,)
-        ``[E_in, E_out, E_PC]`` before this tick.
-    e_remote_in : float
-        The master's ``E_in`` received (forward ``aux[0]``).
+    e, e_remote_in, dt, control
+        As for :func:`impedance_pc`, ``e_remote_in`` the master's (forward ``aux[0]``).
     f : float
         The port force ``F_s``, N·m.
     v : float
         The velocity to command, rad/s.
-    dt : float
-        Tick, s.
-    control : bool
-        Whether the PC may act.
 
     Returns
     -------

@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from .._checks import FloatArray
+from .filters import FloatArray
 
 __all__ = [
     "master_wave_integral",
