@@ -27,7 +27,7 @@ import math
 import random
 from collections import deque
 from collections.abc import Callable, Generator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -356,7 +356,6 @@ class Diff:
 
     abs: float = 0.0
     where: str = ""
-    names: list[str] = field(default_factory=list)
 
     def check(self, what: str, rust: float, twin: float) -> None:
         r, t = float(rust), float(twin)
