@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from teleop_asp import Run, Teleop, _core, load, scenarios
+from teleop_asp import Run, Teleop, _core, load, metrics, scenarios
 from teleop_asp.scenario import Scenario
 
 SEEDS = range(6)
@@ -221,16 +222,25 @@ def test_bad_scenarios_are_refused_by_name() -> None:
 
 
 @pytest.mark.parametrize("controller", ["a2", "a3", "wave", "tdpa"])
-def test_comparison_controllers_run_on_the_same_plant_and_network(controller: str) -> None:
+def test_comparison_controllers_run_on_the_same_plant_and_network(
+    controller: str, tmp_path: Path
+) -> None:
     # docs/baselines/: on the paper's experiment, A2, wave variables and TDPA hold;
     # A3 with its printed gains saturates the motor (a relay) and leaves the intended
-    # motion (README); every run is finite, with the A1-only estimates NaN.
+    # motion (README); every run is finite, and records only the arrays it has.
     a1 = Teleop(scenarios.paper_tuned(1).replace(duration=6.0)).run()
     run = Teleop(scenarios.paper_tuned(1).replace(duration=6.0, controller=controller)).run()
     m = run.metrics()
     assert run.fault is None and m["finite"]
     np.testing.assert_array_equal(run.t1_true, a1.t1_true)
-    assert np.isnan(run.tau_hat).all() and np.isnan(run.m_hat_s).all()
+    assert set(run.names) == set(a1.names) - metrics.A1_ONLY and "tau_hat" in metrics.A1_ONLY
+    assert len(run.names) == 30 and len(a1.names) == 64
+    assert math.isnan(m["tau_bias"]) and math.isnan(m["slave_param_rel_err"]["M"])
+    back = load(run.save(tmp_path / "run.npz"))
+    assert back.names == run.names and back.metrics()["pos_rmse"] == m["pos_rmse"]
+    pytest.importorskip("matplotlib")
+    files = run.plot(tmp_path / "fig")
+    assert [f.name for f in files] == ["fig4_position_force.png", "delay.png"]
     assert np.isfinite(run.t_m).all() and np.abs(run.t_m).max() <= 0.5
     if controller != "a3":
         assert m["stable"], (m["osc_rms"], m["excursion"])

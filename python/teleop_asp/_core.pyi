@@ -12,6 +12,9 @@ MAX_TAU: float
 #: Plausibility bound of a standalone estimator's inputs: a larger u is refused, a larger
 #: y skipped.
 SIGNAL_MAX: float
+#: The arrays only A1 (and direct force reflection) records: its observers' parameters,
+#: the delay estimate, the VIM, the sliding term and the safe states.
+A1_ONLY: tuple[str, ...]
 
 def pade_ss(
     tau: float, order: int, dt: float | None = None, realization: str = "paper"

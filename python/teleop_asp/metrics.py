@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from . import _core
 from .errors import InputError
 from .scenario import Device, Scenario
 
@@ -56,17 +57,10 @@ NAN_BY_DESIGN: frozenset[str] = frozenset(
 #: The sensor readings: inputs to the controllers, not their outputs, so an injected
 #: sensor fault (NaN, ``+inf``; ``docs/faults.md``) in them is no instability.
 READINGS: frozenset[str] = frozenset({"q_m_meas", "q_s_meas"})
-#: What only A1 computes (its observers, delay estimate, VIM and sliding term): NaN
-#: throughout in a run of a comparison controller (``docs/baselines/``), not a fault.
-A1_ONLY: frozenset[str] = frozenset(
-    {
-        "m_hat_m", "vv_hat_m", "vc_hat_m", "m_sd_m", "vv_sd_m", "vc_sd_m", "qdd_hat_m",
-        "m_hat_s", "vv_hat_s", "vc_hat_s", "m_sd_s", "vv_sd_s", "vc_sd_s", "qdd_hat_s",
-        "m_hat_v", "vv_hat_v", "vc_hat_v", "m_sd_v", "vv_sd_v", "vc_sd_v", "qdd_hat_v",
-        "qd_hat_v", "q_v", "qd_v", "ke_hat", "xc_hat", "be_hat", "t_ve", "t_ve_delayed",
-        "tau_hat", "sigma", "t_sliding", "safe_m", "safe_s",
-    }
-)  # fmt: skip
+#: What only A1 computes (its observers, delay estimate, VIM, sliding term and safe
+#: states), as the core states it: a run of a comparison controller (``docs/baselines/``)
+#: does not record these arrays, and its scores of them are NaN.
+A1_ONLY: frozenset[str] = frozenset(_core.A1_ONLY)
 #: Controllers that compute the arrays of :data:`A1_ONLY`.
 A1_CONTROLLERS = frozenset({"a1", "direct"})
 #: Length of the centred moving average that :func:`oscillation_rms` removes (s).
@@ -642,6 +636,9 @@ def compute(
         try:
             return _f64(arrays[name])
         except KeyError:
+            if name in A1_ONLY and scenario.controller not in A1_CONTROLLERS:
+                # A comparison controller has none of these: its scores of them are NaN.
+                return np.full(get("t").shape, math.nan)
             raise InputError(f"the run has no array {name!r}", field=name) from None
 
     # A diverged run holds ±inf and huge values: its scores are inf or NaN, not warnings.

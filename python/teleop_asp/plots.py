@@ -16,20 +16,21 @@ import numpy as np
 import numpy.typing as npt
 
 from .errors import InputError
-from .metrics import delayed_by_age
+from .metrics import A1_CONTROLLERS, A1_ONLY, delayed_by_age
 from .scenario import Device, Scenario
 
 __all__ = ["FIGURES", "NEEDED", "plot_run", "plot_sweep"]
 
 FloatArray = npt.NDArray[np.float64]
 
-#: The arrays the figures draw.
+#: The arrays the figures draw (those of :data:`teleop_asp.metrics.A1_ONLY` only for A1).
 NEEDED = (
     "t", "contact", "q_m", "t1_eff", "q_s", "q_s_hat", "t_h", "t_h_hat", "t_e", "t_e_hat",
     "t_fb", "m_hat_m", "vv_hat_m", "vc_hat_m", "m_hat_s", "vv_hat_s", "vc_hat_s", "m_hat_v",
     "vv_hat_v", "vc_hat_v", "rtt_eff", "t2_eff", "tau_hat",
 )  # fmt: skip
-#: The files :func:`plot_run` writes, in order.
+#: The files :func:`plot_run` writes, in order (a comparison controller has no parameter
+#: estimates: its run has no ``fig5`` or ``fig6``).
 FIGURES = (
     "fig4_position_force.png",
     "fig5_parameters.png",
@@ -97,6 +98,9 @@ def plot_run(
     - ``fig6_vim_parameters.png``: the same for the VIM's IEAOB, against the slave (Fig. 6).
     - ``delay.png``: ``τ̂``, the effective round trip and ``t1_eff + t2_eff``.
 
+    A comparison controller has no IEAOB, VIM or delay observer: its run gets ``fig4`` and
+    ``delay.png`` without ``τ̂``.
+
     Parameters
     ----------
     arrays : mapping of str to ndarray, shape (T,)
@@ -120,7 +124,8 @@ def plot_run(
     InputError
         If an array of :data:`NEEDED` is missing.
     """
-    missing = [n for n in NEEDED if n not in arrays]
+    a1 = scenario.controller in A1_CONTROLLERS
+    missing = [n for n in NEEDED if n not in arrays and (a1 or n not in A1_ONLY)]
     if missing:
         raise InputError(f"cannot plot: the run has no {', '.join(missing)}", field=missing[0])
     Figure, FigureCanvasAgg = _matplotlib()
@@ -165,30 +170,32 @@ def plot_run(
     ax2.grid(True, alpha=0.3)
     save(fig, FIGURES[0])
 
-    # Fig. 5: master and slave IEAOB parameters
-    fig = Figure(figsize=(10.0, 7.0), layout="constrained")
-    axes = fig.subplots(3, 2, sharex=True)
-    _parameter_column(axes[:, 0], t, [a["m_hat_m"], a["vv_hat_m"], a["vc_hat_m"]],
-                      scenario.master_device, "master", "C0")  # fmt: skip
-    _parameter_column(axes[:, 1], t, [a["m_hat_s"], a["vv_hat_s"], a["vc_hat_s"]],
-                      scenario.slave_device, "slave", "C1")  # fmt: skip
-    fig.suptitle(f"IEAOB parameter estimates: {scenario.name}")
-    save(fig, FIGURES[1])
+    if a1:
+        # Fig. 5: master and slave IEAOB parameters
+        fig = Figure(figsize=(10.0, 7.0), layout="constrained")
+        axes = fig.subplots(3, 2, sharex=True)
+        _parameter_column(axes[:, 0], t, [a["m_hat_m"], a["vv_hat_m"], a["vc_hat_m"]],
+                          scenario.master_device, "master", "C0")  # fmt: skip
+        _parameter_column(axes[:, 1], t, [a["m_hat_s"], a["vv_hat_s"], a["vc_hat_s"]],
+                          scenario.slave_device, "slave", "C1")  # fmt: skip
+        fig.suptitle(f"IEAOB parameter estimates: {scenario.name}")
+        save(fig, FIGURES[1])
 
-    # Fig. 6: VIM parameters
-    fig = Figure(figsize=(6.0, 7.0), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
-    _parameter_column(axes, t, [a["m_hat_v"], a["vv_hat_v"], a["vc_hat_v"]],
-                      scenario.slave_device, "VIM", "C2")  # fmt: skip
-    fig.suptitle(f"VIM parameter estimates (true: the slave): {scenario.name}")
-    save(fig, FIGURES[2])
+        # Fig. 6: VIM parameters
+        fig = Figure(figsize=(6.0, 7.0), layout="constrained")
+        axes = fig.subplots(3, 1, sharex=True)
+        _parameter_column(axes, t, [a["m_hat_v"], a["vv_hat_v"], a["vc_hat_v"]],
+                          scenario.slave_device, "VIM", "C2")  # fmt: skip
+        fig.suptitle(f"VIM parameter estimates (true: the slave): {scenario.name}")
+        save(fig, FIGURES[2])
 
     # Delay
     fig = Figure(figsize=(9.0, 4.0), layout="constrained")
     ax = fig.subplots()
     ax.plot(t, a["rtt_eff"], label="effective round trip", color="0.5")
     ax.plot(t, a["t1_eff"] + a["t2_eff"], label=r"$t_{1,eff} + t_{2,eff}$", linestyle=":")
-    ax.plot(t, a["tau_hat"], label=r"$\hat\tau$", color="C3")
+    if a1:
+        ax.plot(t, a["tau_hat"], label=r"$\hat\tau$", color="C3")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("delay [s]")
     ax.set_title(f"round-trip delay: {scenario.name}")

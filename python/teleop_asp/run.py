@@ -339,7 +339,8 @@ class Run:
         -------
         list of Path
             ``fig4_position_force.png``, ``fig5_parameters.png``,
-            ``fig6_vim_parameters.png``, ``delay.png`` in ``path``.
+            ``fig6_vim_parameters.png``, ``delay.png`` in ``path`` (a comparison
+            controller's run has no parameter estimates: no ``fig5`` or ``fig6``).
 
         Raises
         ------

@@ -174,10 +174,10 @@ fn every_comparison_controller_runs_on_the_same_network() {
             let (x, y) = (col(&a1, name), col(&log, name));
             assert!(x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits()));
         }
-        // The plant moved and stayed finite; the A1-only estimates are NaN.
+        // The plant moved and stayed finite; the A1-only estimates are not recorded.
         assert!(col(&log, "q_s").iter().all(|v| v.is_finite()));
         assert!(max_abs(col(&log, "q_m")) > 0.05);
-        assert!(col(&log, "tau_hat").iter().all(|v| v.is_nan()));
+        assert!(!log.names.contains(&"tau_hat") && log.names.len() == 30);
         assert!(col(&log, "t_m")
             .iter()
             .all(|v| v.is_finite() && v.abs() <= 0.5));

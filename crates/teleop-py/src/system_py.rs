@@ -26,6 +26,15 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<FeedbackPacket>()?;
     m.add_class::<Master>()?;
     m.add_class::<Slave>()?;
+    // The columns only A1 records: a comparison controller's run leaves them out.
+    use teleop_core::sim::system::{Recorded, TickRecord};
+    let a1_only: Vec<&str> = TickRecord::NAMES
+        .iter()
+        .zip(TickRecord::RECORDED)
+        .filter(|(_, r)| **r == Recorded::A1)
+        .map(|(n, _)| *n)
+        .collect();
+    m.add("A1_ONLY", pyo3::types::PyTuple::new(m.py(), a1_only)?)?;
     Ok(())
 }
 
@@ -200,7 +209,14 @@ type RunTuple<'py> = (
 
 fn log_to_py(py: Python<'_>, log: teleop_core::sim::system::RunLog) -> PyResult<RunTuple<'_>> {
     let events = log.events;
-    log_parts_to_py(py, log.names, log.columns, log.counters, log.fault, &events)
+    log_parts_to_py(
+        py,
+        &log.names,
+        log.columns,
+        log.counters,
+        log.fault,
+        &events,
+    )
 }
 
 readers! {

@@ -459,7 +459,6 @@ mod tests {
             for d in [&mut s.ieaob.dt, &mut s.ieaob_v.dt, &mut s.delay.dt] {
                 *d = dt;
             }
-            s.delay.bank_window = s.delay.bank_window.max(dt);
             assert!(
                 matches!(
                     Master::new(s),

@@ -137,8 +137,29 @@ pub struct Event {
     pub what: &'static str,
 }
 
+/// Which runs record a column of [`TickRecord`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Recorded {
+    /// Every run: the plant, the network, and what every controller has (its position,
+    /// velocity and torque estimates, the reference it follows, its torque).
+    Always,
+    /// Only a run of A1 (or direct force reflection): its observers' parameters, the
+    /// delay estimate, the VIM, the sliding term and the watchdogs' safe states. A
+    /// comparison controller has none of them, and its run leaves them out.
+    A1,
+}
+
+macro_rules! recorded {
+    () => {
+        Recorded::Always
+    };
+    (a1) => {
+        Recorded::A1
+    };
+}
+
 macro_rules! record {
-    ($($(#[$doc:meta])* $name:ident),* $(,)?) => {
+    ($($(#[$doc:meta])* $name:ident $(: $group:ident)?),* $(,)?) => {
         /// Every logged signal of one tick (SI units). NaN marks a value not defined yet
         /// (e.g. the round trip before the first echo) or after a fault.
         #[derive(Debug, Clone, Copy, PartialEq)]
@@ -150,9 +171,21 @@ macro_rules! record {
             /// The field names, in [`TickRecord::values`] order.
             pub const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
 
+            /// Which runs record each field, in [`TickRecord::NAMES`] order.
+            pub const RECORDED: &'static [Recorded] = &[$(recorded!($($group)?)),*];
+
             /// The values, in [`TickRecord::NAMES`] order.
             pub fn values(&self) -> [f64; Self::NAMES.len()] {
                 [$(self.$name),*]
+            }
+
+            /// The indices of the fields a run records ([`TickRecord::RECORDED`]): all of
+            /// them for A1 (`a1`), those of [`Recorded::Always`] for a comparison
+            /// controller.
+            pub fn recorded_by(a1: bool) -> Vec<usize> {
+                (0..Self::NAMES.len())
+                    .filter(|&i| a1 || Self::RECORDED[i] == Recorded::Always)
+                    .collect()
             }
 
             /// A record of NaN.
@@ -203,15 +236,15 @@ record! {
     /// `T̂_e` as held at the master.
     t_e_recv,
     /// The VIM's `T̂_ve(t)`.
-    t_ve,
+    t_ve: a1,
     /// `T̂_ve(t − τ̂)`.
-    t_ve_delayed,
+    t_ve_delayed: a1,
     /// The torque fed back, `T_fb`.
     t_fb,
     /// `T_sliding`.
-    t_sliding,
+    t_sliding: a1,
     /// The sliding variable `σ`.
-    sigma,
+    sigma: a1,
     /// Applied master torque.
     t_m,
     /// Applied slave torque.
@@ -227,68 +260,69 @@ record! {
     /// Age of the master sample echoed in that packet: the effective round trip, s.
     rtt_eff,
     /// `τ̂`.
-    tau_hat,
+    tau_hat: a1,
     /// `M̂_m`.
-    m_hat_m,
+    m_hat_m: a1,
     /// `v̂_vm`.
-    vv_hat_m,
+    vv_hat_m: a1,
     /// `v̂_cm`.
-    vc_hat_m,
+    vc_hat_m: a1,
     /// Standard deviation of `M̂_m` (from IEAOB_m's covariance).
-    m_sd_m,
+    m_sd_m: a1,
     /// Standard deviation of `v̂_vm`.
-    vv_sd_m,
+    vv_sd_m: a1,
     /// Standard deviation of `v̂_cm`.
-    vc_sd_m,
+    vc_sd_m: a1,
     /// `M̂_s`.
-    m_hat_s,
+    m_hat_s: a1,
     /// `v̂_vs`.
-    vv_hat_s,
+    vv_hat_s: a1,
     /// `v̂_cs`.
-    vc_hat_s,
+    vc_hat_s: a1,
     /// Standard deviation of `M̂_s`.
-    m_sd_s,
+    m_sd_s: a1,
     /// Standard deviation of `v̂_vs`.
-    vv_sd_s,
+    vv_sd_s: a1,
     /// Standard deviation of `v̂_cs`.
-    vc_sd_s,
+    vc_sd_s: a1,
     /// `M̂_v`.
-    m_hat_v,
+    m_hat_v: a1,
     /// `v̂_vv`.
-    vv_hat_v,
+    vv_hat_v: a1,
     /// `v̂_cv`.
-    vc_hat_v,
+    vc_hat_v: a1,
     /// Standard deviation of `M̂_v`.
-    m_sd_v,
+    m_sd_v: a1,
     /// Standard deviation of `v̂_vv`.
-    vv_sd_v,
+    vv_sd_v: a1,
     /// Standard deviation of `v̂_cv`.
-    vc_sd_v,
+    vc_sd_v: a1,
     /// IEAOB_m's model acceleration.
-    qdd_hat_m,
+    qdd_hat_m: a1,
     /// IEAOB_s's model acceleration.
-    qdd_hat_s,
+    qdd_hat_s: a1,
     /// IEAOB_v's model acceleration.
-    qdd_hat_v,
+    qdd_hat_v: a1,
     /// IEAOB_v's velocity estimate.
-    qd_hat_v,
+    qd_hat_v: a1,
     /// Virtual slave position.
-    q_v,
+    q_v: a1,
     /// Virtual slave velocity.
-    qd_v,
+    qd_v: a1,
     /// Identified wall stiffness.
-    ke_hat,
+    ke_hat: a1,
     /// Identified contact position (NaN until identified).
-    xc_hat,
+    xc_hat: a1,
     /// Identified wall damping.
-    be_hat,
+    be_hat: a1,
     /// 1 when the true slave is beyond the wall.
     contact,
     /// The master's safe state: 0 normal, 1 silence, 2 the slave hears nothing, 3 sensor
-    /// lost, 4 the system's fault state (NaN for a controller without a watchdog).
-    safe_m,
+    /// lost, 4 the system's fault state (NaN in the record of a controller without a
+    /// watchdog, whose run leaves the column out; its fault is in the run's events).
+    safe_m: a1,
     /// The slave's safe state, coded as `safe_m`.
-    safe_s,
+    safe_s: a1,
     /// The torque the master controller commanded (or the system in its fault state),
     /// before the device's own saturation, N·m.
     t_m_cmd,
@@ -299,8 +333,9 @@ record! {
 /// A run's signals, one column per [`TickRecord`] field, and its counters.
 #[derive(Debug, Clone)]
 pub struct RunLog {
-    /// Column names ([`TickRecord::NAMES`]).
-    pub names: &'static [&'static str],
+    /// Column names: those of [`TickRecord::NAMES`] the controller has
+    /// ([`TickRecord::recorded_by`]), in that order.
+    pub names: Vec<&'static str>,
     /// One column per name, each of the run's length.
     pub columns: Vec<Vec<f64>>,
     /// Event counters: `(name, value)`.
@@ -803,7 +838,8 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
 pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) -> Result<RunLog> {
     let mut sys = System::new(settings)?;
     let n = sys.ticks();
-    let names = TickRecord::NAMES;
+    let keep = TickRecord::recorded_by(sys.master().a1().is_some());
+    let names: Vec<&'static str> = keep.iter().map(|&i| TickRecord::NAMES[i]).collect();
     let mut columns = memory::columns(names.len(), n).map_err(|bytes| {
         Error::config(
             "duration",
@@ -850,8 +886,9 @@ pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) 
                 *before = now;
             }
         }
-        for (c, v) in columns.iter_mut().zip(rec.values()) {
-            c.push(v);
+        let values = rec.values();
+        for (c, &i) in columns.iter_mut().zip(&keep) {
+            c.push(values[i]);
         }
     }
     let fault = sys.fault().cloned();
@@ -959,6 +996,40 @@ pub fn simulate_many_with(
 mod tests {
     use super::*;
     use crate::sim::scenarios::paper_tuned;
+
+    #[test]
+    fn a_comparison_controller_records_only_the_columns_it_has() {
+        use crate::scenario::{Controller, Scenario};
+        let mut s = Scenario::paper_tuned(0);
+        s.duration = 0.2;
+        let a1 = simulate(&s.to_system().unwrap()).unwrap();
+        assert_eq!(a1.names, TickRecord::NAMES);
+        for c in [
+            Controller::A2,
+            Controller::A3,
+            Controller::Wave,
+            Controller::Tdpa,
+        ] {
+            s.controller = c;
+            let log = simulate(&s.to_system().unwrap()).unwrap();
+            assert_eq!((log.names.len(), log.columns.len()), (30, 30), "{c:?}");
+            for (name, col) in log.names.iter().zip(&log.columns) {
+                let i = TickRecord::NAMES.iter().position(|n| n == name).unwrap();
+                assert_eq!(TickRecord::RECORDED[i], Recorded::Always, "{c:?} {name}");
+                // Exactly the values A1's own record of that column would hold, in a
+                // column of its length: nothing shifted.
+                assert_eq!(col.len(), a1.columns[i].len());
+            }
+            // What the comparison controllers have is never left out: their estimates,
+            // references and torques.
+            for name in [
+                "q_m_hat", "t_h_hat", "t_e_hat", "q_m_recv", "t_fb", "t_m_cmd",
+            ] {
+                let i = log.names.iter().position(|n| *n == name).unwrap();
+                assert!(log.columns[i].iter().any(|v| v.is_finite()), "{c:?} {name}");
+            }
+        }
+    }
 
     #[test]
     fn a_controller_fault_holds_both_devices_in_the_systems_safe_state() {
