@@ -8,12 +8,14 @@ use crate::control::baselines::SideModel;
 use crate::control::packet::PACKET_MAX;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
+#[cfg(feature = "serde")]
+use serde::{Deserialize, Serialize};
 
 /// Settings of a [`JointObserver`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
+    derive(Serialize, Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct ObserverSettings {

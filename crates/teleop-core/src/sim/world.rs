@@ -7,6 +7,8 @@
 
 use crate::sim::channel::join;
 use crate::{validate, Error, Result};
+#[cfg(feature = "serde")]
+use serde::{Deserialize, Serialize};
 
 /// The motion the operator intends, rad, as a function of time.
 #[derive(Debug, Clone, PartialEq)]
@@ -298,7 +300,7 @@ impl Operator {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
+    derive(Serialize, Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct Wall {

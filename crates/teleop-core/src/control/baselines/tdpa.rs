@@ -51,12 +51,14 @@ use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::control::Gains;
 use crate::{validate, Result};
+#[cfg(feature = "serde")]
+use serde::{Deserialize, Serialize};
 
 /// Settings of the TDPA baseline.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(serde::Serialize, serde::Deserialize),
+    derive(Serialize, Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct TdpaSettings {
