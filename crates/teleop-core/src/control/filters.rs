@@ -8,14 +8,12 @@ use crate::control::baselines::SideModel;
 use crate::control::packet::PACKET_MAX;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// Settings of a [`JointObserver`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct ObserverSettings {

@@ -21,15 +21,13 @@ pub mod smc;
 pub mod vim;
 
 use crate::{validate, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// The gains of the position and force controllers (25): `C_p(s) = K_v s + K_p`,
 /// `C_f(s) = K_f`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct Gains {

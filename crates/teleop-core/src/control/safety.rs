@@ -53,14 +53,12 @@
 //! (the simulated system, or a real loop) holds the device from its encoder readings.
 
 use crate::{validate, Error, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// Settings of the guard and the watchdog, shared by A1's master and slave.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct SafetySettings {

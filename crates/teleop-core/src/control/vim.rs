@@ -20,8 +20,6 @@
 //!   its virtual contact; by (15) it leads the slave's `T̂_e` by the forward delay.
 
 use nalgebra::{Matrix3, Vector1, Vector3};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 use crate::control::packet::FeedbackPacket;
 use crate::control::{param_sd, Gains};
@@ -33,7 +31,7 @@ use crate::{validate, Error, Result};
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct VimSettings {

@@ -29,8 +29,6 @@
 //! order. The NumPy twin is `teleop_asp.reference.delay_observer`.
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 use crate::estimation::health::{self, HealthFault, HEALTH_GROWTH};
 use crate::estimation::kalman::{joseph_update, symmetrize};
@@ -56,7 +54,7 @@ pub const MAX_TAU: f64 = 60.0;
 #[derive(Debug, Clone, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct DelayObserverSettings {

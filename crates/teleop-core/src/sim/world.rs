@@ -7,8 +7,6 @@
 
 use crate::sim::channel::join;
 use crate::{validate, Error, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// The motion the operator intends, rad, as a function of time.
 #[derive(Debug, Clone, PartialEq)]
@@ -300,7 +298,7 @@ impl Operator {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct Wall {

@@ -38,14 +38,12 @@ use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction, Gains};
 use crate::{validate, Error, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// How the printed `K_p`, `K_v` are read *\[inferred\]*: the paper prints numbers, not units.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(rename_all = "lowercase")
 )]
 pub enum GainDimension {
@@ -62,7 +60,7 @@ pub enum GainDimension {
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct CdobSettings {

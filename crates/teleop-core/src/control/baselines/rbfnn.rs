@@ -48,8 +48,6 @@ use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
 use crate::{validate, Error, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// Inputs of the network: `z = [e, ė, q_d, q̇_d, q̈_d]`.
 pub const INPUTS: usize = 5;
@@ -69,7 +67,7 @@ const PAPER_ROW: [f64; UNITS] = [0.1 * -1.5, -0.1, 0.1 * -0.5, 0.0, 0.1 * 0.5, 0
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct RbfnnSettings {

@@ -51,14 +51,12 @@ use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::control::Gains;
 use crate::{validate, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// Settings of the TDPA baseline.
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct TdpaSettings {

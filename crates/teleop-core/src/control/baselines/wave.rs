@@ -36,8 +36,6 @@ use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
 use crate::{validate, Result};
-#[cfg(feature = "serde")]
-use serde::{Deserialize, Serialize};
 
 /// Largest [`WaveSettings::rate_window`], ticks (the receiver keeps that many send times).
 pub const MAX_RATE_WINDOW: usize = 100_000;
@@ -49,7 +47,7 @@ pub const MAX_RATE_WINDOW: usize = 100_000;
 #[derive(Debug, Clone, Copy, PartialEq)]
 #[cfg_attr(
     feature = "serde",
-    derive(Serialize, Deserialize),
+    derive(serde::Serialize, serde::Deserialize),
     serde(deny_unknown_fields)
 )]
 pub struct WaveSettings {
