@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import importlib
 import math
 import numbers
@@ -407,15 +408,14 @@ class Observer:
 
     @classmethod
     def paper(cls) -> Observer:
-        """The settings printed in section IV.A, the force-jump detector off.
+        """The settings printed in section IV.A, the force-jump detector off, as the core's
+        ``paper`` preset states them (the same for the master, the slave and the VIM).
 
         Returns
         -------
         Observer
         """
-        return cls(
-            q=[1e-7] * 5 + [1e-6], r=1e-4, p0=[1e-6] * 5 + [1e-4], detect=False
-        )
+        return _preset_part(cls, "paper", "ieaob_m")
 
 
 @dataclass
@@ -479,7 +479,8 @@ class DelayObserverCfg:
 
     @classmethod
     def paper(cls) -> DelayObserverCfg:
-        """The settings printed in section IV.A, re-acquisition off.
+        """The settings printed in section IV.A, re-acquisition off, as the core's ``paper``
+        preset states them.
 
         The printed ``X̂_t0 = 0`` puts ``τ̂0 = 0`` outside ``[tau_min, tau_max]``; it starts at
         ``tau_min`` instead, the nearest valid value (as ``teleop_asp.DelayObserver.paper``).
@@ -488,14 +489,7 @@ class DelayObserverCfg:
         -------
         DelayObserverCfg
         """
-        return cls(
-            order=2,
-            tau0=0.01,
-            q=[1e-7, 1e-7, 1e-6],
-            r=1e-4,
-            p0=[1e-6, 1e-6, 1e-4],
-            reacquire=False,
-        )
+        return _preset_part(cls, "paper", "delay_observer")
 
 
 @dataclass
@@ -795,32 +789,10 @@ class Safety:
 #
 # A Scenario's defaults are ``teleop_asp.scenarios.paper_tuned()`` (but for its name): the
 # paper's plant, operator, wall and channels, whose parts default to those values already,
-# and the observer and sliding-mode settings below. The core states them
-# (``teleop_core::scenario``) and fills a file's gaps from them; these restate them for the
-# dataclasses' readers, held equal to the core's by a test (``docs/scenarios.md``).
-
-#: ``paper_tuned``: per-tick variance of ``T_e`` in the slave and VIM observers. The tuned
-#: default ``1e-12`` suits force *steps* (the jump detector re-opens the variance); a wall
-#: spring changes ``T_e`` with the joint's own motion, which a slower random walk cannot
-#: follow, and the velocity estimate then takes the difference (docs/scenarios.md).
-TUNED_Q_T = 1e-10
-#: ``paper_tuned``: learning gate of the slave and VIM observers, N·m (docs/ieaob.md).
-TUNED_LEARN_GATE = 5e-3
-#: ``paper_tuned``: initial variance of the master observer's parameters: the master's
-#: model is known exactly (section IV.A), and with ``T_h`` unknown its inertia is not
-#: identifiable (the operator's torque and ``M q̈`` cannot be told apart).
-TUNED_MASTER_P0_PARAMS = 1e-14
-#: ``paper_tuned``: the sliding term's boundary layer, N·m·s.
-TUNED_PHI = 0.01
-#: ``paper_tuned``: variance of the delay observer's echo (rad²), the paper's ``R_t``. The
-#: freshest-packet receiver makes the round trip jump by tens of ms from tick to tick, so
-#: the echo of a moving master misses the model by ``|q̇| δτ`` ≈ 0.5 rad/s × 20 ms = 0.01 rad;
-#: with the default 1e-6 (1 mrad) the change detector reads that jitter as delay jumps
-#: (~150 re-acquisitions a run instead of ~1, docs/scenarios.md).
-TUNED_DELAY_R = 1e-4
-#: ``paper_tuned``: the observers' measurement variance, that of the encoder's uniform
-#: quantisation ``Δ²/12`` (rad²), ``Δ`` the default encoder step (1.47e-8 for 4.2e-4 rad).
-TUNED_R = Device().encoder_resolution ** 2 / 12.0
+# and the observer and sliding-mode settings of the core's ``paper_tuned`` preset
+# (``teleop_core::scenario``), read from it here, not restated (docs/scenarios.md). The
+# ``TUNED_*`` constants at the end of the module name the values in which they differ from
+# the parts' own defaults.
 
 
 def tuned_observers() -> tuple[Observer, Observer, Observer]:
@@ -829,43 +801,63 @@ def tuned_observers() -> tuple[Observer, Observer, Observer]:
     The tuned defaults of :class:`teleop_asp.Ieaob` with, for the master, the parameters'
     initial variance :data:`TUNED_MASTER_P0_PARAMS`, for all three the measurement
     variance :data:`TUNED_R`, and for the slave and the VIM,
-    ``Q_T =`` :data:`TUNED_Q_T` and the learning gate :data:`TUNED_LEARN_GATE`.
+    ``Q_T =`` :data:`TUNED_Q_T` and the learning gate :data:`TUNED_LEARN_GATE`: the
+    core's ``paper_tuned`` preset.
 
     Returns
     -------
     tuple of Observer
         ``(ieaob_m, ieaob_s, ieaob_v)``, new objects on every call.
     """
-    base = dataclasses.replace(Observer.tuned(), r=TUNED_R)
-    p0 = list(base.p0)
-    p0[2:5] = [TUNED_MASTER_P0_PARAMS] * 3
-    master = dataclasses.replace(base, p0=p0)
-    q = list(base.q)
-    q[5] = TUNED_Q_T
-    slave = dataclasses.replace(base, q=q, learn_gate=TUNED_LEARN_GATE)
-    return master, slave, dataclasses.replace(slave, q=list(q))
+    m, s, v = (_preset_part(Observer, "paper_tuned", k) for k in ("ieaob_m", "ieaob_s", "ieaob_v"))
+    return m, s, v
 
 
 def tuned_delay_observer() -> DelayObserverCfg:
     """The tuned delay observer (the default): the defaults of
-    :class:`teleop_asp.DelayObserver` with the echo variance :data:`TUNED_DELAY_R`.
+    :class:`teleop_asp.DelayObserver` with the echo variance :data:`TUNED_DELAY_R` (the
+    core's ``paper_tuned`` preset).
 
     Returns
     -------
     DelayObserverCfg
     """
-    return dataclasses.replace(DelayObserverCfg.tuned(), r=TUNED_DELAY_R)
+    return _preset_part(DelayObserverCfg, "paper_tuned", "delay_observer")
 
 
 def tuned_smc() -> Smc:
     """The tuned sliding mode (the default): the paper's gains, a boundary layer
-    :data:`TUNED_PHI`.
+    :data:`TUNED_PHI` (the core's ``paper_tuned`` preset).
 
     Returns
     -------
     Smc
     """
-    return Smc(enabled=True, k_l=1.2, k_s=1.2, phi=TUNED_PHI)
+    return _preset_part(Smc, "paper_tuned", "smc")
+
+
+@functools.cache
+def _preset_table(name: str) -> Mapping[str, Any]:
+    """The core's preset ``name`` (seed 0) as the table of its TOML text, read once."""
+    from . import _core
+
+    return _parse_toml(_core.scenario_toml(name, 0))
+
+
+_Part = typing.TypeVar("_Part")
+
+
+def _preset_part(tp: type[_Part], name: str, key: str) -> _Part:
+    """A new ``tp`` holding the part ``key`` of the core's preset ``name``."""
+    part = copy.deepcopy(_read_part(name, key))
+    assert isinstance(part, tp)
+    return part
+
+
+@functools.cache
+def _read_part(name: str, key: str) -> Any:
+    tp = _hints(Scenario)[key]
+    return _coerce(tp, _preset_table(name)[key], key)
 
 
 # --- the scenario -----------------------------------------------------------------------
@@ -1418,3 +1410,29 @@ def _write_table(
     for k, v in d.items():
         if isinstance(v, Mapping):
             _write_table(lines, _join(at, k), v, defaults.get(k, {}))
+
+
+# --- what the tuned defaults change (read from the core's preset, above) ------------------
+
+#: ``paper_tuned``: per-tick variance of ``T_e`` in the slave and VIM observers. The tuned
+#: default ``1e-12`` suits force *steps* (the jump detector re-opens the variance); a wall
+#: spring changes ``T_e`` with the joint's own motion, which a slower random walk cannot
+#: follow, and the velocity estimate then takes the difference (docs/scenarios.md).
+TUNED_Q_T: float = tuned_observers()[1].q[5]
+#: ``paper_tuned``: learning gate of the slave and VIM observers, N·m (docs/ieaob.md).
+TUNED_LEARN_GATE: float = typing.cast(float, tuned_observers()[1].learn_gate)
+#: ``paper_tuned``: initial variance of the master observer's parameters: the master's
+#: model is known exactly (section IV.A), and with ``T_h`` unknown its inertia is not
+#: identifiable (the operator's torque and ``M q̈`` cannot be told apart).
+TUNED_MASTER_P0_PARAMS: float = tuned_observers()[0].p0[2]
+#: ``paper_tuned``: the sliding term's boundary layer, N·m·s.
+TUNED_PHI: float = tuned_smc().phi
+#: ``paper_tuned``: variance of the delay observer's echo (rad²), the paper's ``R_t``. The
+#: freshest-packet receiver makes the round trip jump by tens of ms from tick to tick, so
+#: the echo of a moving master misses the model by ``|q̇| δτ`` ≈ 0.5 rad/s × 20 ms = 0.01 rad;
+#: with the default 1e-6 (1 mrad) the change detector reads that jitter as delay jumps
+#: (~150 re-acquisitions a run instead of ~1, docs/scenarios.md).
+TUNED_DELAY_R: float = tuned_delay_observer().r
+#: ``paper_tuned``: the observers' measurement variance, that of the encoder's uniform
+#: quantisation ``Δ²/12`` (rad²), ``Δ`` the default encoder step (1.47e-8 for 4.2e-4 rad).
+TUNED_R: float = tuned_observers()[0].r

@@ -3,15 +3,15 @@
 ``paper`` runs section IV.A's settings as printed (DESIGN §5); ``paper_tuned`` runs the same
 plant, operator, wall and channels with the observer settings that work. Both are reported,
 neither hidden. The core states the presets and the defaults (``teleop_core::scenario``);
-the Python side restates the tuned settings in :mod:`teleop_asp.scenario` (``tuned_observers``
-and the two functions below it, re-exported here), because they are the defaults of every
-:class:`~teleop_asp.scenario.Scenario`: ``Scenario()`` is ``paper_tuned()`` but for its name,
-and a scenario file that leaves settings out takes them from it. A test holds both sides
-equal (``tests/test_scenario.py``).
+the functions here read them from it. ``Scenario()`` is ``paper_tuned()`` but for its name,
+and a scenario file that leaves settings out takes them from it; a test holds the
+dataclasses' own defaults equal to the core's (``tests/test_scenario.py``).
 """
 
 from __future__ import annotations
 
+import copy
+import functools
 from collections.abc import Callable
 
 from .errors import ConfigError
@@ -22,14 +22,8 @@ from .scenario import (
     TUNED_PHI,
     TUNED_Q_T,
     TUNED_R,
-    Channel,
-    Delay,
-    DelayObserverCfg,
-    Gains,
-    Observer,
     Scenario,
-    Smc,
-    Wall,
+    _preset_table,
     tuned_delay_observer,
     tuned_observers,
     tuned_smc,
@@ -52,24 +46,17 @@ __all__ = [
 ]
 
 
-def _paper_channel() -> Channel:
-    # Section IV.A: "random variables with a uniform distribution over [0.04, 0.2] s".
-    return Channel(delay=Delay(kind="uniform", low=0.04, high=0.2))
+def _preset(name: str, seed: int) -> Scenario:
+    """The core's preset ``name`` with ``seed``, validated."""
+    s = copy.deepcopy(_read_preset(name))
+    s.seed = seed
+    s.validate()
+    return s
 
 
-def _paper_plant(name: str, seed: int) -> Scenario:
-    """What both scenarios share: devices, operator, wall, channels, gains, tick, length."""
-    return Scenario(
-        name=name,
-        controller="a1",
-        duration=18.0,
-        dt=1e-3,
-        seed=seed,
-        wall=Wall(position=0.25),
-        forward=_paper_channel(),
-        feedback=_paper_channel(),
-        gains=Gains(k_p=0.5, k_v=5.0, k_f=0.8),
-    )
+@functools.cache
+def _read_preset(name: str) -> Scenario:
+    return Scenario.from_dict(_preset_table(name))
 
 
 def paper(seed: int = 0) -> Scenario:
@@ -92,14 +79,7 @@ def paper(seed: int = 0) -> Scenario:
     -------
     Scenario
     """
-    s = _paper_plant("paper", seed)
-    s.ieaob_m = Observer.paper()
-    s.ieaob_s = Observer.paper()
-    s.ieaob_v = Observer.paper()
-    s.delay_observer = DelayObserverCfg.paper()
-    s.smc = Smc(enabled=True, k_l=1.2, k_s=1.2, phi=0.0)
-    s.validate()
-    return s
+    return _preset("paper", seed)
 
 
 def paper_tuned(seed: int = 0) -> Scenario:
@@ -117,12 +97,7 @@ def paper_tuned(seed: int = 0) -> Scenario:
     -------
     Scenario
     """
-    s = _paper_plant("paper_tuned", seed)
-    s.ieaob_m, s.ieaob_s, s.ieaob_v = tuned_observers()
-    s.delay_observer = tuned_delay_observer()
-    s.smc = tuned_smc()
-    s.validate()
-    return s
+    return _preset("paper_tuned", seed)
 
 
 _REGISTRY: dict[str, Callable[[int], Scenario]] = {
