@@ -342,11 +342,45 @@ class Smc:
     phi: float = 0.0
 
 
+_Printed = typing.TypeVar("_Printed", bound="_PrintedSettings")
+
+
+class _PrintedSettings:
+    """An estimator's settings that section IV.A prints: :meth:`paper` gives them, as the
+    core's ``paper`` preset states them at :attr:`_PAPER_AT`; :meth:`tuned` gives the
+    defaults of the class, those that work (DESIGN §5)."""
+
+    _PAPER_AT: typing.ClassVar[str]
+
+    @classmethod
+    def tuned(cls: type[_Printed]) -> _Printed:
+        """The tuned settings: the defaults of the class.
+
+        Returns
+        -------
+        the class
+        """
+        return cls()
+
+    @classmethod
+    def paper(cls: type[_Printed]) -> _Printed:
+        """The settings printed in section IV.A (the core's ``paper`` preset).
+
+        Returns
+        -------
+        the class
+        """
+        return _preset_part(cls, "paper", cls._PAPER_AT)
+
+
 @dataclass
-class Observer:
+class Observer(_PrintedSettings):
     """Settings of one IEAOB (21): the master's, the slave's or the VIM's.
 
     The same settings as :class:`teleop_asp.Ieaob`; state ``X = [q, q̇, M, v_v, v_c, T_ext]``.
+    :meth:`tuned` (the defaults): small parameter noise, the force-jump detector on;
+    :meth:`paper`: the printed settings, the detector off (the same for the master, the
+    slave and the VIM).
 
     Parameters
     ----------
@@ -396,31 +430,17 @@ class Observer:
     learn_gate: float | None = None
     contact_q_t: float | None = None
 
-    @classmethod
-    def tuned(cls) -> Observer:
-        """The tuned settings (the defaults): small parameter noise, detector on (DESIGN §5).
-
-        Returns
-        -------
-        Observer
-        """
-        return cls()
-
-    @classmethod
-    def paper(cls) -> Observer:
-        """The settings printed in section IV.A, the force-jump detector off, as the core's
-        ``paper`` preset states them (the same for the master, the slave and the VIM).
-
-        Returns
-        -------
-        Observer
-        """
-        return _preset_part(cls, "paper", "ieaob_m")
+    _PAPER_AT = "ieaob_m"
 
 
 @dataclass
-class DelayObserverCfg:
+class DelayObserverCfg(_PrintedSettings):
     """Settings of the round-trip delay observer (16)–(20), as :class:`teleop_asp.DelayObserver`.
+
+    :meth:`tuned` (the defaults): re-acquisition on (docs/delay_observer.md); :meth:`paper`:
+    the printed settings, re-acquisition off. The printed ``X̂_t0 = 0`` puts ``τ̂0 = 0``
+    outside ``[tau_min, tau_max]``; it starts at ``tau_min`` instead, the nearest valid value
+    (as ``teleop_asp.DelayObserver.paper``).
 
     Parameters
     ----------
@@ -467,29 +487,7 @@ class DelayObserverCfg:
     detect_threshold: float = 4.0
     holdoff: float = 0.03
 
-    @classmethod
-    def tuned(cls) -> DelayObserverCfg:
-        """The tuned settings (the defaults), re-acquisition on (docs/delay_observer.md).
-
-        Returns
-        -------
-        DelayObserverCfg
-        """
-        return cls()
-
-    @classmethod
-    def paper(cls) -> DelayObserverCfg:
-        """The settings printed in section IV.A, re-acquisition off, as the core's ``paper``
-        preset states them.
-
-        The printed ``X̂_t0 = 0`` puts ``τ̂0 = 0`` outside ``[tau_min, tau_max]``; it starts at
-        ``tau_min`` instead, the nearest valid value (as ``teleop_asp.DelayObserver.paper``).
-
-        Returns
-        -------
-        DelayObserverCfg
-        """
-        return _preset_part(cls, "paper", "delay_observer")
+    _PAPER_AT = "delay_observer"
 
 
 @dataclass
