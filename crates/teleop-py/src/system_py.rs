@@ -566,86 +566,6 @@ fn slave_outputs<'py>(py: Python<'py>, o: &SlaveOutputs) -> PyResult<Bound<'py, 
     Ok(d)
 }
 
-/// The master controller of a scenario (a Scenario or its to_dict()): IEAOB_m, the delay
-/// observer, the VIM, the Smith predictor and the sliding-mode term, with the law (24a);
-/// direct force reflection when the scenario's controller is "direct"; a comparison
-/// controller's master for "a2", "a3", "wave", "tdpa" (docs/baselines/).
-///
-/// step(y, packet) takes the encoder reading (rad; NaN skips the update) and the
-/// FeedbackPacket that arrived this tick (or None), and returns (torque, ForwardPacket).
-/// outputs() is a dict of what the tick computed.
-#[pyclass(module = "teleop_asp._core")]
-pub struct Master(CoreMaster);
-
-#[pymethods]
-impl Master {
-    #[new]
-    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let s = scenario_py::system(scenario)?;
-        CoreMaster::new(s.master, s.baseline.as_ref())
-            .map(Self)
-            .py_err(py)
-    }
-
-    #[pyo3(signature = (y, packet=None))]
-    fn step(
-        &mut self,
-        py: Python<'_>,
-        #[pyo3(from_py_with = y_arg)] y: f64,
-        packet: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<(f64, ForwardPacket)> {
-        let packet = read_packet(packet, "packet", |p: &FeedbackPacket| p.0)?;
-        let (t, p) = caught(|| self.0.step(y, packet.as_ref())).py_err(py)?;
-        Ok((t, ForwardPacket(p)))
-    }
-
-    fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        master_outputs(py, self.0.outputs())
-    }
-
-    /// The torque that holds the master once its controller has stopped (step raised
-    /// SafetyError, or any error): damping from consistent readings, the brake at the
-    /// working range, nothing when no reading can be trusted (docs/faults.md). Calling it
-    /// stops the controller for good.
-    fn hold(&mut self, #[pyo3(from_py_with = y_arg)] y: f64) -> f64 {
-        self.0.hold(y)
-    }
-
-    /// Why the master stopped ("soft_limit", "out_of_range", "controller"), or None.
-    #[getter]
-    fn stopped(&self) -> Option<&'static str> {
-        crate::errors::stop_reason(self.0.stopped())
-    }
-
-    /// IEAOB_m's state estimate [q, qd, M, v_v, v_c, T_h], shape (6,); None for a
-    /// comparison controller (it has no IEAOB).
-    #[getter]
-    fn x<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray1<f64>>> {
-        self.0
-            .a1()
-            .map(|m| m.observer().x().as_slice().to_vec().into_pyarray(py))
-    }
-
-    #[getter]
-    fn tick(&self) -> u64 {
-        self.0.tick()
-    }
-
-    /// What the controller's fault handling counted (docs/faults.md): packets_rejected,
-    /// inconsistent (readings the soft limits did not trust), and for A1 non_finite, out_of_range, frozen, gated, reacquired, safe_entries,
-    /// safe_ticks, recoveries, health_faults.
-    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        d.set_item("packets_rejected", self.0.rejected())?;
-        d.set_item("inconsistent", self.0.limits().inconsistent())?;
-        if let Some(m) = self.0.a1() {
-            fill_safety(&d, m.supervisor())?;
-            d.set_item("recoveries", m.observer().recoveries())?;
-        }
-        Ok(d)
-    }
-}
-
 fn fill_safety(d: &Bound<'_, PyDict>, sup: &Supervisor) -> PyResult<()> {
     let (c, w) = (sup.guard().counts(), sup.watchdog());
     d.set_item("non_finite", c.non_finite)?;
@@ -659,76 +579,129 @@ fn fill_safety(d: &Bound<'_, PyDict>, sup: &Supervisor) -> PyResult<()> {
     Ok(())
 }
 
-/// The slave controller of a scenario: IEAOB_s and the PD law (24b), or a comparison
-/// controller's slave.
-///
-/// step(y, packet) takes the encoder reading (rad; NaN skips the update) and the
-/// ForwardPacket that arrived this tick (or None), and returns (torque, FeedbackPacket).
-#[pyclass(module = "teleop_asp._core")]
-pub struct Slave(CoreSlave);
+/// One side's controller as a Python class: `Master` and `Slave` differ only in the core
+/// type, the scenario's side it is built from, the packets it takes and sends, its
+/// outputs dict and the docs.
+macro_rules! side_class {
+    (
+        $(#[$doc:meta])*
+        $name:ident($core:ty, $side:ident): $rx:ident => $tx:ident, $outputs:ident;
+        $(#[$hold_doc:meta])* hold;
+        $(#[$stopped_doc:meta])* stopped;
+        $(#[$x_doc:meta])* x;
+        $(#[$counters_doc:meta])* counters;
+    ) => {
+        $(#[$doc])*
+        #[pyclass(module = "teleop_asp._core")]
+        pub struct $name($core);
 
-#[pymethods]
-impl Slave {
-    #[new]
-    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let s = scenario_py::system(scenario)?;
-        CoreSlave::new(s.slave, s.baseline.as_ref())
-            .map(Self)
-            .py_err(py)
-    }
+        #[pymethods]
+        impl $name {
+            #[new]
+            fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+                let s = scenario_py::system(scenario)?;
+                <$core>::new(s.$side, s.baseline.as_ref())
+                    .map(Self)
+                    .py_err(py)
+            }
 
-    #[pyo3(signature = (y, packet=None))]
-    fn step(
-        &mut self,
-        py: Python<'_>,
-        #[pyo3(from_py_with = y_arg)] y: f64,
-        packet: Option<&Bound<'_, PyAny>>,
-    ) -> PyResult<(f64, FeedbackPacket)> {
-        let packet = read_packet(packet, "packet", |p: &ForwardPacket| p.0)?;
-        let (t, p) = caught(|| self.0.step(y, packet.as_ref())).py_err(py)?;
-        Ok((t, FeedbackPacket(p)))
-    }
+            #[pyo3(signature = (y, packet=None))]
+            fn step(
+                &mut self,
+                py: Python<'_>,
+                #[pyo3(from_py_with = y_arg)] y: f64,
+                packet: Option<&Bound<'_, PyAny>>,
+            ) -> PyResult<(f64, $tx)> {
+                let packet = read_packet(packet, "packet", |p: &$rx| p.0)?;
+                let (t, p) = caught(|| self.0.step(y, packet.as_ref())).py_err(py)?;
+                Ok((t, $tx(p)))
+            }
 
-    fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        slave_outputs(py, self.0.outputs())
-    }
+            fn outputs<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                $outputs(py, self.0.outputs())
+            }
 
+            $(#[$hold_doc])*
+            fn hold(&mut self, #[pyo3(from_py_with = y_arg)] y: f64) -> f64 {
+                self.0.hold(y)
+            }
+
+            $(#[$stopped_doc])*
+            #[getter]
+            fn stopped(&self) -> Option<&'static str> {
+                crate::errors::stop_reason(self.0.stopped())
+            }
+
+            $(#[$x_doc])*
+            #[getter]
+            fn x<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray1<f64>>> {
+                self.0
+                    .a1()
+                    .map(|c| c.observer().x().as_slice().to_vec().into_pyarray(py))
+            }
+
+            #[getter]
+            fn tick(&self) -> u64 {
+                self.0.tick()
+            }
+
+            $(#[$counters_doc])*
+            fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+                let d = PyDict::new(py);
+                d.set_item("packets_rejected", self.0.rejected())?;
+                d.set_item("inconsistent", self.0.limits().inconsistent())?;
+                if let Some(c) = self.0.a1() {
+                    fill_safety(&d, c.supervisor())?;
+                    d.set_item("recoveries", c.observer().recoveries())?;
+                }
+                Ok(d)
+            }
+        }
+    };
+}
+
+side_class! {
+    /// The master controller of a scenario (a Scenario or its to_dict()): IEAOB_m, the delay
+    /// observer, the VIM, the Smith predictor and the sliding-mode term, with the law (24a);
+    /// direct force reflection when the scenario's controller is "direct"; a comparison
+    /// controller's master for "a2", "a3", "wave", "tdpa" (docs/baselines/).
+    ///
+    /// step(y, packet) takes the encoder reading (rad; NaN skips the update) and the
+    /// FeedbackPacket that arrived this tick (or None), and returns (torque, ForwardPacket).
+    /// outputs() is a dict of what the tick computed.
+    Master(CoreMaster, master): FeedbackPacket => ForwardPacket, master_outputs;
+    /// The torque that holds the master once its controller has stopped (step raised
+    /// SafetyError, or any error): damping from consistent readings, the brake at the
+    /// working range, nothing when no reading can be trusted (docs/faults.md). Calling it
+    /// stops the controller for good.
+    hold;
+    /// Why the master stopped ("soft_limit", "out_of_range", "controller"), or None.
+    stopped;
+    /// IEAOB_m's state estimate [q, qd, M, v_v, v_c, T_h], shape (6,); None for a
+    /// comparison controller (it has no IEAOB).
+    x;
+    /// What the controller's fault handling counted (docs/faults.md): packets_rejected,
+    /// inconsistent (readings the soft limits did not trust), and for A1 non_finite, out_of_range, frozen, gated, reacquired, safe_entries,
+    /// safe_ticks, recoveries, health_faults.
+    counters;
+}
+
+side_class! {
+    /// The slave controller of a scenario: IEAOB_s and the PD law (24b), or a comparison
+    /// controller's slave.
+    ///
+    /// step(y, packet) takes the encoder reading (rad; NaN skips the update) and the
+    /// ForwardPacket that arrived this tick (or None), and returns (torque, FeedbackPacket).
+    Slave(CoreSlave, slave): ForwardPacket => FeedbackPacket, slave_outputs;
     /// The torque that holds the slave once its controller has stopped: its position at
     /// the stop from consistent readings, the brake at the working range, nothing when no
     /// reading can be trusted (docs/faults.md). Calling it stops the controller for good.
-    fn hold(&mut self, #[pyo3(from_py_with = y_arg)] y: f64) -> f64 {
-        self.0.hold(y)
-    }
-
+    hold;
     /// Why the slave stopped ("soft_limit", "out_of_range", "controller"), or None.
-    #[getter]
-    fn stopped(&self) -> Option<&'static str> {
-        crate::errors::stop_reason(self.0.stopped())
-    }
-
+    stopped;
     /// IEAOB_s's state estimate [q, qd, M, v_v, v_c, T_e], shape (6,); None for a
     /// comparison controller.
-    #[getter]
-    fn x<'py>(&self, py: Python<'py>) -> Option<Bound<'py, numpy::PyArray1<f64>>> {
-        self.0
-            .a1()
-            .map(|s| s.observer().x().as_slice().to_vec().into_pyarray(py))
-    }
-
-    #[getter]
-    fn tick(&self) -> u64 {
-        self.0.tick()
-    }
-
+    x;
     /// What the controller's fault handling counted (as Master.counters()).
-    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        d.set_item("packets_rejected", self.0.rejected())?;
-        d.set_item("inconsistent", self.0.limits().inconsistent())?;
-        if let Some(s) = self.0.a1() {
-            fill_safety(&d, s.supervisor())?;
-            d.set_item("recoveries", s.observer().recoveries())?;
-        }
-        Ok(d)
-    }
+    counters;
 }
