@@ -7,6 +7,9 @@ state tracks a sum of five sines (0.23–2 Hz, 0.03–0.15 rad, phases drawn fro
 ``v_v < 0`` makes the open loop unstable. The measurement is ``q + η``, ``η ~ N(0, σ²)``
 with ``σ = 1e-4 rad`` (about the quantisation noise of the Phantom's encoder, see the doc).
 
+Also: the NumPy twins of the observers built from a scenario's settings
+(:func:`twin_ieaob`, :func:`twin_delay_observer`), as the core builds its own.
+
 Run as a script to print the figures quoted in ``docs/ieaob.md``.
 """
 
@@ -15,6 +18,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from teleop_asp import _core
+from teleop_asp.reference import delay_observer, ieaob
+from teleop_asp.scenario import DelayObserverCfg, Observer
 from teleop_asp.signals import (
     DT,
     M_TRUE,
@@ -42,7 +48,63 @@ __all__ = [
     "VV_TRUE",
     "Run",
     "simulate",
+    "twin_delay_observer",
+    "twin_ieaob",
 ]
+
+
+def twin_ieaob(o: Observer, side: str, dt: float) -> ieaob.Ieaob:
+    """The twin of the IEAOB a controller builds from ``o``: ``x0`` None is the side's
+    printed default and the inertia floor the joint model's, both read off the core's
+    ``Ieaob``; the diagonals ``q``, ``p0`` as matrices."""
+    core = _core.Ieaob(side)
+    jump = (
+        ieaob.Jump(
+            o.cusum_drift, o.cusum_threshold, o.jump_var_q, o.jump_var_qd, o.jump_var_t,
+            o.refractory,
+        )
+        if o.detect
+        else None
+    )  # fmt: skip
+    return ieaob.Ieaob(
+        1.0 if side == "master" else -1.0,
+        dt,
+        core.x if o.x0 is None else o.x0,
+        np.diag(o.p0),
+        np.diag(o.q),
+        o.r,
+        o.eps,
+        core.m_min,
+        jump,
+        o.learn_gate,
+        o.contact_q_t,
+    )
+
+
+def twin_delay_observer(c: DelayObserverCfg, dt: float) -> delay_observer.DelayObserver:
+    """The twin of the delay observer of the settings ``c`` ticking at ``dt``: the bank on
+    ``bank_size`` delays evenly spaced over ``[tau_min, tau_max]`` if ``reacquire``."""
+    bank = (
+        delay_observer.ModelBank(
+            c.order, dt, np.linspace(c.tau_min, c.tau_max, c.bank_size), c.bank_window
+        )
+        if c.reacquire
+        else None
+    )
+    return delay_observer.DelayObserver(
+        c.order,
+        dt,
+        c.tau0,
+        c.tau_min,
+        c.tau_max,
+        np.diag(c.q),
+        c.r,
+        np.diag(c.p0),
+        bank,
+        c.detect_window,
+        c.detect_threshold,
+        c.holdoff,
+    )
 
 
 def param_errors(X: FloatArray) -> FloatArray:

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict, replace
+
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 import teleop_asp
+from ieaob_harness import twin_delay_observer
 from teleop_asp import ConfigError, DelayObserver, InputError
 from teleop_asp.reference import delay_observer as ref
+from teleop_asp.scenario import DelayObserverCfg
 from teleop_asp.signals import delayed_echo, jumping_delay, sweep
 
 DT = 1e-3
@@ -125,10 +129,34 @@ def test_invalid_settings_name_the_field(kwargs: dict[str, object], field: str) 
         DelayObserver(**kwargs)  # type: ignore[arg-type]
     assert e.value.field == field
     assert isinstance(e.value, ValueError) and isinstance(e.value, teleop_asp.TeleopError)
-    # the NumPy twin refuses the same settings, naming the same field
-    with pytest.raises(ConfigError) as e2:
-        ref.DelayObserver(**kwargs)  # type: ignore[arg-type]
-    assert e2.value.field == field
+
+
+def test_the_settings_are_taken_whole() -> None:
+    # A table of the scenario's shape (or its dataclass), keywords over it; what it does
+    # not state takes the defaults of its order; unknown keys and wrong types refused.
+    cfg = DelayObserverCfg()
+    _, u = sweep(1.0, DT)
+    y = delayed_echo(u, 0.2, DT, sigma=SIGMA)
+    want = DelayObserver().run(u, y)
+    for obs in (DelayObserver(asdict(cfg)), DelayObserver(cfg), DelayObserver(**asdict(cfg))):
+        np.testing.assert_array_equal(obs.run(u, y), want)
+    slow = DelayObserver(asdict(cfg), bank_size=7, dt=2e-3)
+    assert slow.dt == 2e-3 and slow.tau_min == cfg.tau_min
+    third = DelayObserver({"order": 3})
+    assert third.order == 3 and third.x.shape == (4,) and third.P[3, 3] == cfg.p0[2]
+    for table, field in (
+        ({"tau_mx": 0.4}, "tau_mx"),
+        ({"reacquire": 1}, "reacquire"),
+        ({"bank_size": 2.5}, "bank_size"),
+        ({"tau0": "0.1"}, "tau0"),
+        ({"q": [1.0] * 3 + [0.0]}, "q"),
+    ):
+        with pytest.raises((ConfigError, InputError)) as e:
+            DelayObserver(table)
+        assert e.value.field == field, table
+    with pytest.raises(ConfigError) as e:
+        DelayObserver([("order", 2)])
+    assert e.value.field == "settings"
 
 
 def test_wrong_covariance_shape_is_an_input_error() -> None:
@@ -185,16 +213,19 @@ def test_rust_matches_numpy_twin(
     y = delayed_echo(u, tau_true, DT, sigma=1e-3, seed=seed)
     if nan_every:
         y[::nan_every] = np.nan
-    kw = {
-        "order": order,
-        "tau0": tau0,
-        "r": r,
-        "reacquire": reacquire,
-        "bank_size": bank_size,
-        "detect_threshold": 2.0,
-    }
-    rs = DelayObserver(**kw)  # type: ignore[arg-type]
-    py = ref.DelayObserver(**kw)  # type: ignore[arg-type]
+    cfg = replace(
+        DelayObserverCfg(),
+        order=order,
+        tau0=tau0,
+        q=[1e-10] * (order + 1),
+        r=r,
+        p0=[1e-2] * (order + 1),
+        reacquire=reacquire,
+        bank_size=bank_size,
+        detect_threshold=2.0,
+    )
+    rs = DelayObserver(cfg)
+    py = twin_delay_observer(cfg, DT)
     for k in range(ticks):
         a = rs.step(u[k], y[k])
         b = py.step(u[k], y[k])
@@ -203,6 +234,7 @@ def test_rust_matches_numpy_twin(
     _assert_close(rs.P, py.P, rtol)
     assert rs.skipped == py.skipped
     assert rs.reacquisitions == py.reacquisitions
+    assert rs.recoveries == 0  # the health check, not twinned, never fired
 
 
 @pytest.mark.parametrize("order", range(3, 11))
@@ -216,9 +248,11 @@ def test_high_orders_agree_less_because_their_covariance_is_ill_conditioned(orde
     _, u = sweep(ticks * DT, DT)
     true = jumping_delay(ticks * DT, DT, seed=3)
     y = delayed_echo(u, true, DT, sigma=SIGMA)
-    rs = DelayObserver(order=order)
+    cfg = replace(DelayObserverCfg(), order=order, q=[1e-10] * (order + 1), p0=[1e-2] * (order + 1))
+    rs = DelayObserver(cfg)
     a = rs.run(u, y)
-    b = ref.DelayObserver(order=order).run(u, y)
+    twin = twin_delay_observer(cfg, DT)
+    b = np.array([twin.step(uk, yk) for uk, yk in zip(u, y, strict=True)])
     assert rs.recoveries == 0
     assert float(np.max(np.abs(a - b) / b)) <= 1e-4
     assert float(np.mean(np.abs(a[1500:] - true[1500:]))) <= 25e-3
@@ -279,32 +313,8 @@ def test_huge_finite_inputs_do_not_poison_the_observer() -> None:
     assert obs.recoveries == recoveries
 
 
-def test_numpy_twin_recovers_as_the_core_does() -> None:
-    # The same ticks through the health check's recoveries: the same estimates.
-    _, u = sweep(4.0, DT, amplitude=0.3)
-    y1 = delayed_echo(u, 0.24, DT, sigma=SIGMA, seed=0)
-    y2 = delayed_echo(u, 0.08, DT, sigma=SIGMA, seed=1)
-    for reacquire in (True, False):
-        rs = DelayObserver(reacquire=reacquire, bank_size=20)
-        py = ref.DelayObserver(reacquire=reacquire, bank_size=20)
-        ticks = [(u[k], y1[k]) for k in range(1500)]
-        ticks += [(1e6 * (-1) ** k, -1e6 * (-1) ** k) for k in range(50)]
-        ticks += [(u[k], y2[k]) for k in range(1550, 4000)]
-        for a, b in ticks:
-            ta_, tb = rs.step(a, b), py.step(a, b)
-            assert abs(ta_ - tb) <= 1e-6 * tb
-        assert rs.recoveries == py.recoveries > 0
-        assert rs.skipped == py.skipped
-        _assert_close(rs.P, py.P, 1e-6)
-    with pytest.raises(InputError):
-        py.step(1e300, 0.0)
-
-
 def test_the_bound_is_the_scenarios() -> None:
-    assert teleop_asp._core.SIGNAL_MAX == ref.SIGNAL_MAX == 1e6
+    assert teleop_asp._core.SIGNAL_MAX == 1e6
     with pytest.raises(ConfigError) as e:
         DelayObserver(tau_max=61.0)
-    assert e.value.field == "tau_max"
-    with pytest.raises(ConfigError) as e:
-        ref.DelayObserver(tau_max=61.0)
     assert e.value.field == "tau_max"

@@ -1053,7 +1053,7 @@ def test_delay_observer_refuses_a_huge_bank() -> None:
 
 
 def test_scenario_refuses_a_huge_bank() -> None:
-    """The scenario bounds the bank as the NumPy twin does (3..=10000)."""
+    """The scenario bounds the bank as the core does (3..=10000)."""
     for n in (10_001, 10**8, 2**62):
         r = call(SHORT.replace, **{"delay_observer.bank_size": n})
         assert refused(r) and r.exc.field == "delay_observer.bank_size"
@@ -1132,16 +1132,13 @@ def test_a_round_trip_beyond_a_minute_is_refused_not_an_abort(tau_max: float) ->
     assert got["observer"] == ("ConfigError", "tau_max")
 
 
-def test_max_tau_is_accepted_and_agrees() -> None:
-    """60 s is a valid round trip in the scenario, the core and the twin alike."""
-    from teleop_asp.reference import delay_observer as ref
-
-    assert _core.MAX_TAU == ref.MAX_TAU == 60.0
+def test_max_tau_is_accepted() -> None:
+    """60 s is a valid round trip in the scenario and the core alike."""
+    assert _core.MAX_TAU == 60.0
     s = SHORT.replace(**{"delay_observer.tau_max": 60.0})
     assert isinstance(ta.Teleop(s).run(), ta.Run)
     assert ta.DelayObserver(tau_max=60.0).tau_max == 60.0
-    assert ref.DelayObserver(tau_max=60.0).tau_max == 60.0
-    r = call(ref.DelayObserver, tau_max=60.5)
+    r = call(ta.DelayObserver, tau_max=60.5)
     assert refused(r) and r.exc.field == "tau_max"
 
 

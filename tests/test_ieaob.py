@@ -8,7 +8,7 @@ import pytest
 import teleop_asp
 from ieaob_harness import TRUTH, Run, param_errors, simulate, step_errors
 from teleop_asp import ConfigError, InputError, NumericalError
-from teleop_asp.reference import ieaob as ref
+from teleop_asp.scenario import Observer
 
 SEEDS = (0, 1, 2)
 STEP_TIME = 10.0
@@ -87,7 +87,12 @@ def test_paper_settings_miss_the_step_target(
 
 
 def test_paper_settings_are_the_printed_ones() -> None:
-    for side, x0 in (("master", ref._X0["master"]), ("slave", ref._X0["slave"])):
+    # Section IV.A: the master's model is exact, the slave's 20 % low.
+    printed = {
+        "master": [0.0, 0.0, 5.0e-3, -1.5e-3, 1.0e-3, 0.0],
+        "slave": [0.0, 0.0, 4.0e-3, -1.2e-3, 0.8e-3, 0.0],
+    }
+    for side, x0 in printed.items():
         obs = teleop_asp.Ieaob.paper(side)
         np.testing.assert_array_equal(obs.x, x0)
         np.testing.assert_array_equal(np.diag(obs.P), [1e-6] * 5 + [1e-4])
@@ -141,8 +146,8 @@ def test_run_equals_repeated_steps(free_runs: dict[int, Run]) -> None:
 
 
 def test_full_matrix_settings_equal_their_diagonals() -> None:
-    q = np.array(ref._Q_DEFAULT)
-    p0 = np.array(ref._P0_DEFAULT)
+    q = np.array(Observer().q)
+    p0 = np.array(Observer().p0)
     a = teleop_asp.Ieaob("slave", q=q, p0=p0, r=1e-8)
     b = teleop_asp.Ieaob("slave", q=np.diag(q), p0=np.diag(p0), r=[[1e-8]])
     for k in range(50):
@@ -194,11 +199,6 @@ def test_implausible_inputs_are_skipped_or_refused_and_health_checked(
     with pytest.raises(InputError) as e:
         obs.run([0.0, 0.0], [0.0, 1e7])
     assert e.value.field == "u"
-    # the twin agrees
-    twin = ref.Ieaob("slave")
-    for yk, uk in zip(y[:2100], u[:2100], strict=True):
-        twin.step(yk, uk)
-    assert twin.skipped == 11 and twin.recoveries == 0
 
 
 def test_non_finite_torque_is_refused_and_leaves_the_state() -> None:

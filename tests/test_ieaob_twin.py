@@ -3,8 +3,10 @@
 Hypothesis draws valid settings (both sides, detector on or off) and a measurement/torque
 sequence of a true joint (random parameters, PD tracking of a random reference, a force
 step, noise, NaN gaps), feeds both filters the same ticks and requires ``x`` and ``P`` to
-agree after every tick to 1e-9 relative. Entries that are near zero are compared relative
-to their own scale: ``x_i`` to ``max(|x_i|, √P_ii)`` and ``P_ij`` to ``√(P_ii P_jj)``.
+agree after every tick to 1e-9 relative, the skipped updates, the detections and the
+CUSUM too, and the core's health check never to fire (it is not twinned). Entries that
+are near zero are compared relative to their own scale: ``x_i`` to ``max(|x_i|, √P_ii)``
+and ``P_ij`` to ``√(P_ii P_jj)``.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ from hypothesis import event, given
 from hypothesis import strategies as st
 
 import teleop_asp
+from ieaob_harness import twin_ieaob
 from teleop_asp import ConfigError, InputError
 from teleop_asp.reference import ieaob as ref
+from teleop_asp.scenario import Observer
 
 RTOL = 1e-9
 
@@ -119,6 +123,27 @@ def cases(draw: st.DrawFn) -> tuple[dict[str, Any], tuple[np.ndarray, np.ndarray
     return s, draw(sequences(s))
 
 
+def _twin(s: dict[str, Any]) -> ref.Ieaob:
+    """The twin of ``teleop_asp.Ieaob(**s)`` (the gate and contact variance off)."""
+    jump = ref.Jump(
+        s["cusum_drift"], s["cusum_threshold"], s["jump_var_q"], s["jump_var_qd"],
+        s["jump_var_t"], s["refractory"],
+    )  # fmt: skip
+    return ref.Ieaob(
+        1.0 if s["side"] == "master" else -1.0,
+        s["dt"],
+        s["x0"],
+        np.diag(s["p0"]),
+        np.diag(s["q"]),
+        s["r"],
+        s["eps"],
+        s["m_min"],
+        jump if s["detect"] else None,
+        None,
+        None,
+    )
+
+
 def _sane(twin: ref.Ieaob) -> bool:
     """The filter is in its valid regime: ``M̂`` not collapsed, the velocity bounded.
 
@@ -140,7 +165,8 @@ def _assert_close(rust: Any, twin: ref.Ieaob, k: int) -> None:
     assert np.all(np.abs(Pa - Pb) <= RTOL * pscale), (k, np.max(np.abs(Pa - Pb) / pscale))
     assert rust.skipped == twin.skipped
     assert rust.detections == twin.detections, k
-    np.testing.assert_allclose(rust.cusum, twin.cusum, rtol=RTOL, atol=RTOL)
+    assert rust.recoveries == 0, k
+    np.testing.assert_allclose(rust.cusum, twin.g, rtol=RTOL, atol=RTOL)
 
 
 @given(cases())
@@ -149,7 +175,7 @@ def test_rust_and_numpy_agree_tick_by_tick(
 ) -> None:
     s, (y, u) = case
     rust = teleop_asp.Ieaob(**s)
-    twin = ref.Ieaob(**s)
+    twin = _twin(s)
     _assert_close(rust, twin, -1)
     n_sane = len(y)
     for k in range(len(y)):
@@ -162,18 +188,19 @@ def test_rust_and_numpy_agree_tick_by_tick(
         _assert_close(rust, twin, k)
     # `run` is the same as the steps, in one call.
     X = teleop_asp.Ieaob(**s).run(y, u)
-    Xt = ref.Ieaob(**s).run(y[:n_sane], u[:n_sane])
+    again = _twin(s)
+    Xt = np.array([again.step(yk, uk) for yk, uk in zip(y[:n_sane], u[:n_sane], strict=True)])
     np.testing.assert_allclose(X[:n_sane], Xt, rtol=RTOL, atol=RTOL * 1e-3)
     assert np.all(np.isfinite(X))
 
 
 @given(st.sampled_from(["master", "slave"]), st.data())
 def test_paper_settings_agree(side: str, data: st.DataObject) -> None:
-    p = ref.paper_settings(side)
-    s = {"side": side, "dt": 1e-3, "x0": p["x0"], "p0": p["p0"], "r": 1e-8}
+    # The core's Ieaob.paper against the twin of the scenario's printed observer.
+    twin = twin_ieaob(Observer.paper(), side, 1e-3)
+    s = {"side": side, "dt": 1e-3, "x0": twin.x, "p0": Observer.paper().p0, "r": 1e-8}
     y, u = data.draw(sequences(s))
     rust = teleop_asp.Ieaob.paper(side)
-    twin = ref.Ieaob.paper(side)
     for k in range(len(y)):
         rust.step(y[k], u[k])
         twin.step(y[k], u[k])
@@ -201,14 +228,12 @@ def test_paper_settings_agree(side: str, data: st.DataObject) -> None:
         ({"q": np.zeros((2, 2))}, "q", InputError),
     ],
 )
-def test_both_refuse_the_same_settings(
+def test_the_core_refuses_what_the_twin_takes_as_given(
     kwargs: dict[str, Any], field: str, exc: type[Exception]
 ) -> None:
-    args = {"side": "slave", **kwargs}
-    for cls in (teleop_asp.Ieaob, ref.Ieaob):
-        with pytest.raises(exc) as e:
-            cls(**args)
-        assert getattr(e.value, "field", None) == field, cls
+    with pytest.raises(exc) as e:
+        teleop_asp.Ieaob(**{"side": "slave", **kwargs})
+    assert getattr(e.value, "field", None) == field
 
 
 def test_twin_functions_state_the_maths() -> None:

@@ -131,7 +131,7 @@ def test_shapes_and_dtypes() -> None:
         assert A.shape == (3, 3) and B.shape == (3,) and C.shape == (3,)
         assert A.dtype == B.dtype == C.dtype == np.float64
         assert isinstance(D, float)
-    assert teleop_asp._core.PADE_MAX_ORDER == ref.MAX_ORDER == 10
+    assert teleop_asp._core.PADE_MAX_ORDER == 10
 
 
 def test_scaled_states_have_the_units_of_u() -> None:
@@ -299,18 +299,6 @@ def test_invalid_dt_raises_config_error(dt: float) -> None:
 
 
 @pytest.mark.parametrize(
-    ("field", "value", "call"), BAD_CALLS, ids=[b[0] + b[1] for b in BAD_CALLS]
-)
-def test_twin_refuses_the_same_settings(field: str, value: str, call: Any) -> None:
-    for func in (ref.pade_ss, ref.pade_ss_dtau):
-        with pytest.raises(ConfigError) as info:
-            call(func)
-        assert info.value.field == field
-    with pytest.raises(ConfigError, match="dt"):
-        ref.pade_ss(0.1, 2, dt=0.0)
-
-
-@pytest.mark.parametrize(
     ("args", "field"),
     [((0.1, 2.5), "order"), ((0.1, True), "order"), ((0.1, "2"), "order"),
      ((0.1, None), "order"), ((0.1, [2]), "order"), ((0.1, np.array([2])), "order"),
@@ -319,8 +307,8 @@ def test_twin_refuses_the_same_settings(field: str, value: str, call: Any) -> No
 )  # fmt: skip
 def test_wrong_argument_types_are_config_errors(args: tuple[Any, Any], field: str) -> None:
     """A value of the wrong type (a bool is no integer here) is refused as a wrong value
-    is, naming the setting; the twin agrees."""
-    for func in (pade_ss, pade_ss_dtau, ref.pade_ss, ref.pade_ss_dtau):
+    is, naming the setting."""
+    for func in (pade_ss, pade_ss_dtau):
         with pytest.raises(ConfigError) as info:
             func(*args)
         assert info.value.field == field, func

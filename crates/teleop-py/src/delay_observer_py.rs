@@ -2,15 +2,15 @@
 
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
-use teleop_core::estimation::delay_observer::{
-    AnyDelayObserver, DelayObserverSettings, MAX_BANK_SIZE, MAX_TAU,
-};
+use pyo3::types::{PyDict, PyMapping};
+use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings, MAX_TAU};
 use teleop_core::estimation::pade::MAX_ORDER;
 use teleop_core::estimation::{plausible, SIGNAL_MAX};
 use teleop_core::sim::stop;
 
 use crate::errors::{
-    caught, config_err, input_err, read_covariance, read_series, readers, IntoPyResult,
+    caught, config_err, input_err, read_covariance, read_series, read_setting, read_setting_bool,
+    readers, IntoPyResult,
 };
 use crate::interrupt::run_detached;
 
@@ -24,19 +24,81 @@ readers! {
     fn order_setting(read_setting_in) -> usize = "order",
         &format!("must be an integer in 1..={MAX_ORDER}");
     fn dt_setting(read_setting) -> f64 = "dt";
-    fn tau0_setting(read_setting) -> f64 = "tau0";
-    fn tau_min_setting(read_setting) -> f64 = "tau_min";
-    fn tau_max_setting(read_setting) -> f64 = "tau_max";
-    fn r_setting(read_setting) -> f64 = "r";
-    fn bank_size_setting(read_setting_in) -> usize = "bank_size",
-        &format!("must be an integer in 3..={MAX_BANK_SIZE}");
-    fn bank_window_setting(read_setting) -> f64 = "bank_window";
-    fn detect_window_setting(read_setting) -> f64 = "detect_window";
-    fn detect_threshold_setting(read_setting) -> f64 = "detect_threshold";
-    fn holdoff_setting(read_setting) -> f64 = "holdoff";
-    fn reacquire_setting(read_setting_bool) -> bool = "reacquire";
     fn u_arg(read_arg) -> f64 = "u";
     fn y_arg(read_arg) -> f64 = "y";
+}
+
+/// The Padé order of a table that does not state one: the paper's.
+const DEFAULT_ORDER: usize = 2;
+
+/// `obj` as a dict of settings: a mapping as it is, a dataclass (`DelayObserverCfg`)
+/// through `dataclasses.asdict`.
+fn table_of<'py>(obj: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyDict>> {
+    let py = obj.py();
+    let table = PyDict::new(py);
+    if let Ok(m) = obj.cast::<PyMapping>() {
+        table.update(m)?;
+    } else if obj.hasattr("__dataclass_fields__")? {
+        let d = py.import("dataclasses")?.call_method1("asdict", (obj,))?;
+        table.update(d.cast::<PyMapping>()?)?;
+    } else {
+        let kind = obj
+            .get_type()
+            .name()
+            .map_or_else(|_| "?".into(), |n| n.to_string());
+        return Err(config_err(
+            py,
+            "settings",
+            kind,
+            "must be a dict of settings or a DelayObserverCfg",
+        ));
+    }
+    Ok(table)
+}
+
+/// `table[key]`, removed from it (`None` for a missing key).
+fn take<'py>(table: &Bound<'py, PyDict>, key: &str) -> PyResult<Option<Bound<'py, PyAny>>> {
+    let v = table.get_item(key)?;
+    if v.is_some() {
+        table.del_item(key)?;
+    }
+    Ok(v)
+}
+
+/// The settings of `table` over the defaults of Padé order `order`, through the core's
+/// serde `DelayObserverSettings`: each value is read as the type of its default (so an
+/// unknown key, a bool for a number or a float for an integer is refused by name), then
+/// the whole table deserialized. `dt`, `order`, `q` and `p0` are read before.
+fn settings_of(table: &Bound<'_, PyDict>, order: usize) -> PyResult<DelayObserverSettings> {
+    let py = table.py();
+    let bad = |field: &str, v: &Bound<'_, PyAny>, why: &str| {
+        let shown = v.repr().map_or_else(|_| "?".into(), |r| r.to_string());
+        config_err(py, field, shown, why)
+    };
+    let defaults = DelayObserverSettings::new(order);
+    let mut merged = toml::Table::try_from(&defaults)
+        .map_err(|e| config_err(py, "settings", "defaults", e.to_string()))?;
+    for (k, v) in table.iter() {
+        let key = k.str()?.to_string();
+        let value = match merged.get(&key) {
+            Some(toml::Value::Float(_)) => toml::Value::Float(read_setting(&v, &key)?),
+            Some(toml::Value::Boolean(_)) => toml::Value::Boolean(read_setting_bool(&v, &key)?),
+            Some(toml::Value::Integer(_)) => {
+                let n: u64 = read_setting(&v, &key)?;
+                toml::Value::Integer(
+                    i64::try_from(n)
+                        .map_err(|_| bad(&key, &v, "must be an integer below 2**63"))?,
+                )
+            }
+            _ => return Err(bad(&key, &v, "unknown setting")),
+        };
+        merged.insert(key, value);
+    }
+    let mut s: DelayObserverSettings = toml::Value::Table(merged)
+        .try_into()
+        .map_err(|e: toml::de::Error| config_err(py, "settings", "table", e.to_string()))?;
+    s.dt = defaults.dt;
+    Ok(s)
 }
 
 /// Round-trip delay observer: the Padé model of eqs. (16)-(18) in scaled states, an
@@ -44,38 +106,36 @@ readers! {
 /// detector that re-acquires tau from a bank of fixed-delay models after a jump.
 ///
 /// u is the master position sent forward at each tick, y the same signal echoed back by
-/// the slave. See docs/delay_observer.md.
+/// the slave. The settings are those of a scenario's delay_observer table (a dict, or a
+/// DelayObserverCfg), keywords over it, plus the tick dt; what neither states takes the
+/// defaults of its order (order 2 if unstated). q and p0 may be full matrices as well as
+/// diagonals. See docs/delay_observer.md.
 #[pyclass(module = "teleop_asp._core")]
 pub struct DelayObserver {
     inner: AnyDelayObserver,
 }
 
-#[allow(clippy::too_many_arguments)]
 #[pymethods]
 impl DelayObserver {
     #[new]
-    #[pyo3(signature = (
-        order = 2, dt = 1e-3, tau0 = 0.1, tau_min = 0.01, tau_max = 0.5, q = None, r = 1e-6,
-        p0 = None, *, reacquire = true, bank_size = 50, bank_window = 0.02,
-        detect_window = 0.02, detect_threshold = 4.0, holdoff = 0.03
-    ))]
+    #[pyo3(signature = (settings = None, /, **overrides))]
     fn new(
         py: Python<'_>,
-        #[pyo3(from_py_with = order_setting)] order: usize,
-        #[pyo3(from_py_with = dt_setting)] dt: f64,
-        #[pyo3(from_py_with = tau0_setting)] tau0: f64,
-        #[pyo3(from_py_with = tau_min_setting)] tau_min: f64,
-        #[pyo3(from_py_with = tau_max_setting)] tau_max: f64,
-        q: Option<&Bound<'_, PyAny>>,
-        #[pyo3(from_py_with = r_setting)] r: f64,
-        p0: Option<&Bound<'_, PyAny>>,
-        #[pyo3(from_py_with = reacquire_setting)] reacquire: bool,
-        #[pyo3(from_py_with = bank_size_setting)] bank_size: usize,
-        #[pyo3(from_py_with = bank_window_setting)] bank_window: f64,
-        #[pyo3(from_py_with = detect_window_setting)] detect_window: f64,
-        #[pyo3(from_py_with = detect_threshold_setting)] detect_threshold: f64,
-        #[pyo3(from_py_with = holdoff_setting)] holdoff: f64,
+        settings: Option<&Bound<'_, PyAny>>,
+        overrides: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
+        let table = match settings.filter(|o| !o.is_none()) {
+            Some(obj) => table_of(obj)?,
+            None => PyDict::new(py),
+        };
+        if let Some(o) = overrides {
+            table.update(o.as_mapping())?;
+        }
+        let dt = take(&table, "dt")?.map(|o| dt_setting(&o)).transpose()?;
+        let order = take(&table, "order")?
+            .map(|o| order_setting(&o))
+            .transpose()?
+            .unwrap_or(DEFAULT_ORDER);
         if !(1..=MAX_ORDER).contains(&order) {
             return Err(config_err(
                 py,
@@ -84,25 +144,20 @@ impl DelayObserver {
                 format!("must be an integer in 1..={MAX_ORDER}"),
             ));
         }
+        // A covariance of None is its default.
+        let q = take(&table, "q")?.filter(|v| !v.is_none());
+        let p0 = take(&table, "p0")?.filter(|v| !v.is_none());
         // bank_size beyond MAX_BANK_SIZE: refused by the settings' validation.
-        let mut s = DelayObserverSettings::new(order);
-        s.dt = dt;
-        s.tau0 = tau0;
-        s.tau_min = tau_min;
-        s.tau_max = tau_max;
-        s.r = r;
+        let mut s = settings_of(&table, order)?;
+        if let Some(dt) = dt {
+            s.dt = dt;
+        }
         if let Some(q) = q {
-            s.q = read_covariance(q, "q", order + 1, false)?;
+            s.q = read_covariance(&q, "q", order + 1, false)?;
         }
         if let Some(p0) = p0 {
-            s.p0 = read_covariance(p0, "p0", order + 1, true)?;
+            s.p0 = read_covariance(&p0, "p0", order + 1, true)?;
         }
-        s.reacquire = reacquire;
-        s.bank_size = bank_size;
-        s.bank_window = bank_window;
-        s.detect_window = detect_window;
-        s.detect_threshold = detect_threshold;
-        s.holdoff = holdoff;
         Ok(Self {
             inner: AnyDelayObserver::new(&s).py_err(py)?,
         })

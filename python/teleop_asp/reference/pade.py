@@ -1,23 +1,18 @@
 """NumPy twin of ``crates/teleop-core/src/estimation/pade.rs``: the Padé delay model.
 
-Eqs. (16)-(18) of the paper in state space, its exact derivative with respect to the
-delay ``tau``, the zero-order-hold discretisation and the matrix exponential it uses
-(scaling and squaring with the degree-13 Padé approximant, Higham 2005). Plain NumPy, no
-SciPy, written to be read; every function mirrors the Rust one of the same name.
+Eqs. (16)-(18) in state space, the exact derivative with respect to the delay ``tau``, the
+zero-order-hold discretisation and the matrix exponential it uses (scaling and squaring
+with the degree-13 Padé approximant, Higham 2005). The arguments are taken as given: the
+core validates them (``tests/test_pade.py`` checks its refusals).
 """
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
-import numpy.typing as npt
 
-from ..errors import ConfigError, InputError, NumericalError
+from ._checks import FloatArray
 
 __all__ = [
-    "MAX_ORDER",
-    "REALIZATIONS",
     "balance",
     "c2d_zoh",
     "expm",
@@ -26,13 +21,7 @@ __all__ = [
     "pade_ss_dtau",
 ]
 
-FloatArray = npt.NDArray[np.float64]
 Ss = tuple[FloatArray, FloatArray, FloatArray, float]
-
-#: Highest Padé order accepted.
-MAX_ORDER = 10
-#: Accepted names of realisations.
-REALIZATIONS = ("paper", "scaled")
 
 _PADE13 = np.array(
     [
@@ -55,64 +44,6 @@ _PADE13 = np.array(
 _THETA13 = 5.371920351148152
 
 
-def _is_integer(v: object) -> bool:
-    """An int or a NumPy integer (or a 0-d array of one), not a bool: as the Rust
-    binding reads an integer."""
-    if isinstance(v, np.ndarray):
-        return v.ndim == 0 and v.dtype.kind in "iu"
-    return isinstance(v, numbers.Integral) and not isinstance(v, (bool, np.bool_))
-
-
-def _is_real(v: object) -> bool:
-    """A real number (an int, a float, a NumPy number, a 0-d array of one), not a bool."""
-    if isinstance(v, np.ndarray):
-        return v.ndim == 0 and v.dtype.kind in "iuf"
-    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
-
-
-def _check_order(order: int) -> int:
-    if not _is_integer(order):
-        raise ConfigError(
-            f"invalid setting order = {order!r}: expected an integer, got "
-            f"{type(order).__name__}",
-            field="order",
-            value=repr(order),
-        )
-    order = int(order)
-    if not 1 <= order <= MAX_ORDER:
-        raise ConfigError(
-            f"invalid setting order = {order}: must be an integer in 1..={MAX_ORDER}",
-            field="order",
-            value=str(order),
-        )
-    return int(order)
-
-
-def _check_positive(field: str, v: float) -> float:
-    if not _is_real(v):
-        raise ConfigError(
-            f"invalid setting {field} = {v!r}: expected a real number, got {type(v).__name__}",
-            field=field,
-            value=repr(v),
-        )
-    v = float(v)
-    if not (np.isfinite(v) and v > 0.0):
-        raise ConfigError(
-            f"invalid setting {field} = {v}: must be finite and > 0", field=field, value=str(v)
-        )
-    return v
-
-
-def _check_realization(realization: str) -> str:
-    if realization not in REALIZATIONS:
-        raise ConfigError(
-            f'invalid setting realization = {realization!r}: must be "paper" or "scaled"',
-            field="realization",
-            value=repr(realization),
-        )
-    return realization
-
-
 def pade_coefficients(order: int) -> FloatArray:
     """Coefficients of the Padé approximation (16).
 
@@ -122,19 +53,14 @@ def pade_coefficients(order: int) -> FloatArray:
     Parameters
     ----------
     order : int
-        Padé order ``n``, in ``1..=MAX_ORDER``.
+        Padé order ``n >= 1``.
 
     Returns
     -------
     c : ndarray, shape (n + 1,)
         ``c_0, ..., c_n``.
-
-    Raises
-    ------
-    ConfigError
-        If ``order`` is out of range (field ``"order"``).
     """
-    n = _check_order(order)
+    n = int(order)
     c = np.empty(n + 1)
     c[0] = 1.0
     for k in range(n):
@@ -152,9 +78,9 @@ def pade_ss(tau: float, order: int, dt: float | None = None, realization: str = 
     Parameters
     ----------
     tau : float
-        Delay in seconds, finite and > 0.
+        Delay, s (> 0).
     order : int
-        Padé order ``n``, in ``1..=MAX_ORDER``.
+        Padé order ``n``.
     dt : float or None, optional
         If given, return the zero-order-hold discretisation with this period (s).
     realization : {"paper", "scaled"}, optional
@@ -171,17 +97,9 @@ def pade_ss(tau: float, order: int, dt: float | None = None, realization: str = 
         Output vector.
     D : float
         Feedthrough, ``(-1)^n``.
-
-    Raises
-    ------
-    ConfigError
-        For an invalid ``tau``, ``order``, ``dt`` or ``realization``.
     """
-    c = pade_coefficients(order)
-    realization = _check_realization(realization)
-    tau = _check_positive("tau", tau)
-    n = order
-    cn = c[n]
+    n = int(order)
+    c = pade_coefficients(n)
     D = _sign(n)
     A = np.zeros((n, n))
     B = np.zeros(n)
@@ -189,16 +107,16 @@ def pade_ss(tau: float, order: int, dt: float | None = None, realization: str = 
     if realization == "paper":
         A[np.arange(n - 1), np.arange(1, n)] = 1.0
         for k in range(n):
-            ak = c[k] / (cn * tau ** (n - k))
+            ak = c[k] / (c[n] * tau ** (n - k))
             A[n - 1, k] = -ak  # (18) last row of A
             C[k] = (_sign(k) - D) * ak  # (18) C
         B[n - 1] = 1.0  # (18) B = e_n
     else:
         A[np.arange(n - 1), np.arange(1, n)] = 1.0 / tau
         for k in range(n):
-            A[n - 1, k] = -c[k] / (cn * tau)
+            A[n - 1, k] = -c[k] / (c[n] * tau)
             C[k] = (_sign(k) - D) * c[k] / c[0]
-        B[n - 1] = c[0] / (cn * tau)
+        B[n - 1] = c[0] / (c[n] * tau)
     if dt is None:
         return A, B, C, D
     Ad, Bd = c2d_zoh(A, B, dt)
@@ -213,12 +131,8 @@ def pade_ss_dtau(tau: float, order: int, realization: str = "paper") -> Ss:
 
     Parameters
     ----------
-    tau : float
-        Delay in seconds, finite and > 0.
-    order : int
-        Padé order ``n``, in ``1..=MAX_ORDER``.
-    realization : {"paper", "scaled"}, optional
-        As in :func:`pade_ss`.
+    tau, order, realization
+        As :func:`pade_ss`.
 
     Returns
     -------
@@ -227,70 +141,34 @@ def pade_ss_dtau(tau: float, order: int, realization: str = "paper") -> Ss:
     dC : ndarray, shape (n,)
     dD : float
         Always ``0.0``.
-
-    Raises
-    ------
-    ConfigError
-        For an invalid ``tau``, ``order`` or ``realization``.
     """
-    c = pade_coefficients(order)
-    realization = _check_realization(realization)
-    tau = _check_positive("tau", tau)
-    n = order
-    cn = c[n]
-    D = _sign(n)
-    dA = np.zeros((n, n))
-    dB = np.zeros(n)
-    dC = np.zeros(n)
+    A, B, C, _ = pade_ss(tau, order, realization=realization)
     if realization == "paper":
-        for k in range(n):
-            dak = -(n - k) * c[k] / (cn * tau ** (n - k + 1))
-            dA[n - 1, k] = -dak
-            dC[k] = (_sign(k) - D) * dak
-    else:
-        tau2 = tau * tau
-        dA[np.arange(n - 1), np.arange(1, n)] = -1.0 / tau2
-        for k in range(n):
-            dA[n - 1, k] = c[k] / (cn * tau2)
-        dB[n - 1] = -c[0] / (cn * tau2)
-    return dA, dB, dC, 0.0
+        n = int(order)
+        powers = np.arange(n, 0, -1)  # n - k
+        dA = np.zeros_like(A)
+        dA[n - 1] = -A[n - 1] * powers / tau
+        return dA, np.zeros_like(B), -C * powers / tau, 0.0
+    return -A / tau, -B / tau, np.zeros_like(C), 0.0
 
 
-def c2d_zoh(A: npt.ArrayLike, B: npt.ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
-    """Zero-order-hold discretisation of ``x' = A x + B u``.
-
+def c2d_zoh(A: FloatArray, B: FloatArray, dt: float) -> tuple[FloatArray, FloatArray]:
+    """Zero-order-hold discretisation of ``x' = A x + B u``:
     ``[[Ad, Bd], [0, 1]] = expm([[A, B], [0, 0]] dt)``.
 
     Parameters
     ----------
-    A : array_like, shape (n, n)
-        Continuous state matrix.
-    B : array_like, shape (n,)
-        Continuous input vector.
+    A : ndarray, shape (n, n)
+    B : ndarray, shape (n,)
     dt : float
-        Sampling period in seconds, finite and > 0.
+        Sampling period, s.
 
     Returns
     -------
     Ad : ndarray, shape (n, n)
     Bd : ndarray, shape (n,)
-
-    Raises
-    ------
-    ConfigError
-        For an invalid ``dt``.
-    InputError
-        If the shapes do not match.
     """
-    dt = _check_positive("dt", dt)
-    A = np.asarray(A, dtype=np.float64)
-    B = np.asarray(B, dtype=np.float64)
-    n = A.shape[0] if A.ndim == 2 else -1
-    if A.shape != (n, n) or B.shape != (n,):
-        raise InputError(
-            f"invalid input ss: expected A (n, n), B (n,); got A {A.shape}, B {B.shape}",
-            field="ss",
-        )
+    n = A.shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n] = A * dt
     M[:n, n] = B * dt
@@ -298,15 +176,14 @@ def c2d_zoh(A: npt.ArrayLike, B: npt.ArrayLike, dt: float) -> tuple[FloatArray, 
     return E[:n, :n].copy(), E[:n, n].copy()
 
 
-def balance(M: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
+def balance(M: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Diagonal balancing by powers of two (the scaling step of LAPACK's ``dgebal``).
 
     No permutations. Exact in floating point: the scales are powers of two.
 
     Parameters
     ----------
-    M : array_like, shape (n, n)
-        Square matrix.
+    M : ndarray, shape (n, n)
 
     Returns
     -------
@@ -348,7 +225,7 @@ def balance(M: npt.ArrayLike) -> tuple[FloatArray, FloatArray]:
     return B, d
 
 
-def expm(M: npt.ArrayLike) -> FloatArray:
+def expm(M: FloatArray) -> FloatArray:
     """Matrix exponential by scaling and squaring with the degree-13 Padé approximant.
 
     Higham (2005), always degree 13, after :func:`balance`: with ``B = D^-1 M D``,
@@ -357,27 +234,16 @@ def expm(M: npt.ArrayLike) -> FloatArray:
 
     Parameters
     ----------
-    M : array_like, shape (n, n)
-        Finite square matrix.
+    M : ndarray, shape (n, n)
+        Finite.
 
     Returns
     -------
     E : ndarray, shape (n, n)
         ``exp(M)``.
 
-    Raises
-    ------
-    InputError
-        If ``M`` is not square or not finite.
-    NumericalError
-        If the Padé denominator is singular or the result overflows.
     """
-    A = np.asarray(M, dtype=np.float64)
-    if A.ndim != 2 or A.shape[0] != A.shape[1]:
-        raise InputError(f"invalid input m: expected a square matrix, got {A.shape}", field="m")
-    if not np.all(np.isfinite(A)):
-        raise InputError("invalid input m: must be finite", field="m")
-    A, d = balance(A)
+    A, d = balance(M)
     n = A.shape[0]
     norm1 = float(np.abs(A).sum(axis=0).max()) if n else 0.0
     s = max(0, int(np.ceil(np.log2(norm1 / _THETA13)))) if norm1 > _THETA13 else 0
@@ -401,15 +267,7 @@ def expm(M: npt.ArrayLike) -> FloatArray:
         + b[2] * A2
         + b[0] * ident
     )
-    try:
-        R = np.linalg.solve(V - U, V + U)
-    except np.linalg.LinAlgError as exc:
-        raise NumericalError(
-            "numerical failure: expm: the Padé denominator V - U is singular"
-        ) from exc
+    R = np.linalg.solve(V - U, V + U)
     for _ in range(s):
         R = R @ R
-    R = R * (d[:, None] / d[None, :])
-    if not np.all(np.isfinite(R)):
-        raise NumericalError("numerical failure: expm: the result overflowed")
-    return R
+    return np.asarray(R * (d[:, None] / d[None, :]), dtype=np.float64)
