@@ -31,23 +31,10 @@ class DelayObserver:
     """Round-trip delay observer (eqs. 16-20) with change detection and re-acquisition."""
 
     def __new__(
-        cls,
-        order: int = 2,
-        dt: float = 1e-3,
-        tau0: float = 0.1,
-        tau_min: float = 0.01,
-        tau_max: float = 0.5,
-        q: npt.ArrayLike | None = None,
-        r: float = 1e-6,
-        p0: npt.ArrayLike | None = None,
-        *,
-        reacquire: bool = True,
-        bank_size: int = 50,
-        bank_window: float = 0.02,
-        detect_window: float = 0.02,
-        detect_threshold: float = 4.0,
-        holdoff: float = 0.03,
-    ) -> DelayObserver: ...
+        cls, settings: Mapping[str, Any] | object | None = None, /, **overrides: Any
+    ) -> DelayObserver:
+        """From a scenario's ``delay_observer`` table (a dict or a ``DelayObserverCfg``),
+        keywords over it, and the tick ``dt``; the rest takes its order's defaults."""
     @classmethod
     def paper(cls, dt: float = 1e-3) -> DelayObserver:
         """The settings printed in section IV.A."""
