@@ -256,6 +256,87 @@ def test_effort_and_chattering(s: Scenario, arrays: Arrays) -> None:
     assert m["chattering"] == pytest.approx(m["chattering_m"] + m["chattering_s"], rel=1e-15)
 
 
+# --- the benchmark's scores (issue 13) ----------------------------------------------------
+
+
+def test_saturation_counts_either_motor_at_its_limit(s: Scenario, arrays: Arrays) -> None:
+    n = s.n_ticks  # 4000 ticks; both torque limits 0.5 N·m
+    k = np.arange(n)
+    arrays["t_m_cmd"] = np.where(k < 400, 0.5, 0.4999)  # 10 %: exactly at the limit counts
+    arrays["t_s_cmd"] = np.where((k >= 200) & (k < 800), -0.7, 0.0)  # 15 %, 5 % overlapping
+    m = metrics_of(s, arrays)
+    assert m["saturation"] == pytest.approx(800 / n, abs=0)  # ticks 0..799
+    assert m["admissible"] is True  # 0.2 <= MAX_SATURATION
+    arrays["t_s_cmd"][800] = np.nan  # a command that is not finite is saturated
+    m = metrics_of(s, arrays)
+    assert m["saturation"] == pytest.approx(801 / n, abs=0)
+    assert m["stable"] is False and m["admissible"] is False  # and not finite either
+    arrays["t_s_cmd"][800] = 0.0
+    arrays["t_m_cmd"][800] = 0.6
+    m = metrics_of(s, arrays)
+    assert m["saturation"] > tm.MAX_SATURATION and m["stable"] is True
+    assert m["admissible"] is False and m["benchmark_score"] == math.inf
+    # without a torque limit nothing saturates
+    unlimited = s.replace(**{"master_device.torque_limit": math.inf,
+                             "slave_device.torque_limit": math.inf})  # fmt: skip
+    assert metrics_of(unlimited, arrays)["saturation"] == 0.0
+
+
+def test_drag_is_the_operator_torque_in_free_motion(s: Scenario, arrays: Arrays) -> None:
+    free = (arrays["contact"] < 0.5) & (np.arange(s.n_ticks) >= D)  # pos_rmse_free's ticks
+    arrays["t_h"] = np.where(free, 0.004, 0.3)  # 4 mN·m in free motion, much more in contact
+    arrays["t_e"] = delayed(arrays["t_h"], D) * arrays["contact"]
+    m = metrics_of(s, arrays)
+    assert m["drag_free"] == pytest.approx(0.004, rel=1e-12)
+    assert m["force_rmse_contact"] == 0.0 and m["pos_rmse_free"] == 0.0
+    assert m["benchmark_score"] == pytest.approx(0.4, rel=1e-12)  # 4 mN·m / 10 mN·m
+
+
+def test_the_benchmark_score_adds_the_three_scaled_terms(s: Scenario, arrays: Arrays) -> None:
+    c = arrays["contact"] > 0.5
+    arrays["q_s"] = arrays["q_s"] + 0.005 * ~c  # 5 mrad off in free motion
+    arrays["t_e"] = arrays["t_e"] + 0.02 * c  # 20 mN·m off in contact
+    arrays["t_e_hat"] = arrays["t_e"].copy()
+    m = metrics_of(s, arrays)
+    assert m["pos_rmse_free"] == pytest.approx(0.005, rel=1e-9)
+    assert m["force_rmse_contact"] == pytest.approx(0.02, rel=1e-9)
+    want = 0.5 + 2.0 + m["drag_free"] / 0.01
+    assert m["benchmark_score"] == pytest.approx(want, rel=1e-12)
+    assert tm.benchmark_score(m) == m["benchmark_score"]
+    # a term that is NaN (no contact: no force score) gives inf, never a partial sum
+    assert tm.benchmark_score({**m, "force_rmse_contact": math.nan}) == math.inf
+    assert tm.benchmark_score({**m, "admissible": False}) == math.inf
+
+
+def test_the_ticks_after_a_fault_are_scored(s: Scenario, arrays: Arrays) -> None:
+    n, k_f = s.n_ticks, 2500
+    arrays["t1_eff"][k_f:] = np.nan  # the system holds the devices: no packet age logged
+    arrays["q_s"][k_f:] = arrays["q_s"][k_f]  # the slave held where it stopped
+    ok = np.arange(n) >= D
+    e = arrays["q_s"] - delayed(arrays["q_m"], D)  # aligned by the last age, D ticks
+    whole = math.sqrt(np.mean(np.square(e[ok])))
+    assert whole > 0.01
+    faulted = Run(s, arrays, {"fault_tick": float(k_f)}).metrics()
+    assert faulted["pos_rmse"] == pytest.approx(whole, rel=1e-12)
+    # a run without the fault counter leaves the undefined ticks out, as before
+    assert metrics_of(s, arrays)["pos_rmse"] == 0.0
+    np.testing.assert_array_equal(
+        tm.held_age(arrays["t1_eff"], k_f)[k_f:], np.full(n - k_f, D * DT)
+    )
+    np.testing.assert_array_equal(tm.held_age(arrays["t1_eff"], -1), arrays["t1_eff"])
+
+
+def test_a_faulted_run_is_scored_over_its_whole_length() -> None:
+    run = Teleop(teleop_asp.scenarios.paper(0)).run()
+    k_f = int(run.counters["fault_tick"])
+    assert 0 < k_f < len(run) // 4  # the printed settings stop early (docs/scenarios.md)
+    m = run.metrics()
+    t1 = tm.held_age(run.t1_eff, k_f)
+    _, defined = tm.delayed_by_age(run.q_m, t1, run.scenario.dt)
+    assert np.count_nonzero(defined) > 0.99 * len(run)
+    assert m["admissible"] is False and m["benchmark_score"] == math.inf
+
+
 # --- stability --------------------------------------------------------------------------
 
 

@@ -38,10 +38,14 @@ __all__ = [
 #: Rows of the summary table: (metric key, label, unit scale, unit).
 _ROWS: tuple[tuple[str, str, float, str], ...] = (
     ("stable", "stable", 1.0, ""),
+    ("admissible", "admissible (stable, a motor at its limit on ≤ 20 % of ticks)", 1.0, ""),
+    ("benchmark_score", "benchmark score (free position + contact force + drag)", 1.0, ""),
     ("pos_rmse_free", "position RMSE, free motion", 1e3, "mrad"),
     ("pos_rmse_contact", "position RMSE, contact", 1e3, "mrad"),
     ("force_rmse_contact", "force RMSE in contact (T_h vs T_e)", 1e3, "mN·m"),
     ("force_rmse_contact_rel", "  relative to the RMS of T_e", 1.0, ""),
+    ("drag_free", "drag in free motion (RMS of T_h)", 1e3, "mN·m"),
+    ("saturation", "ticks with a motor at its torque limit", 100.0, "%"),
     ("tau_bias", "τ̂ bias vs effective round trip", 1e3, "ms"),
     ("tau_abs_err_mean", "mean abs(τ̂ − effective round trip)", 1e3, "ms"),
     ("slave_M", "slave M̂ error", 100.0, "%"),

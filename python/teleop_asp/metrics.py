@@ -22,22 +22,27 @@ from .scenario import Device, Scenario
 __all__ = [
     "A1_CONTROLLERS",
     "A1_ONLY",
+    "BENCHMARK_SCALES",
     "MAX_EXCURSION",
+    "MAX_SATURATION",
     "NAN_BY_DESIGN",
     "OSC_WINDOW",
     "READINGS",
     "all_finite",
+    "benchmark_score",
     "chattering",
     "compute",
     "delay_errors",
     "delayed_by_age",
     "effort",
+    "held_age",
     "max_abs",
     "oscillation_rms",
     "param_rel_err",
     "pe_min_eig",
     "regressor_rows",
     "rms",
+    "saturation",
     "tracking_errors",
     "windowed_gram",
 ]
@@ -63,6 +68,16 @@ READINGS: frozenset[str] = frozenset({"q_m_meas", "q_s_meas"})
 A1_ONLY: frozenset[str] = frozenset(_core.A1_ONLY)
 #: Controllers that compute the arrays of :data:`A1_ONLY`.
 A1_CONTROLLERS = frozenset({"a1", "direct"})
+#: ``admissible`` allows the motors at their limits on at most this fraction of ticks: a
+#: loop that holds only because a saturated motor clips it is a relay, not a controller.
+MAX_SATURATION = 0.2
+#: The scales of the terms of :func:`benchmark_score`: 10 mrad of free-motion error, 10
+#: mN·m of contact-force error, 10 mN·m of free-space drag.
+BENCHMARK_SCALES: dict[str, float] = {
+    "pos_rmse_free": 0.01,
+    "force_rmse_contact": 0.01,
+    "drag_free": 0.01,
+}
 #: Length of the centred moving average that :func:`oscillation_rms` removes (s).
 OSC_WINDOW = 0.2
 #: A run is ``stable`` only while both joints stay within this of the range of the
@@ -165,7 +180,9 @@ def tracking_errors(
     dict of str to float
         ``pos_rmse`` (all defined ticks), ``pos_rmse_free`` (contact 0), ``pos_rmse_contact``
         (contact 1), in rad; ``force_rmse_contact`` (N·m) and ``force_rmse_contact_rel``
-        (divided by the RMS of ``t_e`` on the same ticks). NaN where no tick qualifies.
+        (divided by the RMS of ``t_e`` on the same ticks); ``drag_free``, the RMS of
+        ``t_h`` on the ticks of ``pos_rmse_free`` (N·m: what the operator feels moving the
+        master in free space). NaN where no tick qualifies.
     """
     qm_d, ok = delayed_by_age(q_m, t1_eff, dt)
     th_d, _ = delayed_by_age(t_h, t1_eff, dt)
@@ -182,7 +199,90 @@ def tracking_errors(
         "pos_rmse_contact": rms(e_s[cont]),
         "force_rmse_contact": f,
         "force_rmse_contact_rel": f / te_rms if te_rms > 0.0 else math.nan,
+        "drag_free": rms(_f64(t_h)[ok & ~in_contact]),
     }
+
+
+def held_age(t1_eff: npt.ArrayLike, fault_tick: int) -> FloatArray:
+    """``t1_eff`` with the ticks from a fault on scored too.
+
+    From the tick a controller fault stopped the run (``counters["fault_tick"]``), the
+    system holds the devices and no packet age is logged (NaN); the scores go on aligning
+    the slave with the master by the last age defined before the fault, so that a run
+    which stops early is scored over its whole length, its held devices included.
+
+    Parameters
+    ----------
+    t1_eff : array_like, shape (T,)
+        Age of the forward packet held at the slave (s), NaN where none is held.
+    fault_tick : int
+        The tick of the fault, or negative for a run without one.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        A copy; unchanged without a fault or without an age defined before it.
+    """
+    age: FloatArray = np.array(_f64(t1_eff), dtype=np.float64)
+    if 0 <= fault_tick < age.shape[0]:
+        before = age[:fault_tick]
+        defined = np.flatnonzero(np.isfinite(before))
+        if defined.size:
+            age[fault_tick:] = before[defined[-1]]
+    return age
+
+
+def saturation(
+    t_m_cmd: npt.ArrayLike, t_s_cmd: npt.ArrayLike, limit_m: float, limit_s: float
+) -> float:
+    """Fraction of ticks on which either commanded torque is at or beyond its motor's
+    limit.
+
+    A command that is not finite counts as saturated (the motor would sit at its limit).
+
+    Parameters
+    ----------
+    t_m_cmd, t_s_cmd : array_like, shape (T,)
+        Torques commanded to the master and the slave, before the devices' saturation
+        (N·m).
+    limit_m, limit_s : float
+        The devices' torque limits (N·m, ``inf``: none).
+
+    Returns
+    -------
+    float
+        In ``[0, 1]``; NaN for an empty run.
+    """
+    m, sl = _f64(t_m_cmd), _f64(t_s_cmd)
+    if m.size == 0:
+        return math.nan
+    with np.errstate(invalid="ignore"):
+        at = ~(np.abs(m) < limit_m) | ~(np.abs(sl) < limit_s)
+    return float(np.count_nonzero(at) / m.size)
+
+
+def benchmark_score(m: Mapping[str, Any]) -> float:
+    """The one number the benchmark ranks by (docs/metrics.md).
+
+    ``pos_rmse_free / 10 mrad + force_rmse_contact / 10 mN·m + drag_free / 10 mN·m``
+    (:data:`BENCHMARK_SCALES`): free-motion tracking, absolute contact force and the drag
+    the operator feels, each against a scale a user notices, so that no design wins by
+    one term alone. ``inf`` unless the run is ``admissible``, or when a term is NaN (a
+    run without contact, say, has no force score).
+
+    Parameters
+    ----------
+    m : mapping
+        The scores of a run (:func:`compute`), with ``admissible``.
+
+    Returns
+    -------
+    float
+    """
+    terms = [float(m[k]) / scale for k, scale in BENCHMARK_SCALES.items()]
+    if not m["admissible"] or any(math.isnan(x) for x in terms):
+        return math.inf
+    return float(sum(terms))
 
 
 def delay_errors(tau_hat: npt.ArrayLike, rtt_eff: npt.ArrayLike) -> tuple[float, float]:
@@ -587,7 +687,8 @@ def compute(
     scenario : Scenario
         The run's settings (``dt``, ``duration``, the true devices, the observers' ``eps``).
     counters : mapping of str to number, optional
-        Copied into the result under ``"counters"``.
+        Copied into the result under ``"counters"``; its ``"fault_tick"`` (if >= 0) marks
+        the tick from which the run is scored with the last packet age (:func:`held_age`).
     osc_threshold : float, optional
         ``stable`` requires ``osc_rms`` below this (rad).
     pe_window, pe_hop : float, optional
@@ -603,8 +704,8 @@ def compute(
         ``force_rmse_contact``, ``force_rmse_contact_rel``, ``t_h_est_rmse``,
         ``t_e_est_rmse``, ``tau_bias``, ``tau_abs_err_mean``, ``effort``, ``effort_m``,
         ``effort_s``, ``chattering``, ``chattering_m``, ``chattering_s``, ``max_abs_q``,
-        ``excursion``,
-        ``osc_rms``, ``pe_min_eig``; bools ``finite`` and ``stable``; dicts
+        ``excursion``, ``osc_rms``, ``pe_min_eig``, ``drag_free``, ``saturation``,
+        ``benchmark_score``; bools ``finite``, ``stable`` and ``admissible``; dicts
         ``slave_param_rel_err``, ``master_param_rel_err``, ``vim_param_rel_err``
         (keys ``"M"``, ``"v_v"``, ``"v_c"``), ``pe_min_eig_by_observer`` and
         ``pe_excited_fraction`` (keys ``"m"``, ``"s"``, ``"v"``) and ``counters``.
@@ -643,7 +744,9 @@ def compute(
 
     # A diverged run holds ±inf and huge values: its scores are inf or NaN, not warnings.
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        out = _compute(get, arrays, scenario, osc_threshold, pe_window, pe_hop, pe_tol)
+        out = _compute(
+            get, arrays, scenario, counters or {}, osc_threshold, pe_window, pe_hop, pe_tol
+        )
     out["counters"] = dict(counters or {})
     return out
 
@@ -652,6 +755,7 @@ def _compute(
     get: Callable[[str], FloatArray],
     arrays: Mapping[str, npt.ArrayLike],
     scenario: Scenario,
+    counters: Mapping[str, float],
     osc_threshold: float,
     pe_window: float,
     pe_hop: float,
@@ -659,10 +763,10 @@ def _compute(
 ) -> dict[str, Any]:
     dt, duration = scenario.dt, scenario.duration
     out: dict[str, Any] = {}
+    fault_tick = int(counters.get("fault_tick", -1))
+    t1 = held_age(get("t1_eff"), fault_tick)
     out.update(
-        tracking_errors(
-            get("q_m"), get("q_s"), get("t_h"), get("t_e"), get("t1_eff"), get("contact"), dt
-        )
+        tracking_errors(get("q_m"), get("q_s"), get("t_h"), get("t_e"), t1, get("contact"), dt)
     )
     out["t_h_est_rmse"] = rms(get("t_h_hat") - get("t_h"))
     out["t_e_est_rmse"] = rms(get("t_e_hat") - get("t_e"))
@@ -694,6 +798,14 @@ def _compute(
     out["stable"] = bool(
         out["finite"] and out["excursion"] < MAX_EXCURSION and out["osc_rms"] < osc_threshold
     )
+    out["saturation"] = saturation(
+        get("t_m_cmd"),
+        get("t_s_cmd"),
+        scenario.master_device.torque_limit,
+        scenario.slave_device.torque_limit,
+    )
+    out["admissible"] = bool(out["stable"] and out["saturation"] <= MAX_SATURATION)
+    out["benchmark_score"] = benchmark_score(out)
     by_obs: dict[str, float] = {}
     for obs, (m_name, a_name, v_name, settings, sign) in _PE_OBSERVERS.items():
         eps = getattr(scenario, settings).eps

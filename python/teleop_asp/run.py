@@ -303,10 +303,11 @@ class Run:
             ``tau_abs_err_mean``, ``master_param_rel_err``, ``slave_param_rel_err``,
             ``vim_param_rel_err``), effort and chattering (``effort``, ``effort_m``,
             ``effort_s``, ``chattering``, ``chattering_m``, ``chattering_s``), stability
-            (``max_abs_q``, ``osc_rms``, ``finite``, ``stable``), excitation
-            (``pe_min_eig``, ``pe_min_eig_by_observer``, ``pe_excited_fraction``),
-            ``counters`` and ``fault``
-            (:attr:`fault`).
+            (``max_abs_q``, ``osc_rms``, ``finite``, ``stable``), the benchmark's
+            (``drag_free``, ``saturation``, ``admissible``, ``benchmark_score``),
+            excitation (``pe_min_eig``, ``pe_min_eig_by_observer``,
+            ``pe_excited_fraction``), ``counters`` and ``fault`` (:attr:`fault`). The
+            ticks after a fault are scored too (docs/metrics.md).
 
         Raises
         ------
