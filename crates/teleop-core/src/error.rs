@@ -159,6 +159,15 @@ impl fmt::Display for Error {
 
 impl std::error::Error for Error {}
 
+/// For tests: the field a configuration error names (anything else panics).
+#[cfg(test)]
+pub(crate) fn field_of<T: core::fmt::Debug>(r: Result<T>) -> String {
+    match r {
+        Err(Error::Config { field, .. }) => field,
+        other => panic!("expected a config error, got {other:?}"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

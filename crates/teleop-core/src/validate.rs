@@ -207,14 +207,8 @@ pub fn psd<R: Dim, C: Dim, S: RawStorage<f64, R, C>>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::field_of;
     use nalgebra::Matrix2;
-
-    fn field_of(r: Result<()>) -> String {
-        match r {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        }
-    }
 
     #[test]
     fn finite_refuses_nan_and_inf() {

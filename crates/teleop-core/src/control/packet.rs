@@ -199,8 +199,11 @@ impl Sequenced for ForwardPacket {
         self.seq
     }
 
+    /// What [`ForwardPacket::check`] tests, without building an error (no allocation:
+    /// a receiver runs it every tick).
     fn valid(&self, aux: bool) -> bool {
-        self.plausible(aux)
+        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
+        plausible(self.q) && plausible(self.qd) && self.sent.is_finite() && aux_ok
     }
 
     fn corrupted(&self, draw: u64) -> Self {
@@ -216,17 +219,10 @@ impl Sequenced for ForwardPacket {
 }
 
 impl ForwardPacket {
-    /// What [`ForwardPacket::check`] tests, without building an error (no allocation:
-    /// a receiver runs it every tick).
-    fn plausible(&self, aux: bool) -> bool {
-        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
-        plausible(self.q) && plausible(self.qd) && self.sent.is_finite() && aux_ok
-    }
-
     /// Refuse a packet whose `q`, `qd` or `sent` is not finite or beyond [`PACKET_MAX`]
     /// (and, with `aux`, any of its `aux` values): an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        if self.plausible(aux) {
+        if self.valid(aux) {
             Ok(())
         } else {
             Err(Error::input(
@@ -281,8 +277,20 @@ impl Sequenced for FeedbackPacket {
         self.seq
     }
 
+    /// What [`FeedbackPacket::check`] tests, without building an error.
     fn valid(&self, aux: bool) -> bool {
-        self.plausible(aux)
+        let echo_ok = self
+            .echo
+            .is_none_or(|e| plausible(e.q) && e.sent.is_finite());
+        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
+        plausible(self.q)
+            && plausible(self.qd)
+            && plausible(self.t_e)
+            && plausible(self.torque)
+            && self.impulse.abs() <= IMPULSE_MAX
+            && self.sent.is_finite()
+            && echo_ok
+            && aux_ok
     }
 
     fn corrupted(&self, draw: u64) -> Self {
@@ -304,27 +312,11 @@ impl Sequenced for FeedbackPacket {
 }
 
 impl FeedbackPacket {
-    /// What [`FeedbackPacket::check`] tests, without building an error.
-    fn plausible(&self, aux: bool) -> bool {
-        let echo_ok = self
-            .echo
-            .is_none_or(|e| plausible(e.q) && e.sent.is_finite());
-        let aux_ok = !aux || self.aux.iter().all(|&a| plausible(a));
-        plausible(self.q)
-            && plausible(self.qd)
-            && plausible(self.t_e)
-            && plausible(self.torque)
-            && self.impulse.abs() <= IMPULSE_MAX
-            && self.sent.is_finite()
-            && echo_ok
-            && aux_ok
-    }
-
     /// Refuse a packet holding a non-finite value, or one beyond [`PACKET_MAX`], in `q`,
     /// `qd`, `t_e`, `torque`, `sent` or its echo (and, with `aux`, in `aux`), or an
     /// `impulse` beyond [`IMPULSE_MAX`]: an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        if self.plausible(aux) {
+        if self.valid(aux) {
             Ok(())
         } else {
             Err(Error::input(

@@ -648,6 +648,7 @@ impl AnyDelayObserver {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::field_of;
 
     /// `y_k = u_{k−d}` for a 0.2 Hz sine of 0.3 rad, delay `d` ticks, a little
     /// deterministic "noise".
@@ -851,10 +852,7 @@ mod tests {
 
     #[test]
     fn invalid_settings_name_the_field() {
-        let field = |s: &DelayObserverSettings| match AnyDelayObserver::new(s) {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        };
+        let field = |s: &DelayObserverSettings| field_of(AnyDelayObserver::new(s));
         let mut s = DelayObserverSettings::new(11);
         assert_eq!(field(&s), "order");
         s = DelayObserverSettings::new(2);

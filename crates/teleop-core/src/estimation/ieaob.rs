@@ -256,16 +256,7 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
     h: SMatrix<f64, N, S>,
     jump: Option<JumpSettings>,
     learn_gate: Option<f64>,
-    holding: bool,
-    x: SVector<f64, S>,
-    p: SMatrix<f64, S, S>,
-    g_pos: SVector<f64, N>,
-    g_neg: SVector<f64, N>,
-    hold: [u32; N],
-    detections: u64,
-    skipped: u64,
-    held: u64,
-    nis: f64,
+    st: FilterState<N, S>,
     x0: SVector<f64, S>,
     p0: SMatrix<f64, S, S>,
     recoveries: u64,
@@ -365,16 +356,18 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             h,
             jump,
             learn_gate,
-            holding: false,
-            x: x0,
-            p: p0,
-            g_pos: SVector::zeros(),
-            g_neg: SVector::zeros(),
-            hold: [0; N],
-            detections: 0,
-            skipped: 0,
-            held: 0,
-            nis: 0.0,
+            st: FilterState {
+                x: x0,
+                p: p0,
+                g_pos: SVector::zeros(),
+                g_neg: SVector::zeros(),
+                hold: [0; N],
+                detections: 0,
+                skipped: 0,
+                held: 0,
+                holding: false,
+                nis: 0.0,
+            },
             x0,
             p0,
             recoveries: 0,
@@ -489,7 +482,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         p: &SMatrix<f64, S, S>,
         u: &SVector<f64, N>,
     ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
-        self.predict_in(x, p, u, self.holding, self.dt)
+        self.predict_in(x, p, u, self.st.holding, self.dt)
     }
 
     /// [`Ieaob::predict`] over `span` seconds (a whole number of ticks) with the process
@@ -570,10 +563,10 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         let (x_new, p_new) = self.predict_in(&fused.x, &fused.p, u, fused.holding, self.dt)?;
         check_finite(&x_new, &p_new)?;
         self.commit(fused);
-        self.x = x_new;
-        self.p = p_new;
+        self.st.x = x_new;
+        self.st.p = p_new;
         self.check_health();
-        Ok(&self.x)
+        Ok(&self.st.x)
     }
 
     /// The first half of [`Ieaob::step`]: fuse the measurement `y` of this tick (and run
@@ -596,7 +589,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     ) -> Result<&SVector<f64, S>> {
         let fused = self.fuse(y, hold_parameters)?;
         self.commit(fused);
-        Ok(&self.x)
+        Ok(&self.st.x)
     }
 
     /// The second half of [`Ieaob::step`]: propagate `(X̂, P)` over one tick with the
@@ -614,32 +607,24 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             return Err(Error::input("ticks", "must be >= 1"));
         }
         let span = self.dt * f64::from(ticks);
-        let (x_new, p_new) = self.predict_in(&self.x, &self.p, u, self.holding, span)?;
+        let (x_new, p_new) = self.predict_in(&self.st.x, &self.st.p, u, self.st.holding, span)?;
         check_finite(&x_new, &p_new)?;
-        self.x = x_new;
-        self.p = p_new;
-        Ok(&self.x)
+        self.st.x = x_new;
+        self.st.p = p_new;
+        Ok(&self.st.x)
     }
 
     /// The acceleration `q̈` of the observer's model (row 2 of (22a)) at its current
     /// estimate with torque `u`: what Theorem 1's `F23` is evaluated with.
     pub fn acceleration(&self, u: &SVector<f64, N>) -> Result<SVector<f64, N>> {
-        Ok(self.dynamics(&self.x, u)?.a)
+        Ok(self.dynamics(&self.st.x, u)?.a)
     }
 
-    fn fuse(&self, y: &SVector<f64, N>, hold_parameters: bool) -> Result<Fused<N, S>> {
-        let mut st = Fused {
-            x: self.x,
-            p: self.p,
-            g_pos: self.g_pos,
-            g_neg: self.g_neg,
-            hold: self.hold,
-            detections: self.detections,
-            skipped: self.skipped,
-            held: self.held,
+    fn fuse(&self, y: &SVector<f64, N>, hold_parameters: bool) -> Result<FilterState<N, S>> {
+        let mut st = FilterState {
             // A skipped measurement keeps the regime it was in.
-            holding: self.holding || hold_parameters,
-            nis: self.nis,
+            holding: self.st.holding || hold_parameters,
+            ..self.st
         };
         let fused = y.iter().all(|v| v.is_finite());
         let mut e = SVector::<f64, N>::zeros();
@@ -704,17 +689,8 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         Ok(st)
     }
 
-    fn commit(&mut self, st: Fused<N, S>) {
-        self.x = st.x;
-        self.p = st.p;
-        self.g_pos = st.g_pos;
-        self.g_neg = st.g_neg;
-        self.hold = st.hold;
-        self.detections = st.detections;
-        self.skipped = st.skipped;
-        self.held = st.held;
-        self.holding = st.holding;
-        self.nis = st.nis;
+    fn commit(&mut self, st: FilterState<N, S>) {
+        self.st = st;
     }
 
     /// Check the estimator's health: `X̂` and `P` finite, `P` symmetric (to
@@ -730,15 +706,15 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     }
 
     fn health(&self) -> Option<HealthFault> {
-        if health::non_finite(&self.x, &self.p) {
+        if health::non_finite(&self.st.x, &self.st.p) {
             return Some(HealthFault::NonFinite);
         }
         for i in 0..S {
-            if self.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
+            if self.st.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
                 return Some(HealthFault::Unbounded);
             }
         }
-        health::shape_fault(&self.p)
+        health::shape_fault(&self.st.p)
     }
 
     /// The documented recovery from a health fault or a failed update: `P ← P₀` (the
@@ -747,17 +723,17 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     /// projected into the model's valid set, the jump detector's statistics cleared.
     /// Counted in [`Ieaob::recoveries`].
     pub fn recover(&mut self) {
-        self.p = self.p0;
-        for (v, v0) in self.x.iter_mut().zip(self.x0.iter()) {
+        self.st.p = self.p0;
+        for (v, v0) in self.st.x.iter_mut().zip(self.x0.iter()) {
             if !v.is_finite() {
                 *v = *v0;
             }
         }
-        let mut th: SVector<f64, P> = self.x.fixed_rows::<P>(Self::THETA).into_owned();
+        let mut th: SVector<f64, P> = self.st.x.fixed_rows::<P>(Self::THETA).into_owned();
         self.model.project(&mut th);
-        self.x.fixed_rows_mut::<P>(Self::THETA).copy_from(&th);
-        self.g_pos = SVector::zeros();
-        self.g_neg = SVector::zeros();
+        self.st.x.fixed_rows_mut::<P>(Self::THETA).copy_from(&th);
+        self.st.g_pos = SVector::zeros();
+        self.st.g_neg = SVector::zeros();
         self.recoveries += 1;
     }
 
@@ -772,8 +748,8 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             for &i in &[j, Self::QD + j] {
                 for k in 0..S {
                     if k != i {
-                        self.p[(i, k)] = 0.0;
-                        self.p[(k, i)] = 0.0;
+                        self.st.p[(i, k)] = 0.0;
+                        self.st.p[(k, i)] = 0.0;
                     }
                 }
             }
@@ -781,9 +757,9 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             // take the re-acquisition for a runaway covariance.
             let nu2 = nu[j] * nu[j];
             let cap = |i: usize| 1e-2 * HEALTH_GROWTH * self.p0[(i, i)];
-            self.p[(j, j)] = (self.p0[(j, j)] + nu2).min(cap(j));
+            self.st.p[(j, j)] = (self.p0[(j, j)] + nu2).min(cap(j));
             let qd = Self::QD + j;
-            self.p[(qd, qd)] = (self.p0[(qd, qd)] + nu2 / (self.dt * self.dt)).min(cap(qd));
+            self.st.p[(qd, qd)] = (self.p0[(qd, qd)] + nu2 / (self.dt * self.dt)).min(cap(qd));
         }
         self.recoveries += 1;
     }
@@ -801,29 +777,29 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     /// The state estimate `X̂` (after the last [`Ieaob::step`], the prediction for the
     /// next tick).
     pub fn x(&self) -> &SVector<f64, S> {
-        &self.x
+        &self.st.x
     }
 
     /// Its covariance `P` (symmetric).
     pub fn p(&self) -> &SMatrix<f64, S, S> {
-        &self.p
+        &self.st.p
     }
 
     /// How many measurements were skipped as non-finite.
     pub fn skipped(&self) -> u64 {
-        self.skipped
+        self.st.skipped
     }
 
     /// How many measurement updates held the parameters (see
     /// [`IeaobSettings::learn_gate`]).
     pub fn held(&self) -> u64 {
-        self.held
+        self.st.held
     }
 
     /// Whether the last update held the parameters (and the propagation uses
     /// [`IeaobSettings::contact_q_t`]).
     pub fn holding(&self) -> bool {
-        self.holding
+        self.st.holding
     }
 
     /// The learning gate, N·m, `None` when parameters are always learnt.
@@ -833,17 +809,17 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
 
     /// How many times the force-jump detector fired (all joints).
     pub fn detections(&self) -> u64 {
-        self.detections
+        self.st.detections
     }
 
     /// The detector's statistics `(g⁺, g⁻)`, one entry per joint.
     pub fn cusum(&self) -> (&SVector<f64, N>, &SVector<f64, N>) {
-        (&self.g_pos, &self.g_neg)
+        (&self.st.g_pos, &self.st.g_neg)
     }
 
     /// Normalised innovation squared of the last fused measurement (0 before any).
     pub fn nis(&self) -> f64 {
-        self.nis
+        self.st.nis
     }
 
     /// The side (sign of `T_ext`).
@@ -939,8 +915,10 @@ fn congruence_top<const N: usize, const S: usize>(
     b
 }
 
-/// The observer's state after a measurement update, before it is committed.
-struct Fused<const N: usize, const S: usize> {
+/// What an observer's ticks change: the estimate, its covariance, the jump detector and the
+/// counts; `fuse` builds the next one, which `commit` makes the observer's.
+#[derive(Debug, Clone, Copy)]
+struct FilterState<const N: usize, const S: usize> {
     x: SVector<f64, S>,
     p: SMatrix<f64, S, S>,
     g_pos: SVector<f64, N>,
@@ -970,6 +948,7 @@ fn check_finite<const S: usize>(x: &SVector<f64, S>, p: &SMatrix<f64, S, S>) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::field_of;
     use nalgebra::{Vector1, Vector6};
 
     fn slave() -> PhantomJoint1Ieaob {
@@ -1080,13 +1059,6 @@ mod tests {
         assert_eq!(o.held(), 0);
     }
 
-    fn field_of<T: fmt::Debug>(r: Result<T>) -> String {
-        match r {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        }
-    }
-
     #[test]
     fn side_parses_and_signs() {
         assert_eq!("master".parse::<Side>().unwrap().sign(), 1.0);
@@ -1148,13 +1120,13 @@ mod tests {
             (|p| p[(2, 3)] = f64::NAN, HealthFault::NonFinite),
         ];
         for (i, (spoil, fault)) in cases.into_iter().enumerate() {
-            obs.x[4] = 2.0e-3;
-            obs.x[2] = -1.0; // an inertia below the floor, projected back
-            spoil(&mut obs.p);
+            obs.st.x[4] = 2.0e-3;
+            obs.st.x[2] = -1.0; // an inertia below the floor, projected back
+            spoil(&mut obs.st.p);
             assert_eq!(obs.check_health(), Some(fault));
-            assert_eq!(obs.p, p0);
-            assert_eq!(obs.x[4], 2.0e-3, "the estimate is kept");
-            assert!(obs.x[2] >= obs.model().m_min());
+            assert_eq!(obs.st.p, p0);
+            assert_eq!(obs.st.x[4], 2.0e-3, "the estimate is kept");
+            assert!(obs.st.x[2] >= obs.model().m_min());
             assert_eq!(obs.recoveries(), i as u64 + 1);
             assert_eq!(obs.check_health(), None);
         }
@@ -1165,7 +1137,7 @@ mod tests {
         let mut obs = slave();
         let y = Vector1::new(0.1);
         obs.reacquire(&y);
-        assert_eq!(obs.p[(0, 1)], 0.0);
+        assert_eq!(obs.st.p[(0, 1)], 0.0);
         obs.update(&y).unwrap();
         assert!((obs.x()[0] - 0.1).abs() < 1e-3, "{}", obs.x()[0]);
         assert!(obs.p().cholesky().is_some());
@@ -1251,7 +1223,7 @@ mod tests {
         assert!(obs.x().iter().all(|v| v.abs() < 1.0), "{:?}", obs.x());
         // A covariance spoilt behind its back is recovered from by the next step.
         assert_eq!(obs.recoveries(), 0);
-        obs.p[(5, 5)] = 1e150;
+        obs.st.p[(5, 5)] = 1e150;
         obs.step(&Vector1::new(0.0), &Vector1::new(0.0)).unwrap();
         assert_eq!(obs.recoveries(), 1);
         assert!(obs.p().iter().all(|v| v.is_finite()) && obs.p()[(5, 5)] < 1.0);

@@ -711,6 +711,7 @@ impl<T: Sequenced> Channel<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::field_of;
     use crate::sim::rng::{STREAM_FEEDBACK, STREAM_FORWARD};
 
     #[derive(Debug, Clone, Copy, PartialEq)]
@@ -746,13 +747,6 @@ mod tests {
 
     fn channel(s: &ChannelSettings, seed: u64) -> Channel<Pkt> {
         Channel::new(s, DT, Rng::new(seed, STREAM_FORWARD), "forward").unwrap()
-    }
-
-    fn field_of<T: core::fmt::Debug>(r: Result<T>) -> String {
-        match r {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        }
     }
 
     /// Receives far in the future so every packet in flight arrives.

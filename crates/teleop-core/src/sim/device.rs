@@ -198,6 +198,7 @@ impl Device {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::field_of;
     use crate::sim::rng::STREAM_SLAVE_ENCODER;
 
     const DT: f64 = 1e-3;
@@ -208,13 +209,6 @@ mod tests {
 
     fn no_ext(_: f64, _: f64, _: f64) -> f64 {
         0.0
-    }
-
-    fn field_of<T: core::fmt::Debug>(r: Result<T>) -> String {
-        match r {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        }
     }
 
     #[test]

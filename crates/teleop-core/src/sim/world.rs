@@ -77,22 +77,7 @@ impl Intent {
                 phase,
                 offset,
             } => offset + amplitude * (core::f64::consts::TAU * t / period + phase).sin(),
-            Intent::Waypoints { times, positions } => match waypoint_segment(times, t) {
-                Segment::Before => positions.first().copied().unwrap_or(f64::NAN),
-                Segment::After => positions.last().copied().unwrap_or(f64::NAN),
-                Segment::Inside(i) => {
-                    let (Some(&t0), Some(&t1), Some(&p0), Some(&p1)) = (
-                        times.get(i),
-                        times.get(i + 1),
-                        positions.get(i),
-                        positions.get(i + 1),
-                    ) else {
-                        return f64::NAN;
-                    };
-                    let s = (t - t0) / (t1 - t0);
-                    p0 + (p1 - p0) * s * s * (3.0 - 2.0 * s)
-                }
-            },
+            Intent::Waypoints { times, positions } => waypoint_state(times, positions, t).0,
             Intent::Trace { dt, positions } => match trace_segment(*dt, positions.len(), t) {
                 TraceAt::Empty => f64::NAN,
                 TraceAt::First => positions.first().copied().unwrap_or(f64::NAN),
@@ -109,25 +94,7 @@ impl Intent {
     /// one search of the waypoints (the operator evaluates both at every substep).
     pub fn state(&self, t: f64) -> (f64, f64) {
         match self {
-            Intent::Waypoints { times, positions } => match waypoint_segment(times, t) {
-                Segment::Before => (positions.first().copied().unwrap_or(f64::NAN), 0.0),
-                Segment::After => (positions.last().copied().unwrap_or(f64::NAN), 0.0),
-                Segment::Inside(i) => {
-                    let (Some(&t0), Some(&t1), Some(&p0), Some(&p1)) = (
-                        times.get(i),
-                        times.get(i + 1),
-                        positions.get(i),
-                        positions.get(i + 1),
-                    ) else {
-                        return (f64::NAN, f64::NAN);
-                    };
-                    let s = (t - t0) / (t1 - t0);
-                    (
-                        p0 + (p1 - p0) * s * s * (3.0 - 2.0 * s),
-                        (p1 - p0) * 6.0 * s * (1.0 - s) / (t1 - t0),
-                    )
-                }
-            },
+            Intent::Waypoints { times, positions } => waypoint_state(times, positions, t),
             _ => (self.position(t), self.velocity(t)),
         }
     }
@@ -144,21 +111,7 @@ impl Intent {
                 let w = core::f64::consts::TAU / period;
                 amplitude * w * (w * t + phase).cos()
             }
-            Intent::Waypoints { times, positions } => match waypoint_segment(times, t) {
-                Segment::Before | Segment::After => 0.0,
-                Segment::Inside(i) => {
-                    let (Some(&t0), Some(&t1), Some(&p0), Some(&p1)) = (
-                        times.get(i),
-                        times.get(i + 1),
-                        positions.get(i),
-                        positions.get(i + 1),
-                    ) else {
-                        return f64::NAN;
-                    };
-                    let s = (t - t0) / (t1 - t0);
-                    (p1 - p0) * 6.0 * s * (1.0 - s) / (t1 - t0)
-                }
-            },
+            Intent::Waypoints { times, positions } => waypoint_state(times, positions, t).1,
             Intent::Trace { dt, positions } => match trace_segment(*dt, positions.len(), t) {
                 TraceAt::Empty => f64::NAN,
                 TraceAt::First | TraceAt::Last => 0.0,
@@ -210,6 +163,31 @@ impl Intent {
                 validate::positive(&join(prefix, "dt"), *dt)?;
                 finite_list(&join(prefix, "positions"), positions)
             }
+        }
+    }
+}
+
+/// `(position, velocity)` of rest-to-rest moves through `(times, positions)` at `t`: a
+/// smoothstep between neighbouring waypoints, held before the first and after the last
+/// (`NaN` for an empty, invalid intent).
+fn waypoint_state(times: &[f64], positions: &[f64], t: f64) -> (f64, f64) {
+    match waypoint_segment(times, t) {
+        Segment::Before => (positions.first().copied().unwrap_or(f64::NAN), 0.0),
+        Segment::After => (positions.last().copied().unwrap_or(f64::NAN), 0.0),
+        Segment::Inside(i) => {
+            let (Some(&t0), Some(&t1), Some(&p0), Some(&p1)) = (
+                times.get(i),
+                times.get(i + 1),
+                positions.get(i),
+                positions.get(i + 1),
+            ) else {
+                return (f64::NAN, f64::NAN);
+            };
+            let s = (t - t0) / (t1 - t0);
+            (
+                p0 + (p1 - p0) * s * s * (3.0 - 2.0 * s),
+                (p1 - p0) * 6.0 * s * (1.0 - s) / (t1 - t0),
+            )
         }
     }
 }
@@ -342,13 +320,7 @@ impl Wall {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn field_of(r: Result<()>) -> String {
-        match r {
-            Err(Error::Config { field, .. }) => field,
-            other => panic!("expected a config error, got {other:?}"),
-        }
-    }
+    use crate::error::field_of;
 
     /// The central difference of the position and the analytic velocity agree.
     fn check_velocity(intent: &Intent, t0: f64, t1: f64, tol: f64) {

@@ -228,7 +228,7 @@ fn the_master_holds_the_freshest_packet_and_refuses_bad_ones() {
     // An older packet is ignored: the wave held is still 0.1.
     m.step(0.0, Some(&fb(3, -0.1))).unwrap();
     assert_eq!(m.held().map(|h| h.seq), Some(5));
-    assert_eq!(m.receiver().out(), 0.1);
+    assert_eq!(m.end().receiver().out(), 0.1);
     let mut bad = fb(9, 0.0);
     bad.aux[2] = f64::NAN;
     m.step(0.0, Some(&bad)).unwrap();
@@ -267,7 +267,7 @@ fn the_slave_echoes_and_sends_its_impulse_and_energies() {
     assert_eq!(p2.echo.map(|e| e.seq), Some(4));
     assert!((p2.impulse - t1 * DT).abs() < 1e-18);
     assert_eq!(p2.aux[3], p2.torque);
-    assert!((p2.aux[2] - sl.sender().energy()).abs() < 1e-18);
+    assert!((p2.aux[2] - sl.end().sender().energy()).abs() < 1e-18);
 }
 /// The wave ends of `sys`.
 fn ends(sys: &System) -> (&WaveMaster, &WaveSlave) {
@@ -283,8 +283,8 @@ fn run_passive(s: &Scenario) -> (Run, f64) {
     let mut worst = f64::INFINITY;
     let r = run(s, |sys| {
         let (m, s) = ends(sys);
-        let slack = (m.sender().energy() - s.receiver().energy())
-            .min(s.sender().energy() - m.receiver().energy());
+        let slack = (m.end().sender().energy() - s.end().receiver().energy())
+            .min(s.end().sender().energy() - m.end().receiver().energy());
         worst = worst.min(slack);
     });
     (r, worst)

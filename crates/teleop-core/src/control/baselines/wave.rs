@@ -319,43 +319,42 @@ fn held_wave(sent: f64, aux: &[f64; 4]) -> HeldWave {
 pub struct WaveMaster {
     link: LinkEnd<FeedbackPacket, MasterOutputs>,
     b: f64,
-    joint: ObservedJoint,
-    sender: WaveSender,
-    receiver: WaveReceiver,
+    end: WaveEnd,
     q0: f64,
     impulse: f64,
 }
 
-/// What both ends build from the settings: the side's observed joint, the sender and the
-/// receiver, after checking `common` and `settings` (errors name `"common.…"` or
-/// `"wave.…"`).
-fn end(
-    settings: &WaveSettings,
-    common: &Common,
-    side: SideModel,
-) -> Result<(ObservedJoint, WaveSender, WaveReceiver)> {
-    common.validate("common")?;
-    settings.validate_for("wave", common.dt)?;
-    Ok((
-        ObservedJoint::new(&settings.observer, &side, common.dt, "wave.observer")?,
-        WaveSender::new(common.dt),
-        WaveReceiver::new(settings, common.dt),
-    ))
+/// What both ends of the wave-variable baseline hold: the side's observed joint, the
+/// sender of the outgoing wave (`u` at the master, `v` at the slave) and the receiver of
+/// the incoming one.
+#[derive(Debug, Clone)]
+pub struct WaveEnd {
+    joint: ObservedJoint,
+    sender: WaveSender,
+    receiver: WaveReceiver,
 }
 
-impl WaveMaster {
-    /// Build the master end; errors name `"common.…"` or `"wave.…"`.
-    pub fn new(settings: &WaveSettings, common: &Common) -> Result<Self> {
-        let (joint, sender, receiver) = end(settings, common, common.master())?;
+impl WaveEnd {
+    /// Build one end from the settings, after checking `common` and `settings` (errors
+    /// name `"common.…"` or `"wave.…"`).
+    fn new(settings: &WaveSettings, common: &Common, side: SideModel) -> Result<Self> {
+        common.validate("common")?;
+        settings.validate_for("wave", common.dt)?;
         Ok(Self {
-            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
-            b: settings.b,
-            joint,
-            sender,
-            receiver,
-            q0: f64::NAN,
-            impulse: 0.0,
+            joint: ObservedJoint::new(&settings.observer, &side, common.dt, "wave.observer")?,
+            sender: WaveSender::new(common.dt),
+            receiver: WaveReceiver::new(settings, common.dt),
         })
+    }
+
+    /// This tick's estimates `(q̂, q̂̇, d̂)` from the reading `y`, and the incoming wave
+    /// from the packet held (its send time and aux slots), if any.
+    fn read(&mut self, y: f64, held: Option<(f64, [f64; 4])>) -> ((f64, f64, f64), f64) {
+        let estimates = self.joint.read(y);
+        let wave = self
+            .receiver
+            .step(held.map(|(sent, aux)| held_wave(sent, &aux)));
+        (estimates, wave)
     }
 
     /// The joint observer.
@@ -363,14 +362,33 @@ impl WaveMaster {
         self.joint.observer()
     }
 
-    /// The receiver of the returning wave `v`.
+    /// The receiver of the incoming wave.
     pub fn receiver(&self) -> &WaveReceiver {
         &self.receiver
     }
 
-    /// The sender of `u`.
+    /// The sender of the outgoing wave.
     pub fn sender(&self) -> &WaveSender {
         &self.sender
+    }
+}
+
+impl WaveMaster {
+    /// Build the master end; errors name `"common.…"` or `"wave.…"`.
+    pub fn new(settings: &WaveSettings, common: &Common) -> Result<Self> {
+        let end = WaveEnd::new(settings, common, common.master())?;
+        Ok(Self {
+            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
+            b: settings.b,
+            end,
+            q0: f64::NAN,
+            impulse: 0.0,
+        })
+    }
+
+    /// Its joint observer, the sender of `u` and the receiver of the returning wave `v`.
+    pub fn end(&self) -> &WaveEnd {
+        &self.end
     }
 }
 
@@ -390,14 +408,11 @@ impl Controller for WaveMaster {
     /// Slotine send wave integrals so that position, not only velocity, gets across).
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, true);
-        let (q, qd, d) = self.joint.read(y);
-        let v = self
-            .receiver
-            .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
+        let ((q, qd, d), v) = self.end.read(y, self.link.held.map(|h| (h.sent, h.aux)));
         let (tau, u) = wave_master_force(self.b, qd, v);
         // The channel resists the master with τ_m: the motor applies −τ_m.
-        let torque = self.joint.apply(-tau, "wave master")?;
-        let a = self.sender.send(u);
+        let torque = self.end.joint.apply(-tau, "wave master")?;
+        let a = self.end.sender.send(u);
         if self.q0.is_nan() {
             self.q0 = q;
         }
@@ -428,9 +443,7 @@ pub struct WaveSlave {
     b: f64,
     k_p: f64,
     k_v: f64,
-    joint: ObservedJoint,
-    sender: WaveSender,
-    receiver: WaveReceiver,
+    end: WaveEnd,
     q_sd: f64,
     impulse: f64,
 }
@@ -439,33 +452,21 @@ impl WaveSlave {
     /// Build the slave end (the servo's gains are `common.gains`' `K_p`, `K_v`); errors
     /// name `"common.…"` or `"wave.…"`.
     pub fn new(settings: &WaveSettings, common: &Common) -> Result<Self> {
-        let (joint, sender, receiver) = end(settings, common, common.slave())?;
+        let end = WaveEnd::new(settings, common, common.slave())?;
         Ok(Self {
             link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             b: settings.b,
             k_p: common.gains.k_p,
             k_v: common.gains.k_v,
-            joint,
-            sender,
-            receiver,
+            end,
             q_sd: f64::NAN,
             impulse: 0.0,
         })
     }
 
-    /// The joint observer.
-    pub fn observer(&self) -> &JointObserver {
-        self.joint.observer()
-    }
-
-    /// The receiver of the incoming wave `u`.
-    pub fn receiver(&self) -> &WaveReceiver {
-        &self.receiver
-    }
-
-    /// The sender of `v`.
-    pub fn sender(&self) -> &WaveSender {
-        &self.sender
+    /// Its joint observer, the sender of `v` and the receiver of the incoming wave `u`.
+    pub fn end(&self) -> &WaveEnd {
+        &self.end
     }
 }
 
@@ -479,16 +480,13 @@ impl Controller for WaveSlave {
     /// packet the wave is 0 and the servo holds where the slave started.
     fn step(&mut self, y: f64, packet: Option<&ForwardPacket>) -> Result<(f64, FeedbackPacket)> {
         self.link.receive(packet, true);
-        let (q, qd, d) = self.joint.read(y);
+        let ((q, qd, d), u) = self.end.read(y, self.link.held.map(|h| (h.sent, h.aux)));
         if self.q_sd.is_nan() {
             self.q_sd = q;
         }
-        let u = self
-            .receiver
-            .step(self.link.held.map(|h| held_wave(h.sent, &h.aux)));
         let (tau, qd_sd, v) = wave_decode_slave(self.b, self.k_p, self.k_v, u, self.q_sd, q, qd);
-        let torque = self.joint.apply(tau, "wave slave")?;
-        let a = self.sender.send(v);
+        let torque = self.end.joint.apply(tau, "wave slave")?;
+        let a = self.end.sender.send(v);
         let t_e = -d;
         self.link.out = SlaveOutputs {
             q_hat: q,
