@@ -41,6 +41,7 @@ from .scenario import (
     Vim,
     Wall,
 )
+from .tuning import tune, tune_all
 
 __version__: str = _version("teleop-asp")  # single source: [workspace.package] version
 
@@ -84,4 +85,6 @@ __all__ = [
     "runs",
     "scenarios",
     "stiffness_sweep",
+    "tune",
+    "tune_all",
 ]

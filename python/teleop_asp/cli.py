@@ -73,9 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
         "against the truth.",
     )
     from .experiment import add_compare_parsers, add_parser
+    from .tuning import add_tune_parser
 
     add_parser(sub)
     add_compare_parsers(sub)
+    add_tune_parser(sub)
     return parser
 
 
@@ -90,9 +92,9 @@ def _os_message(exc: OSError) -> str:
     return str(exc) or type(exc).__name__
 
 
-def _missing_matplotlib(exc: ImportError) -> bool:
+def _missing(exc: ImportError, package: str) -> bool:
     cause = exc.__cause__ if isinstance(exc.__cause__, ImportError) else exc
-    return (cause.name or "").partition(".")[0] == "matplotlib"
+    return (cause.name or "").partition(".")[0] == package
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -122,7 +124,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:
         return _fail(_os_message(exc))
     except ImportError as exc:
-        if not _missing_matplotlib(exc):
+        if _missing(exc, "optuna"):
+            return _fail(str(exc))
+        if not _missing(exc, "matplotlib"):
             raise
         return _fail(f"{exc}, or pass --no-plots")
     except KeyboardInterrupt:
@@ -136,12 +140,14 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return demo(args)
     from . import experiment
+    from .tuning import tune_command
 
     command = {
         "run": experiment.run_command,
         "compare": experiment.compare_command,
         "sweep": experiment.sweep_command,
         "reproduce": experiment.reproduce_command,
+        "tune": tune_command,
     }[args.command]
     return command(args)
 

@@ -19,7 +19,7 @@ from .errors import InputError
 from .metrics import A1_CONTROLLERS, A1_ONLY, delayed_by_age
 from .scenario import Device, Scenario
 
-__all__ = ["FIGURES", "NEEDED", "plot_run", "plot_sweep"]
+__all__ = ["FIGURES", "NEEDED", "plot_convergence", "plot_run", "plot_sweep"]
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -44,9 +44,7 @@ def _matplotlib() -> tuple[Any, Any]:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
     except ImportError as exc:
-        raise ImportError(
-            'plotting needs matplotlib: pip install "teleop-asp[plot]"'
-        ) from exc
+        raise ImportError('plotting needs matplotlib: pip install "teleop-asp[plot]"') from exc
     return Figure, FigureCanvasAgg
 
 
@@ -239,6 +237,57 @@ def plot_sweep(sweep: Mapping[str, Any], path: str | Path, *, dpi: int = 120) ->
     FigureCanvasAgg(fig)
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=dpi)
+    fig.clear()
+    return p
+
+
+def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
+    """The convergence of a tuning study: each trial's objective and the best so far.
+
+    Parameters
+    ----------
+    result : teleop_asp.tuning.TuneResult
+        The study.
+    path : str or Path
+        The PNG file.
+    dpi : int, optional
+        Resolution.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    """
+    Figure, FigureCanvasAgg = _matplotlib()
+    values = np.asarray(result.values, dtype=np.float64)
+    best = np.asarray(result.best_so_far(), dtype=np.float64)
+    trial = np.arange(values.size)
+    fig = Figure(figsize=(8.0, 4.0), layout="constrained")
+    ax = fig.subplots()
+    ok = np.isfinite(values)
+    ax.plot(trial[ok], values[ok], ".", color="0.6", label="trial (admissible)")
+    ax.plot(trial, np.where(np.isfinite(best), best, np.nan), color="C3", label="best so far")
+    n_start = len(result.start_points)
+    ax.axvline(n_start - 0.5, color="k", linewidth=0.8, linestyle=":")
+    ax.text(n_start, ax.get_ylim()[1], " enqueued start points | sampled", va="top", fontsize=8)
+    ax.axvline((1.0 - 0.25) * values.size - 0.5, color="0.4", linewidth=0.8, linestyle="--")
+    ax.set_yscale("log")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("objective: mean benchmark score")
+    inadmissible = int(np.count_nonzero(~ok))
+    ax.set_title(
+        f"tuning {result.controller}: {values.size} trials, {inadmissible} inadmissible "
+        f"(not drawn), seeds {result.seeds}"
+    )
+    ax.legend(loc="best", fontsize="small")
+    ax.grid(True, alpha=0.3)
+    FigureCanvasAgg(fig)
+    p = Path(path)
     fig.savefig(p, dpi=dpi)
     fig.clear()
     return p

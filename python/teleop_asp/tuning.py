@@ -1,0 +1,557 @@
+"""One tuning protocol for every controller (docs/tuning.md).
+
+Each controller declares its tunable settings once (:data:`SPACES`: dotted paths, ranges,
+log or linear). :func:`tune` searches that space with Optuna's seeded TPE sampler, the same
+objective, budget and training seeds for every controller: the mean
+``benchmark_score`` (docs/metrics.md) over the training seeds at the scenario's wall and at
+a wall four times stiffer, ``inf`` when any of those runs is not ``admissible``. The
+printed settings, ``paper_tuned``'s and any documented hand point (:data:`START_POINTS`)
+are enqueued as the first trials, so a study can only improve on them. Measurement
+variances are not tunable (they stay at the encoder's ``Δ²/12``), nor are structural
+switches (``a2.cdob``, ``smc.enabled``: turning a part off is an ablation,
+:func:`teleop_asp.ablate`, not a tuning).
+
+Optuna is an optional dependency: ``pip install "teleop-asp[tune]"``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .batch import runs
+from .errors import ConfigError, InputError
+from .scenario import CONTROLLERS, Scenario
+
+__all__ = [
+    "LATE_FRACTION",
+    "SPACES",
+    "START_POINTS",
+    "STIFF_WALL_FACTOR",
+    "Tunable",
+    "TuneResult",
+    "apply",
+    "improved_late",
+    "objective",
+    "tune",
+    "tune_all",
+    "tune_command",
+    "write_result",
+]
+
+#: The second wall of the objective is this many times stiffer than the scenario's.
+STIFF_WALL_FACTOR = 4.0
+#: A study whose best-so-far still improves in this last fraction of its trials has not
+#: converged (:attr:`TuneResult.improved_late`).
+LATE_FRACTION = 0.25
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """One tunable setting.
+
+    Parameters
+    ----------
+    path : str
+        Dotted path as :meth:`Scenario.replace` takes it (``"gains.k_p"``,
+        ``"ieaob_s.q[5]"``).
+    low, high : float
+        The range searched (``low < high``; ``low > 0`` on a log scale).
+    log : bool
+        Search on a log scale (gains, cut-offs, variances) or a linear one.
+    """
+
+    path: str
+    low: float
+    high: float
+    log: bool = True
+
+
+def _gains(k_p: tuple[float, float], k_v: tuple[float, float]) -> tuple[Tunable, ...]:
+    return (
+        Tunable("gains.k_p", *k_p),
+        Tunable("gains.k_v", *k_v),
+        Tunable("gains.k_f", 0.1, 2.0, log=False),
+    )
+
+
+def _observers(names: Iterable[str]) -> tuple[Tunable, ...]:
+    # The process variances per tick of q, q̇ and T_ext; the parameters' random walks and
+    # the measurement variance R are not tuned (R is the encoder's Δ²/12).
+    out: list[Tunable] = []
+    for obs in names:
+        out += [
+            Tunable(f"{obs}.q[0]", 1e-16, 1e-6),
+            Tunable(f"{obs}.q[1]", 1e-12, 1e-6),
+            Tunable(f"{obs}.q[5]", 1e-14, 1e-5),
+        ]
+    return tuple(out)
+
+
+_A1_GAINS = _gains((0.05, 50.0), (0.5, 50.0))
+_BASELINE_GAINS = _gains((0.05, 1000.0), (0.05, 200.0))
+
+#: Each controller's tunable settings. A1: its gains, sliding term and its three
+#: observers' process variances; direct force reflection (no predictor, no sliding term,
+#: no VIM): its gains and two observers; each baseline: the gains it reads and its own
+#: cut-offs and gains (docs/tuning.md says which setting does what).
+SPACES: dict[str, tuple[Tunable, ...]] = {
+    "a1": (
+        *_A1_GAINS,
+        Tunable("smc.k_l", 0.01, 20.0),
+        Tunable("smc.k_s", 0.01, 5.0),
+        Tunable("smc.phi", 0.0, 0.1, log=False),
+        *_observers(("ieaob_m", "ieaob_s", "ieaob_v")),
+    ),
+    "direct": _A1_GAINS + _observers(("ieaob_m", "ieaob_s")),
+    "a2": (
+        *_BASELINE_GAINS,
+        Tunable("a2.g_d", 2.0, 500.0),
+        Tunable("a2.g_reac", 2.0, 500.0),
+        Tunable("a2.g_c", 2.0, 500.0),
+        Tunable("a2.g_v", 20.0, 2000.0),
+    ),
+    "a3": (
+        Tunable("a3.lambda_", 0.5, 50.0),
+        Tunable("a3.k_v", 1.0, 500.0),
+        Tunable("a3.gamma_n", 0.01, 10.0),
+        Tunable("a3.gamma", 0.1, 20.0),
+        Tunable("a3.kappa", 1e-4, 1.0),
+        Tunable("a3.width", 0.02, 2.0),
+        Tunable("a3.d_d", 0.1, 20.0),
+        _BASELINE_GAINS[2],  # the force gain of its master
+    ),
+    "wave": (
+        *_BASELINE_GAINS[:2],  # the slave's servo; the wave transform has no force gain
+        Tunable("wave.b", 0.005, 2.0),
+        Tunable("wave.filter_cutoff", 1.0, 300.0),
+        Tunable("wave.drift_gain", 0.0, 20.0, log=False),
+        Tunable("wave.observer.bandwidth", 10.0, 400.0),
+    ),
+    "tdpa": (
+        *_BASELINE_GAINS,
+        Tunable("tdpa.drift_gain", 0.0, 20.0, log=False),
+        Tunable("tdpa.observer.bandwidth", 10.0, 400.0),
+    ),
+}
+
+#: Documented points enqueued after the printed settings and ``paper_tuned``'s: A2 with
+#: gains from its own (acceleration) space, the point that beat A1 on contact position
+#: when the comparison was first questioned (issue 13).
+START_POINTS: dict[str, dict[str, dict[str, float]]] = {
+    "a2": {"hand: acceleration gains": {"gains.k_p": 100.0, "gains.k_v": 20.0}},
+}
+
+
+def apply(base: Scenario, controller: str, values: Mapping[str, float]) -> Scenario:
+    """``base`` running ``controller`` with the tunable settings ``values``.
+
+    Parameters
+    ----------
+    base : Scenario
+        The plant, world and network; its settings outside ``values`` are kept.
+    controller : str
+        One of :data:`teleop_asp.scenario.CONTROLLERS`.
+    values : mapping of str to float
+        Dotted paths of :data:`SPACES` ``[controller]`` and their values.
+
+    Returns
+    -------
+    Scenario
+        Validated.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown controller, a path outside its space, or an invalid value.
+    """
+    space = _space(controller)
+    names = {t.path for t in space}
+    for k in values:
+        if k not in names:
+            raise ConfigError(
+                f"{k!r} is not a tunable setting of {controller!r}; tunable: "
+                f"{', '.join(sorted(names))}",
+                field=k,
+            )
+    return base.replace(controller=controller, **{k: float(v) for k, v in values.items()})
+
+
+def _space(controller: str) -> tuple[Tunable, ...]:
+    try:
+        return SPACES[controller]
+    except (KeyError, TypeError):
+        raise ConfigError(
+            f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}",
+            field="controller",
+            value=str(controller),
+        ) from None
+
+
+def _walls(base: Scenario) -> tuple[float, float]:
+    return base.wall.k_e, STIFF_WALL_FACTOR * base.wall.k_e
+
+
+def objective(
+    scenario: Scenario, seeds: Iterable[int], *, threads: int | None = None
+) -> tuple[float, list[float]]:
+    """The tuning objective of one setting of a controller.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The controller and its settings on the plant (its wall is the first).
+    seeds : iterable of int
+        The seeds, each run at the scenario's wall and at one :data:`STIFF_WALL_FACTOR`
+        times stiffer.
+    threads : int or None, optional
+        Worker threads of the core.
+
+    Returns
+    -------
+    value : float
+        The mean ``benchmark_score`` of the runs; ``inf`` if any is not admissible.
+    scores : list of float
+        Each run's ``benchmark_score``, walls outer, seeds inner.
+    """
+    seeds = list(seeds)
+    batch = [scenario.replace(seed=s, **{"wall.k_e": k}) for k in _walls(scenario) for s in seeds]
+    scores = [float(r.metrics()["benchmark_score"]) for r in runs(batch, threads)]
+    value = math.inf if not all(math.isfinite(x) for x in scores) else sum(scores) / len(scores)
+    return value, scores
+
+
+@dataclass
+class TuneResult:
+    """What :func:`tune` found.
+
+    Attributes
+    ----------
+    controller : str
+    best_value : float
+        The objective of the best trial (``inf`` if no trial was admissible).
+    best_values : dict of str to float
+        Its tunable settings.
+    scenario : Scenario
+        The base scenario with them (``apply``), seed 0.
+    values : list of float
+        The objective of every trial, in order (``inf`` for an inadmissible or invalid
+        setting).
+    start_points : dict of str to float
+        The objective of each enqueued point, by name (``"printed"``, ``"paper_tuned"``,
+        the documented hand points).
+    trials : int
+    seeds : list of int
+    improved_late : bool
+        Whether the best-so-far improved in the last :data:`LATE_FRACTION` of the trials
+        (the study has not converged: rerun it with twice the budget).
+    """
+
+    controller: str
+    best_value: float
+    best_values: dict[str, float]
+    scenario: Scenario
+    values: list[float] = field(default_factory=list)
+    start_points: dict[str, float] = field(default_factory=dict)
+    trials: int = 0
+    seeds: list[int] = field(default_factory=list)
+    improved_late: bool = False
+
+    def best_so_far(self) -> list[float]:
+        """The best objective after each trial.
+
+        Returns
+        -------
+        list of float, length ``trials``
+        """
+        out: list[float] = []
+        best = math.inf
+        for v in self.values:
+            best = min(best, v)
+            out.append(best)
+        return out
+
+
+def _get(s: Scenario, path: str) -> float:
+    """The value at a dotted path of :data:`SPACES` (``"ieaob_s.q[5]"``)."""
+    obj: Any = s
+    for part in path.split("."):
+        name, _, index = part.partition("[")
+        obj = getattr(obj, name)
+        if index:
+            obj = obj[int(index.rstrip("]"))]
+    return float(obj)
+
+
+def _start_points(
+    base: Scenario, controller: str, printed: Scenario
+) -> dict[str, dict[str, float]]:
+    """The enqueued points: the printed settings, ``base``'s, and the documented ones."""
+    space = _space(controller)
+    points: dict[str, dict[str, float]] = {}
+    for name, s in (("printed", printed), ("paper_tuned", base)):
+        points[name] = {t.path: _get(s, t.path) for t in space}
+    for name, changes in START_POINTS.get(controller, {}).items():
+        points[name] = {**points["paper_tuned"], **changes}
+    for name, p in points.items():  # a space must hold its own start points
+        for t in space:
+            if not t.low <= p[t.path] <= t.high:
+                raise AssertionError(f"{controller}: {name}'s {t.path} = {p[t.path]} is outside "
+                                     f"[{t.low}, {t.high}]")  # fmt: skip
+    return points
+
+
+def improved_late(values: Sequence[float]) -> bool:
+    """Whether the best objective of the last :data:`LATE_FRACTION` of the trials is below
+    the best before them (a study that has not converged).
+
+    Parameters
+    ----------
+    values : sequence of float
+        The objectives, in trial order.
+
+    Returns
+    -------
+    bool
+    """
+    late = math.ceil(len(values) * (1.0 - LATE_FRACTION))
+    return min(values[late:], default=math.inf) < min(values[:late], default=math.inf)
+
+
+def tune(
+    scenario: Scenario,
+    controller: str,
+    trials: int = 200,
+    seeds: Sequence[int] = range(5),
+    sampler_seed: int = 0,
+    *,
+    printed: Scenario | None = None,
+    threads: int | None = None,
+    progress: bool = False,
+) -> TuneResult:
+    """Tune ``controller`` on ``scenario`` by the one protocol (docs/tuning.md).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The plant, world and network, and the settings the study starts from (normally
+        ``scenarios.paper_tuned()``).
+    controller : str
+        One of :data:`SPACES`.
+    trials : int, optional
+        The budget, the enqueued start points included (at least their number).
+    seeds : sequence of int, optional
+        The training seeds (evaluate on others).
+    sampler_seed : int, optional
+        Seed of the TPE sampler: a study is reproducible.
+    printed : Scenario or None, optional
+        Where the printed settings are read (default ``scenarios.paper()``).
+    threads : int or None, optional
+        Worker threads of the core.
+    progress : bool, optional
+        Show a progress bar.
+
+    Returns
+    -------
+    TuneResult
+
+    Raises
+    ------
+    ImportError
+        If Optuna is not installed (``pip install "teleop-asp[tune]"``).
+    ConfigError
+        For an unknown controller.
+    InputError
+        For a budget smaller than the start points, or no seed.
+    """
+    try:
+        import optuna
+    except ImportError as exc:
+        raise ImportError('tuning needs Optuna: pip install "teleop-asp[tune]"') from exc
+    from . import scenarios
+    from ._progress import Progress
+
+    space = _space(controller)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise InputError("tuning needs at least one training seed", field="seeds")
+    starts = _start_points(scenario, controller, printed or scenarios.paper())
+    if isinstance(trials, bool) or not isinstance(trials, int) or trials < len(starts):
+        raise InputError(
+            f"trials must be an integer >= {len(starts)} (the start points), got {trials!r}",
+            field="trials",
+        )
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        direction="minimize", sampler=optuna.samplers.TPESampler(seed=sampler_seed)
+    )
+    for p in starts.values():
+        study.enqueue_trial(p, skip_if_exists=False)
+    values: list[float] = []
+    with Progress(trials, f"tune {controller}", enabled=progress) as bar:
+        for _ in range(trials):
+            trial = study.ask()
+            point = {t.path: trial.suggest_float(t.path, t.low, t.high, log=t.log) for t in space}
+            try:
+                value, _ = objective(apply(scenario, controller, point), seeds, threads=threads)
+            except ConfigError:  # a setting the core refuses (an unstable integrator, say)
+                value = math.inf
+            study.tell(trial, value)
+            values.append(value)
+            bar.update(1)
+    best = min(range(len(values)), key=lambda i: values[i])
+    best_values = dict(study.trials[best].params)
+    return TuneResult(
+        controller=controller,
+        best_value=values[best],
+        best_values=best_values,
+        scenario=apply(scenario, controller, best_values).replace(seed=0),
+        values=values,
+        start_points=dict(zip(starts, values[: len(starts)], strict=True)),
+        trials=trials,
+        seeds=seeds,
+        improved_late=improved_late(values),
+    )
+
+
+def tune_all(
+    scenario: Scenario,
+    controllers: Sequence[str] = tuple(SPACES),
+    trials: int = 200,
+    seeds: Sequence[int] = range(5),
+    sampler_seed: int = 0,
+    *,
+    threads: int | None = None,
+    progress: bool = False,
+) -> dict[str, TuneResult]:
+    """:func:`tune` every controller with the same budget, seeds and sampler seed; if any
+    study still improved in its last quarter, every study is run again at twice the budget
+    (once).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    controllers : sequence of str, optional
+    trials : int, optional
+        The first budget.
+    seeds : sequence of int, optional
+        The training seeds.
+    sampler_seed : int, optional
+    threads : int or None, optional
+    progress : bool, optional
+
+    Returns
+    -------
+    dict of str to TuneResult
+        By controller, at the budget all of them ended with.
+    """
+    out = {c: tune(scenario, c, trials, seeds, sampler_seed, threads=threads,
+                   progress=progress) for c in controllers}  # fmt: skip
+    if any(r.improved_late for r in out.values()):
+        out = {c: tune(scenario, c, 2 * trials, seeds, sampler_seed, threads=threads,
+                       progress=progress) for c in controllers}  # fmt: skip
+    return out
+
+
+# --- the command line: teleop-asp tune --------------------------------------------------
+
+
+def add_tune_parser(sub: Any) -> None:
+    """Add ``tune`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    from .experiment import seed_range
+
+    p = sub.add_parser(
+        "tune",
+        help="tune one controller by the benchmark's protocol (needs teleop-asp[tune])",
+        description="Search the controller's declared tunable settings with Optuna's "
+        "seeded TPE on the scenario (the mean benchmark score over the training seeds at "
+        "its wall and a 4x stiffer one); write OUT/<controller>.toml (the tuned scenario), "
+        "OUT/<controller>_trials.csv and OUT/<controller>_convergence.png.",
+    )
+    p.add_argument(
+        "controller", choices=[*SPACES, "all"],
+        help="the controller to tune, or all of them by the same budget (tune_all)",
+    )  # fmt: skip
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
+    p.add_argument(
+        "--seeds", type=seed_range, default="5", metavar="N|A:B",
+        help="training seeds: a count N (0 to N-1) or a range A:B (default 5)",
+    )  # fmt: skip
+    p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
+    p.add_argument("--out", default="results/tune", help="output directory")
+    p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
+
+
+def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Path]:
+    """Write a study: the tuned scenario, its trials, its convergence figure.
+
+    Parameters
+    ----------
+    result : TuneResult
+    out : Path
+        Directory (created).
+    plot : bool, optional
+        Also draw ``<controller>_convergence.png`` (needs matplotlib).
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    import csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    c = result.controller
+    files = [result.scenario.replace(name=f"tuned_{c}").save(out / f"{c}.toml")]
+    with (out / f"{c}_trials.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["trial", "objective", "best_so_far"])
+        for i, (v, b) in enumerate(zip(result.values, result.best_so_far(), strict=True)):
+            w.writerow([i, repr(v), repr(b)])
+    files.append(out / f"{c}_trials.csv")
+    if plot:
+        from .plots import plot_convergence
+
+        files.append(plot_convergence(result, out / f"{c}_convergence.png"))
+    return files
+
+
+def tune_command(args: Any) -> int:
+    """``teleop-asp tune``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
+    from .experiment import _out_dir, load_scenario
+
+    out = _out_dir(args.out)
+    base = load_scenario(args.scenario)
+    seeds = list(args.seeds)
+    if args.controller == "all":
+        results = tune_all(base, tuple(SPACES), args.trials, seeds, args.sampler_seed,
+                           progress=True)  # fmt: skip
+    else:
+        r = tune(base, args.controller, args.trials, seeds, args.sampler_seed, progress=True)
+        results = {r.controller: r}
+    for r in results.values():
+        write_result(r, out, plot=not args.no_plots)
+        starts = ", ".join(f"{k} {v:.4g}" for k, v in r.start_points.items())
+        print(f"{r.controller}: best {r.best_value:.4g} after {r.trials} trials ({starts})")
+        if r.improved_late:
+            print(f"{r.controller}: still improving in the last quarter: rerun with --trials "
+                  f"{2 * r.trials}")  # fmt: skip
+    return 0
