@@ -154,6 +154,19 @@ impl<P: Sequenced> Held<P> {
     }
 }
 
+/// `p` refused unless [`Sequenced::valid`]: an [`Error::Input`] for `"packet"` naming its
+/// `kind`.
+fn checked<P: Sequenced>(p: &P, aux: bool, kind: &str) -> Result<()> {
+    if p.valid(aux) {
+        Ok(())
+    } else {
+        Err(Error::input(
+            "packet",
+            format!("{kind} packet holds a non-finite or out-of-range value"),
+        ))
+    }
+}
+
 /// `v` is finite and within [`PACKET_MAX`].
 fn plausible(v: f64) -> bool {
     v.abs() <= PACKET_MAX
@@ -222,14 +235,7 @@ impl ForwardPacket {
     /// Refuse a packet whose `q`, `qd` or `sent` is not finite or beyond [`PACKET_MAX`]
     /// (and, with `aux`, any of its `aux` values): an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        if self.valid(aux) {
-            Ok(())
-        } else {
-            Err(Error::input(
-                "packet",
-                "forward packet holds a non-finite or out-of-range value",
-            ))
-        }
+        checked(self, aux, "forward")
     }
 }
 
@@ -316,14 +322,7 @@ impl FeedbackPacket {
     /// `qd`, `t_e`, `torque`, `sent` or its echo (and, with `aux`, in `aux`), or an
     /// `impulse` beyond [`IMPULSE_MAX`]: an [`Error::Input`] for `"packet"`.
     pub fn check(&self, aux: bool) -> Result<()> {
-        if self.valid(aux) {
-            Ok(())
-        } else {
-            Err(Error::input(
-                "packet",
-                "feedback packet holds a non-finite or out-of-range value",
-            ))
-        }
+        checked(self, aux, "feedback")
     }
 }
 

@@ -206,29 +206,40 @@ impl IeaobSettings<1, 6> {
     /// IV.A's `X̂₀`, [`PHANTOM_Q_DEFAULT`], [`PHANTOM_R_DEFAULT`], [`PHANTOM_P0_DEFAULT`],
     /// [`DEFAULT_EPS`], the detector on with [`JumpSettings::default`].
     pub fn phantom(side: Side, dt: f64) -> Self {
-        Self {
+        Self::phantom_with(
+            side,
             dt,
-            x0: Self::x0_of(side),
-            q: SMatrix::from_diagonal(&SVector::from(PHANTOM_Q_DEFAULT)),
-            r: SMatrix::<f64, 1, 1>::new(PHANTOM_R_DEFAULT),
-            p0: SMatrix::from_diagonal(&SVector::from(PHANTOM_P0_DEFAULT)),
-            eps: DEFAULT_EPS,
-            jump: Some(JumpSettings::default()),
-            learn_gate: None,
-            contact_q_t: None,
-        }
+            (PHANTOM_Q_DEFAULT, PHANTOM_R_DEFAULT, PHANTOM_P0_DEFAULT),
+            Some(JumpSettings::default()),
+        )
     }
 
     /// Section IV.A as printed (`Q`, `R`, `P₀`, `X̂₀` of `side`), the detector off.
     pub fn phantom_paper(side: Side, dt: f64) -> Self {
+        Self::phantom_with(
+            side,
+            dt,
+            (PHANTOM_Q_PAPER, PHANTOM_R_PAPER, PHANTOM_P0_PAPER),
+            None,
+        )
+    }
+
+    /// A Phantom joint's observer on `side` with the diagonals of `Q` and `P₀` and the
+    /// variance `R` given, the jump detector `jump`, [`DEFAULT_EPS`], no learning gate.
+    fn phantom_with(
+        side: Side,
+        dt: f64,
+        (q, r, p0): ([f64; 6], f64, [f64; 6]),
+        jump: Option<JumpSettings>,
+    ) -> Self {
         Self {
             dt,
             x0: Self::x0_of(side),
-            q: SMatrix::from_diagonal(&SVector::from(PHANTOM_Q_PAPER)),
-            r: SMatrix::<f64, 1, 1>::new(PHANTOM_R_PAPER),
-            p0: SMatrix::from_diagonal(&SVector::from(PHANTOM_P0_PAPER)),
+            q: SMatrix::from_diagonal(&SVector::from(q)),
+            r: SMatrix::<f64, 1, 1>::new(r),
+            p0: SMatrix::from_diagonal(&SVector::from(p0)),
             eps: DEFAULT_EPS,
-            jump: None,
+            jump,
             learn_gate: None,
             contact_q_t: None,
         }
