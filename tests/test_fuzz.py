@@ -607,25 +607,27 @@ def _check_step(who: str, out: Any, packet_type: type, limit: float = math.inf) 
     assert all(math.isfinite(v) for v in packet_values(packet)), f"{who} packet {packet!r}"
 
 
+@pytest.mark.parametrize("side", ["master", "slave"])
 @FAST
 @given(controller=st.sampled_from(CONTROLLERS), data=st.data())
-def test_master_step_with_arbitrary_inputs(controller: str, data: st.DataObject) -> None:
-    """``Master.step(y, packet)``: a finite torque and a finite packet, or a TeleopError."""
+def test_a_side_steps_with_arbitrary_inputs(
+    side: str, controller: str, data: st.DataObject
+) -> None:
+    """``Master.step(y, packet)``, ``Slave.step(y, packet)``: a finite torque and a finite
+    packet, or a TeleopError."""
     big = BIG[controller]
-    steps = data.draw(
-        st.lists(st.tuples(_ys(big), st.none() | feedback_packets(big)), min_size=1, max_size=30)
-    )
-    m = _core.Master(SHORT.replace(controller=controller).to_dict())
+    master = side == "master"
+    packets = feedback_packets(big) if master else forward_packets(big)
+    steps = data.draw(st.lists(st.tuples(_ys(big), st.none() | packets), min_size=1, max_size=30))
+    d = SHORT.replace(controller=controller).to_dict()
+    obj = _core.Master(d) if master else _core.Slave(d)
+    limit = (SHORT.master_device if master else SHORT.slave_device).torque_limit
+    sent = _core.ForwardPacket if master else _core.FeedbackPacket
     for y, packet in steps:
-        _check_step(
-            f"master ({controller})",
-            call(m.step, y, packet),
-            _core.ForwardPacket,
-            SHORT.master_device.torque_limit,
-        )
-    assert isinstance(call(m.outputs), dict)
-    assert isinstance(m.tick, int)
-    _check_hold(m, [y for y, _ in steps], SHORT.master_device.torque_limit)
+        _check_step(f"{side} ({controller})", call(obj.step, y, packet), sent, limit)
+    assert isinstance(call(obj.outputs), dict)
+    assert isinstance(obj.tick, int)
+    _check_hold(obj, [y for y, _ in steps], limit)
 
 
 def _check_hold(side: Any, ys: list[Any], limit: float) -> None:
@@ -640,26 +642,6 @@ def _check_hold(side: Any, ys: list[Any], limit: float) -> None:
     assert side.stopped in ("soft_limit", "out_of_range", "controller")
     r = call(side.step, 0.0)
     assert refused(r) and isinstance(r.exc, ta.SafetyError)
-
-
-@FAST
-@given(controller=st.sampled_from(CONTROLLERS), data=st.data())
-def test_slave_step_with_arbitrary_inputs(controller: str, data: st.DataObject) -> None:
-    """``Slave.step(y, packet)``: a finite torque and a finite packet, or a TeleopError."""
-    big = BIG[controller]
-    steps = data.draw(
-        st.lists(st.tuples(_ys(big), st.none() | forward_packets(big)), min_size=1, max_size=30)
-    )
-    s = _core.Slave(SHORT.replace(controller=controller).to_dict())
-    for y, packet in steps:
-        _check_step(
-            f"slave ({controller})",
-            call(s.step, y, packet),
-            _core.FeedbackPacket,
-            SHORT.slave_device.torque_limit,
-        )
-    assert isinstance(call(s.outputs), dict)
-    _check_hold(s, [y for y, _ in steps], SHORT.slave_device.torque_limit)
 
 
 def test_wave_master_packet_stays_finite_after_a_huge_reading() -> None:

@@ -178,9 +178,9 @@ class ModelBank:
     Parameters
     ----------
     order : int
-        Padé order ``n``.
+        The models' Padé order ``n``.
     dt : float
-        Tick, s.
+        The tick they are discretised with, s.
     grid : array_like, shape (k,)
         The delays, s, evenly spaced, ``k >= 3``.
     window : float
