@@ -54,16 +54,22 @@ fn ieaob_step_does_not_allocate() {
     assert_eq!(n, 0);
 }
 
+/// Tick `k` of a sine `u` and its echo `y` from `hist.len()` ticks ago (0 before).
+fn echo(hist: &mut [f64; 120], k: u64) -> (f64, f64) {
+    let u = 0.3 * (k as f64 * 2e-3).sin();
+    let i = k as usize % hist.len();
+    let y = hist[i];
+    hist[i] = u;
+    (u, y)
+}
+
 #[test]
 fn delay_observer_step_does_not_allocate() {
     for order in 1..=10 {
         let mut o = AnyDelayObserver::new(&DelayObserverSettings::new(order)).unwrap();
         let mut hist = [0.0_f64; 120];
         let n = allocations_of(500, |k| {
-            let u = 0.3 * (k as f64 * 2e-3).sin();
-            let i = k as usize % hist.len();
-            let y = hist[i];
-            hist[i] = u;
+            let (u, y) = echo(&mut hist, k);
             // Jump the echo's delay now and then, so that re-acquisition runs too.
             let y = if (k / 3000) % 2 == 1 { y * 0.9 } else { y };
             o.step(u, y).unwrap();
@@ -82,10 +88,7 @@ fn delay_observer_recovery_does_not_allocate() {
         let mut o = AnyDelayObserver::new(&s).unwrap();
         let mut hist = [0.0_f64; 120];
         let n = allocations_of(500, |k| {
-            let u = 0.3 * (k as f64 * 2e-3).sin();
-            let i = k as usize % hist.len();
-            let y = hist[i];
-            hist[i] = u;
+            let (u, y) = echo(&mut hist, k);
             let (u, y) = if k % 2000 < 20 {
                 let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
                 (1e6 * sign, -1e6 * sign)
