@@ -22,7 +22,7 @@ sometimes an outage of 30 or 60 ticks in both directions (the VIM catches up acr
 The twins get exactly the inputs the Rust controllers get, and every output (torque,
 every field of the packet sent, every entry of ``outputs()``, the observer state ``.x``)
 must agree after every tick to ``rtol = 1e-9`` (of the largest magnitude the quantity has
-had in the run) and ``atol = 1e-12``; the echo exactly.
+had in the run) and ``atol = 1e-12``; the packets' headers and echoes exactly.
 
 Two places where that would test rounding rather than the code are handled, each with
 its measured reason (see :func:`_valid` and :func:`_tau_explained`): an observer whose
@@ -104,9 +104,9 @@ class TwinMaster:
         self.tick = 0
         self.out: dict[str, float] = {}
 
-    def step(self, y: float, p: Core) -> tuple[float, float, float]:
+    def step(self, y: float, p: Core) -> tuple[float, Core]:
         """One tick with reading ``y`` and the ``_core.FeedbackPacket`` ``p`` (or None):
-        ``(torque, q̂, q̂̇)``, the last two what the packet sent carries."""
+        the torque and the ``_core.ForwardPacket`` to send, as ``Master.step``."""
         if p is not None and (self.held is None or p.seq > self.held.seq):
             self.held = p
             self.vim.observe(p.seq, p.q, p.qd, p.t_e, p.torque, p.impulse)
@@ -143,8 +143,9 @@ class TwinMaster:
             "ke_hat": vim.env.stiffness(), "xc_hat": math.nan if xc is None else xc,
             "be_hat": vim.env.damping(),
         }  # fmt: skip
+        sent = _core.ForwardPacket(self.tick, self.tick * self.dt, q, qd)
         self.tick += 1
-        return self.torque, q, qd
+        return self.torque, sent
 
 
 class TwinSlave:
@@ -160,9 +161,10 @@ class TwinSlave:
         self.tick = 0
         self.out: dict[str, float] = {}
 
-    def step(self, y: float, p: Core) -> tuple[float, dict[str, float]]:
+    def step(self, y: float, p: Core) -> tuple[float, Core]:
         """One tick with reading ``y`` and the ``_core.ForwardPacket`` ``p`` (or None):
-        the torque and the payload of the packet sent (its echo is the packet held)."""
+        the torque and the ``_core.FeedbackPacket`` to send, echoing the packet held, as
+        ``Slave.step``."""
         if p is not None and (self.held is None or p.seq > self.held.seq):
             self.held = p
         held, g = self.held, self.gains
@@ -179,7 +181,9 @@ class TwinSlave:
             "qdd_hat": qdd, "q_ref": math.nan if held is None else held.q,
             "qd_ref": math.nan if held is None else held.qd, "torque": torque,
         }  # fmt: skip
-        sent = {"q": q, "qd": qd, "t_e": t_e, "torque": torque, "impulse": self.impulse}
+        payload = (self.tick, self.tick * self.dt, q, qd, t_e, torque, self.impulse)
+        echo = () if held is None else (held.seq, held.sent, held.q)
+        sent = _core.FeedbackPacket(*payload, *echo)
         self.impulse += torque * self.dt
         self.tick += 1
         return torque, sent
@@ -245,12 +249,15 @@ def _compare(
     assert rust.tick == twin.tick
 
 
-def _compare_sent(pa: Core, sent: dict[str, float], tick: int, w: Worst, k: int) -> None:
-    """The packet the core sent against the twin's payload; the header and ``aux`` are
-    the tick's, zero and up."""
-    assert (pa.seq, pa.sent, pa.link_up, tuple(pa.aux)) == (tick, tick * DT, True, (0.0,) * 4)
-    for name, b in sent.items():
-        w.see(f"packet.{name}", getattr(pa, name), b, k)
+def _compare_sent(pa: Core, pb: Core, w: Worst, k: int) -> None:
+    """The packets the core and the twin sent: the header, ``aux``, ``link_up`` and the
+    echo (a copy of the packet held) exactly, the payload as any output."""
+    for name in ("seq", "sent", "link_up", "aux", "echo_seq", "echo_sent", "echo_q"):
+        if hasattr(pb, name):
+            assert getattr(pa, name) == getattr(pb, name), (k, name)
+    for name in ("q", "qd", "t_e", "torque", "impulse"):
+        if hasattr(pb, name):
+            w.see(f"packet.{name}", getattr(pa, name), getattr(pb, name), k)
 
 
 # --- inputs: a closed loop of true joints, an operator, a wall and a random channel -------
@@ -518,23 +525,19 @@ def drive(s: Scenario, run: Run) -> Outcome:
         if within(run.outage):
             pf = pm = None
         ta, pa = rm.step(ym, pf)
-        tb, q, qd = tm.step(ym, pf)
+        tb, pb = tm.step(ym, pf)
         sa, qa = rs.step(ys, pm)
-        sb, sent = ts.step(ys, pm)
+        sb, qb = ts.step(ys, pm)
         if rm.counters()["recoveries"] or rs.counters()["recoveries"]:
             event("an observer of the core recovered: compared up to there")
             break
         extra = _tau_explained(rm, tm, wm)
         wm.see("torque", ta, tb, k)
         _compare(rm, tm, wm, k, extra)
-        _compare_sent(pa, {"q": q, "qd": qd}, k, wm, k)
+        _compare_sent(pa, pb, wm, k)
         ws.see("torque", sa, sb, k)
         _compare(rs, ts, ws, k)
-        _compare_sent(qa, sent, k, ws, k)
-        # The echo is the master packet the slave holds, as it is.
-        h = ts.held
-        echo = None if h is None else (h.seq, h.sent, h.q)
-        assert (None if qa.echo_seq is None else (qa.echo_seq, qa.echo_sent, qa.echo_q)) == echo
+        _compare_sent(qa, qb, ws, k)
         fwd.send(k, pa)
         fb.send(k, qa)
         if not _valid(tm, ts):
