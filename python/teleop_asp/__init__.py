@@ -21,6 +21,7 @@ from ._core import (
     pade_ss,
     pade_ss_dtau,
 )
+from .ablation import ablate
 from .batch import monte_carlo, runs
 from .compare import Comparison, compare, delay_sweep, stiffness_sweep
 from .errors import ConfigError, InputError, NumericalError, SafetyError, TeleopError
@@ -75,6 +76,7 @@ __all__ = [
     "Vim",
     "Wall",
     "__version__",
+    "ablate",
     "compare",
     "delay_sweep",
     "load",

@@ -72,12 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
         description="The delay observer and the slave's IEAOB on simulated signals, "
         "against the truth.",
     )
+    from .ablation import add_ablate_parser
     from .experiment import add_compare_parsers, add_parser
     from .tuning import add_tune_parser
 
     add_parser(sub)
     add_compare_parsers(sub)
     add_tune_parser(sub)
+    add_ablate_parser(sub)
     return parser
 
 
@@ -140,6 +142,7 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return demo(args)
     from . import experiment
+    from .ablation import ablate_command
     from .tuning import tune_command
 
     command = {
@@ -148,6 +151,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         "sweep": experiment.sweep_command,
         "reproduce": experiment.reproduce_command,
         "tune": tune_command,
+        "ablate": ablate_command,
     }[args.command]
     return command(args)
 

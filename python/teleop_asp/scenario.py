@@ -50,6 +50,7 @@ __all__ = [
     "Loss",
     "Observer",
     "Operator",
+    "Predictor",
     "RbfnnCfg",
     "Scenario",
     "Smc",
@@ -513,6 +514,9 @@ class Vim:
         Most slave ticks the VIM's IEAOB is propagated for one packet (1..2³²−1).
     substeps : int
         Integration substeps of the virtual slave per tick (1..=1000).
+    environment : bool
+        The identified wall acts on the virtual slave and gives ``T̂_ve``; ``False`` (an
+        ablation): the virtual slave moves freely and ``T̂_ve = 0`` (the fit still runs).
     """
 
     contact_threshold: float = 5e-3
@@ -522,6 +526,39 @@ class Vim:
     b_max: float = 10.0
     max_catchup: int = 250
     substeps: int = 4
+    environment: bool = True
+
+
+#: Where A1's Smith predictor takes its round trip (``Predictor.delay``).
+DELAY_SOURCES = ("estimated", "fixed", "timestamp")
+
+
+@dataclass
+class Predictor:
+    """A1's Smith predictor (7): whether it runs and where its round trip comes from.
+
+    The defaults are the paper's scheme; the other settings are its ablation
+    (:func:`teleop_asp.ablate`, docs/controllers.md).
+
+    Parameters
+    ----------
+    enabled : bool
+        The Smith correction ``T_fb = T̂_ve + (T̂_e,recv − T̂_ve(t − τ))``; ``False``: the
+        master feeds back the received ``T̂_e`` as it is (the VIM and the sliding term
+        stay).
+    delay : {"estimated", "fixed", "timestamp"}
+        ``"estimated"``: the delay observer's ``τ̂`` (16)–(20); ``"fixed"``:
+        :attr:`fixed_delay`, a fixed Smith predictor; ``"timestamp"``: the age of the
+        echoed master sample from its send time (held while no echo arrives; ``tau0``
+        before the first).
+    fixed_delay : float
+        The round trip held with ``delay = "fixed"`` (s, within the delay observer's
+        ``[tau_min, tau_max]``).
+    """
+
+    enabled: bool = True
+    delay: str = "estimated"
+    fixed_delay: float = 0.1
 
 
 # --- the comparison controllers (docs/baselines/) ---------------------------------------
@@ -901,6 +938,8 @@ class Scenario:
         The round-trip delay observer.
     vim : Vim
         The virtual internal model.
+    predictor : Predictor
+        A1's Smith predictor (on, with the estimated round trip, by default).
     a2 : CdobCfg
         A2 (communication disturbance observer); used when ``controller = "a2"``.
     a3 : RbfnnCfg
@@ -937,6 +976,7 @@ class Scenario:
     ieaob_v: Observer = field(default_factory=lambda: tuned_observers()[2])
     delay_observer: DelayObserverCfg = field(default_factory=lambda: tuned_delay_observer())
     vim: Vim = field(default_factory=Vim)
+    predictor: Predictor = field(default_factory=Predictor)
     a2: CdobCfg = field(default_factory=CdobCfg)
     a3: RbfnnCfg = field(default_factory=RbfnnCfg)
     wave: WaveCfg = field(default_factory=WaveCfg)

@@ -203,3 +203,43 @@ fn the_masters_delay_observer_needs_no_recovery_on_the_papers_experiment() {
         assert_eq!(m.delay_observer().recoveries(), 0);
     }
 }
+
+#[test]
+fn the_predictor_settings_do_what_they_say() {
+    use teleop_core::control::master::DelaySource;
+    let base = short(paper_tuned(3), 4.0);
+    let run = |f: &dyn Fn(&mut SystemSettings)| {
+        let mut s = base.clone();
+        f(&mut s);
+        simulate(&s).unwrap()
+    };
+    // A fixed round trip is held on every tick.
+    let fixed = run(&|s| {
+        s.master.predictor.delay = DelaySource::Fixed;
+        s.master.predictor.fixed_delay = 0.07;
+    });
+    assert!(col(&fixed, "tau_hat").iter().all(|&t| t == 0.07));
+    // The timestamp's round trip is the echo's age: the effective round trip itself.
+    let stamp = run(&|s| s.master.predictor.delay = DelaySource::Timestamp);
+    let (tau, rtt) = (col(&stamp, "tau_hat"), col(&stamp, "rtt_eff"));
+    let echoed = rtt.iter().filter(|r| r.is_finite()).count();
+    assert!(echoed > 3600, "{echoed}");
+    for (t, r) in tau.iter().zip(rtt).filter(|(_, r)| r.is_finite()) {
+        assert!((t - r).abs() < 1e-12, "{t} vs {r}");
+    }
+    // Without the Smith correction the master feeds back what it received.
+    let off = run(&|s| s.master.predictor.enabled = false);
+    assert_eq!(col(&off, "t_fb"), col(&off, "t_e_recv"));
+    assert!(col(&off, "t_sliding").iter().any(|&v| v != 0.0));
+    // Without the environment model the VIM predicts no contact torque.
+    let free = run(&|s| s.master.vim.environment = false);
+    assert!(col(&free, "t_ve").iter().all(|&v| v == 0.0));
+    assert!(col(&simulate(&base).unwrap(), "t_ve")
+        .iter()
+        .any(|&v| v != 0.0));
+    // A held round trip outside the observer's clamp is refused by name.
+    let mut bad = base.clone();
+    bad.master.predictor.fixed_delay = 0.6;
+    let e = simulate(&bad).unwrap_err().to_string();
+    assert!(e.contains("predictor.fixed_delay"), "{e}");
+}

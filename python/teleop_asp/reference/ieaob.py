@@ -328,7 +328,7 @@ class Ieaob:
                 fires = gp > jump.threshold or gn > jump.threshold
             gate = self.learn_gate
             self.holding = hold_parameters or (
-                gate is not None and (abs(x[5]) > gate or self.rest > 0 or fires)
+                gate is not None and (abs(x[5]) >= gate or self.rest > 0 or fires)
             )
             self.held += self.holding
             x, P, self.nis = ieaob_update(x, P, y, self.r, self.holding)

@@ -40,6 +40,75 @@ use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
 use crate::{validate, Error, Result};
 
+/// Where the Smith predictor takes the round trip it undoes (the ablation of A1,
+/// `docs/controllers.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(rename_all = "snake_case")
+)]
+pub enum DelaySource {
+    /// The delay observer's `τ̂` (16)–(20): the paper's scheme.
+    #[default]
+    Estimated,
+    /// A constant, [`PredictorSettings::fixed_delay`]: a fixed Smith predictor.
+    Fixed,
+    /// The age of the echoed master sample, read from its send time (`t − t_sent`): what
+    /// a system with timestamped packets measures without estimating anything. Before the
+    /// first echo, and while the link is down, the last one measured (`tau0` at first).
+    Timestamp,
+}
+
+/// The Smith predictor of A1's master: whether it runs and where its round trip comes
+/// from. The defaults are the paper's scheme; the others are its ablation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "serde",
+    derive(serde::Serialize, serde::Deserialize),
+    serde(deny_unknown_fields)
+)]
+pub struct PredictorSettings {
+    /// The Smith correction (7), `T_fb = T̂_ve + (T̂_e,recv − T̂_ve(t − τ))`; off, the
+    /// master feeds back the received `T̂_e` as it is (the sliding term and the VIM stay).
+    pub enabled: bool,
+    /// Where `τ` comes from.
+    pub delay: DelaySource,
+    /// The round trip held with [`DelaySource::Fixed`], s (in the delay observer's
+    /// `[tau_min, tau_max]`).
+    pub fixed_delay: f64,
+}
+
+impl Default for PredictorSettings {
+    /// On, with the estimated round trip (`fixed_delay` 0.1 s, unused).
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            delay: DelaySource::Estimated,
+            fixed_delay: 0.1,
+        }
+    }
+}
+
+impl PredictorSettings {
+    /// Check the settings against the delay observer's clamp (errors name
+    /// `"predictor.fixed_delay"`).
+    pub fn validate(&self, delay: &DelayObserverSettings) -> Result<()> {
+        let d = self.fixed_delay;
+        if !(d.is_finite() && delay.tau_min <= d && d <= delay.tau_max) {
+            return Err(Error::config(
+                "predictor.fixed_delay",
+                d,
+                format!(
+                    "must lie in the delay observer's [tau_min, tau_max] = [{}, {}]",
+                    delay.tau_min, delay.tau_max
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Settings of a [`Master`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct MasterSettings {
@@ -58,6 +127,8 @@ pub struct MasterSettings {
     /// `true`: A1 with the Smith predictor; `false`: direct force reflection (no
     /// predictor, no sliding term).
     pub asp: bool,
+    /// The Smith predictor: on or off, and its round trip (with `asp`).
+    pub predictor: PredictorSettings,
     /// Floor of the inertia estimates, kg·m².
     pub m_min: f64,
     /// The controller never commands more than this, N·m (`> 0`, may be infinite).
@@ -138,6 +209,11 @@ pub struct Master {
     link: LinkEnd<FeedbackPacket, MasterOutputs>,
     gains: Gains,
     asp: bool,
+    predictor: PredictorSettings,
+    /// The last round trip read from an echo's send time ([`DelaySource::Timestamp`]).
+    stamp: f64,
+    /// The delay observer's clamp `[tau_min, tau_max]`, which the delay line spans.
+    tau_bounds: (f64, f64),
     torque_limit: f64,
     ieaob: PhantomJoint1Ieaob,
     delay: AnyDelayObserver,
@@ -170,6 +246,7 @@ impl Master {
             .map_err(|e| e.prefixed("ieaob_m"))?;
         let delay =
             AnyDelayObserver::new(&settings.delay).map_err(|e| e.prefixed("delay_observer"))?;
+        settings.predictor.validate(&settings.delay)?;
         let vim = Vim::new(
             settings.vim,
             settings.gains,
@@ -191,6 +268,9 @@ impl Master {
         Ok(Self {
             gains: settings.gains,
             asp: settings.asp,
+            predictor: settings.predictor,
+            stamp: settings.delay.tau0,
+            tau_bounds: (settings.delay.tau_min, settings.delay.tau_max),
             torque_limit: settings.torque_limit,
             link: LinkEnd::new(dt, MasterOutputs::default()),
             ieaob,
@@ -266,11 +346,22 @@ impl Controller for Master {
 
         // (19)–(20): the echo held is the master sample the round trip ago; in the safe
         // state it is stale (the link is down one way or the other) and not used.
-        let echo = match (safe, self.link.held.and_then(|p| p.echo)) {
-            (false, Some(e)) => e.q,
-            _ => f64::NAN,
+        let held_echo = match (safe, self.link.held.and_then(|p| p.echo)) {
+            (false, Some(e)) => Some(e),
+            _ => None,
         };
-        let tau = self.delay.step(q, echo)?;
+        let estimated = self.delay.step(q, held_echo.map_or(f64::NAN, |e| e.q))?;
+        let tau = match self.predictor.delay {
+            DelaySource::Estimated => estimated,
+            DelaySource::Fixed => self.predictor.fixed_delay,
+            DelaySource::Timestamp => {
+                if let Some(e) = held_echo {
+                    let (lo, hi) = self.tau_bounds;
+                    self.stamp = (self.link.sent() - e.sent).clamp(lo, hi);
+                }
+                self.stamp
+            }
+        };
 
         let t_ve = self.vim.step(q, qd)?;
         self.line.push(t_ve);
@@ -278,7 +369,11 @@ impl Controller for Master {
         let t_e_recv = self.link.held.map_or(0.0, |p| p.t_e);
 
         let (t_fb, t_sliding) = if self.asp {
-            let t_fb = smith_feedback(t_ve, t_e_recv, t_ve_delayed);
+            let t_fb = if self.predictor.enabled {
+                smith_feedback(t_ve, t_e_recv, t_ve_delayed)
+            } else {
+                t_e_recv
+            };
             let t_sl = match self.smc.as_mut() {
                 // (33) with (32): σ̇ = M q̈/K_f − T̂_h + T̂_ve.
                 Some(s) if matches!(mode, Mode::Normal) => {

@@ -52,11 +52,15 @@ pub struct VimSettings {
     pub max_catchup: u32,
     /// Integration substeps of the virtual slave per tick (`≥ 1`).
     pub substeps: u32,
+    /// The identified environment acts on the virtual slave and gives `T̂_ve`; off (an
+    /// ablation), the virtual slave moves freely and `T̂_ve = 0` (the fit still runs and
+    /// is logged).
+    pub environment: bool,
 }
 
 impl Default for VimSettings {
     /// `contact_threshold 5e-3`, `forgetting 0.999`, `p0 1e4`, `k_max 1e3`, `b_max 10`,
-    /// `max_catchup 250`, `substeps 4`.
+    /// `max_catchup 250`, `substeps 4`, the environment on.
     fn default() -> Self {
         Self {
             contact_threshold: 5e-3,
@@ -66,6 +70,7 @@ impl Default for VimSettings {
             b_max: 10.0,
             max_catchup: 250,
             substeps: 4,
+            environment: true,
         }
     }
 }
@@ -378,8 +383,10 @@ impl Vim {
         // its (lagging) T̂_e.
         let t_ve_prev = self.t_ve;
         let (k_p, k_v) = (self.gains.k_p, self.gains.k_v);
+        let env = self.settings.environment;
+        let torque = |e: &EnvironmentRls, q: f64, qd: f64| if env { e.torque(q, qd) } else { 0.0 };
         for _ in 0..self.settings.substeps {
-            let t_e = self.env.torque(q, qd);
+            let t_e = torque(&self.env, q, qd);
             // (11) with the identified parameters and T_v = K_p(q_m − q) + K_v(q̇_m − q̇)
             // + T̂_ve + T̂_fv: the friction fed forward is the model's own, so the two
             // cancel and only M̂_v remains. The velocity term is taken implicitly: with
@@ -394,7 +401,7 @@ impl Vim {
         }
         self.q_v = q;
         self.qd_v = qd;
-        self.t_ve = self.env.torque(q, qd);
+        self.t_ve = torque(&self.env, q, qd);
         self.refresh_outputs();
         Ok(self.t_ve)
     }

@@ -163,7 +163,8 @@ pub struct IeaobSettings<const N: usize, const S: usize> {
     /// The force-jump detector, or `None` (the paper's filter).
     pub jump: Option<JumpSettings>,
     /// Beyond the paper: learn `θ`, `v_v`, `v_c` only while every `|T̂_ext|` is below this
-    /// (N·m); above it the measurement update holds them (a Schmidt update). A wall
+    /// (N·m); at or above it the measurement update holds them (a Schmidt update; `0`
+    /// holds them always, the ablation's `no_param_learning`). A wall
     /// pushing back with a torque that follows the joint's own motion is not the random
     /// walk the observer assumes, and the parameters would absorb the difference
     /// (`docs/ieaob.md`). `None`: always learn (the paper's filter).
@@ -656,7 +657,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             };
             let hold = hold_parameters
                 || self.learn_gate.is_some_and(|g| {
-                    (0..N).any(|j| st.x[Self::TEXT + j].abs() > g || st.hold[j] > 0 || fires(j))
+                    (0..N).any(|j| st.x[Self::TEXT + j].abs() >= g || st.hold[j] > 0 || fires(j))
                 });
             st.holding = hold;
             st.nis = if hold {

@@ -30,7 +30,7 @@ use crate::control::baselines::cdob::CdobSettings;
 use crate::control::baselines::rbfnn::RbfnnSettings;
 use crate::control::baselines::tdpa::TdpaSettings;
 use crate::control::baselines::wave::WaveSettings;
-use crate::control::master::{Master, MasterSettings};
+use crate::control::master::{Master, MasterSettings, PredictorSettings};
 use crate::control::safety::SafetySettings;
 use crate::control::slave::{Slave, SlaveSettings};
 use crate::control::smc::SmcSettings;
@@ -747,6 +747,8 @@ pub struct Scenario {
     pub delay_observer: DelayObserverSettings,
     /// The virtual internal model.
     pub vim: VimSettings,
+    /// A1's Smith predictor: on or off, and where its round trip comes from.
+    pub predictor: PredictorSettings,
     /// A2 (`controller = "a2"`).
     pub a2: CdobSettings,
     /// A3 (`controller = "a3"`).
@@ -799,6 +801,7 @@ impl Scenario {
                 ..DelayObserverSettings::new(2)
             },
             vim: VimSettings::default(),
+            predictor: PredictorSettings::default(),
             a2: CdobSettings::paper(),
             a3: RbfnnSettings::paper(),
             wave: WaveSettings::paper(),
@@ -871,6 +874,7 @@ impl Scenario {
             vim: self.vim,
             smc,
             asp,
+            predictor: self.predictor,
             m_min: PhantomJoint1::DEFAULT_M_MIN,
             torque_limit: self.master_device.torque_limit,
             safety: self.safety,
