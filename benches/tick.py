@@ -10,7 +10,8 @@ prints one JSON line:
   included: what a Python loop pays);
 - ``rust_core_tick_ns``: the same work inside the core, from a whole simulated run
   (``simulate`` time / ticks, which also steps both plants, the channel and the log);
-- ``numpy_tick_ns``: the same ticks of ``teleop_asp.reference.controllers`` (the NumPy twin);
+- ``numpy_tick_ns``: the same ticks of the NumPy twins composed as the core's master and
+  slave (``TwinMaster``, ``TwinSlave`` of ``tests/test_controllers_twin.py``);
 - ``ratio``: ``numpy_tick_ns / rust_tick_ns``; ``ratio_core``: against the core's;
 - ``scenario_s``: wall time of ``Teleop(scenarios.paper()).run()`` (18 s at 1 kHz), median of
   5, and ``scenario_tuned_s`` for ``paper_tuned``.
@@ -24,13 +25,17 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from teleop_asp import Master, Slave, Teleop, _core, scenarios
-from teleop_asp.reference import controllers as ref
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from test_controllers_twin import TwinMaster, TwinSlave
 
 
 def _inputs(n: int) -> tuple[Any, list[Any]]:
@@ -79,7 +84,7 @@ def main() -> None:
         _drive(Master(d), Slave(d), ticks) for _ in range(a.repeats)
     )
     numpy = statistics.median(
-        _drive(ref.Master(d), ref.Slave(d), ticks[: a.numpy_ticks])
+        _drive(TwinMaster(s), TwinSlave(s), ticks[: a.numpy_ticks])
         for _ in range(max(1, a.repeats // 2))
     )
 

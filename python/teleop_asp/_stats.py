@@ -11,10 +11,11 @@ whose error there is far below 1e-12.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
 from statistics import NormalDist
 
-__all__ = ["t_cdf", "t_ppf"]
+__all__ = ["t_cdf", "t_ppf", "wilcoxon_greater"]
 
 # The closed-form CDF sums df/2 terms; past this the expansion is exact to rounding.
 _SERIES_MAX_DF = 1000
@@ -128,3 +129,73 @@ def t_ppf(p: float, df: int) -> float:
             return nxt
         t = nxt
     return t
+
+
+def wilcoxon_greater(x: Sequence[float], y: Sequence[float]) -> float:
+    """One-sided p-value of the paired Wilcoxon signed-rank test that ``x`` tends to exceed
+    ``y`` (H1: the differences ``x − y`` lean positive).
+
+    Pairs with a zero difference are dropped (Wilcoxon's rule); an infinite value ranks
+    above every finite one, and a pair of two equal infinities is a zero difference. Without
+    ties among ``|x − y|`` the null distribution of ``W+`` is exact (counted over the
+    ``2^n`` sign patterns by dynamic programming); with ties, midranks and the normal
+    approximation with the tie correction and a continuity correction.
+
+    Parameters
+    ----------
+    x, y : sequence of float, length n
+        Paired values (``x[i]`` and ``y[i]`` on the same seed).
+
+    Returns
+    -------
+    float
+        ``P(W+ >= observed)`` under the null; 1.0 when every pair ties.
+    """
+    if len(x) != len(y):
+        raise ValueError(f"paired samples of lengths {len(x)} and {len(y)}")
+    d: list[float] = []
+    for a, b in zip(x, y, strict=True):
+        if math.isnan(a) or math.isnan(b):
+            raise ValueError("a NaN in a paired sample")
+        if a == b:
+            continue
+        if math.isinf(a) or math.isinf(b):
+            d.append(math.inf if a > b else -math.inf)
+        else:
+            d.append(a - b)
+    n = len(d)
+    if n == 0:
+        return 1.0
+    order = sorted(range(n), key=lambda i: abs(d[i]))
+    ranks = [0.0] * n
+    i = 0
+    ties = False
+    tie_term = 0.0
+    while i < n:
+        j = i
+        while j + 1 < n and abs(d[order[j + 1]]) == abs(d[order[i]]):
+            j += 1
+        mid = (i + j) / 2 + 1
+        for k in range(i, j + 1):
+            ranks[order[k]] = mid
+        t = j - i + 1
+        if t > 1:
+            ties = True
+            tie_term += t**3 - t
+        i = j + 1
+    w = sum(r for r, v in zip(ranks, d, strict=True) if v > 0)
+    if not ties:
+        # counts[s]: sign patterns of ranks 1..n whose positive ranks sum to s
+        top = n * (n + 1) // 2
+        counts = [0] * (top + 1)
+        counts[0] = 1
+        for r in range(1, n + 1):
+            for s in range(top, r - 1, -1):
+                counts[s] += counts[s - r]
+        return float(sum(counts[int(w) :])) / float(2**n)
+    mean = n * (n + 1) / 4
+    var = n * (n + 1) * (2 * n + 1) / 24 - tie_term / 48
+    if var <= 0:
+        return 1.0
+    z = (w - mean - 0.5) / math.sqrt(var)
+    return float(1.0 - NormalDist().cdf(z))

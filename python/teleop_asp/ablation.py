@@ -267,7 +267,8 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
                 cells.append(f"{mean:.3g}")
                 continue
             d = _paired([(mine[s][k] - full[s][k]) * scale for s in mine if s in full])
-            cells.append(f"{mean:.3g}, {d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}]")
+            delta = "n/a" if math.isnan(d[0]) else f"{d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}]"
+            cells.append(f"{mean:.3g}, {delta}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 

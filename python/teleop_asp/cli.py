@@ -73,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         "against the truth.",
     )
     from .ablation import add_ablate_parser
+    from .benchmark import add_benchmark_parser
     from .experiment import add_compare_parsers, add_parser
     from .tuning import add_tune_parser
 
@@ -80,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_compare_parsers(sub)
     add_tune_parser(sub)
     add_ablate_parser(sub)
+    add_benchmark_parser(sub)
     return parser
 
 
@@ -143,6 +145,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         return demo(args)
     from . import experiment
     from .ablation import ablate_command
+    from .benchmark import benchmark_command
     from .tuning import tune_command
 
     command = {
@@ -152,6 +155,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         "reproduce": experiment.reproduce_command,
         "tune": tune_command,
         "ablate": ablate_command,
+        "benchmark": benchmark_command,
     }[args.command]
     return command(args)
 

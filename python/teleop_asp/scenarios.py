@@ -40,6 +40,7 @@ __all__ = [
     "get",
     "paper",
     "paper_tuned",
+    "tuned",
     "tuned_delay_observer",
     "tuned_observers",
     "tuned_smc",
@@ -98,6 +99,50 @@ def paper_tuned(seed: int = 0) -> Scenario:
     Scenario
     """
     return _preset("paper_tuned", seed)
+
+
+def tuned(controller: str, seed: int = 0) -> Scenario:
+    """The paper's plant with ``controller`` and its settings as the one tuning protocol
+    found them (docs/tuning.md: ``teleop-asp tune all``, shipped in
+    ``teleop_asp/tuned/<controller>.toml``). Evaluate on held-out seeds
+    (:data:`teleop_asp.benchmark.HELD_OUT`), never the training seeds 0–4.
+
+    Parameters
+    ----------
+    controller : str
+        One of ``"a1"``, ``"direct"``, ``"a2"``, ``"a3"``, ``"wave"``, ``"tdpa"``.
+    seed : int, optional
+        Seed of the channels and the noise.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ConfigError
+        For a controller without shipped settings.
+    """
+    s = copy.deepcopy(_read_tuned(controller))
+    s.seed = seed
+    s.validate()
+    return s
+
+
+@functools.cache
+def _read_tuned(controller: str) -> Scenario:
+    from importlib.resources import files
+
+    from .tuning import SPACES
+
+    if controller not in SPACES:
+        raise ConfigError(
+            f"no tuned settings for {controller!r}; tuned: {', '.join(SPACES)}",
+            field="controller",
+            value=str(controller),
+        )
+    text = (files("teleop_asp") / "tuned" / f"{controller}.toml").read_text()
+    return Scenario.from_toml(text)
 
 
 _REGISTRY: dict[str, Callable[[int], Scenario]] = {

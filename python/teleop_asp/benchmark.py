@@ -1,0 +1,338 @@
+"""The fair benchmark: every controller as printed and as tuned by the one protocol, on
+held-out seeds (docs/tuning.md, README "The comparison controllers").
+
+:func:`benchmark` runs each controller's enqueued start points (the printed settings,
+``paper_tuned``'s, the documented hand points of :data:`teleop_asp.tuning.START_POINTS`)
+and its tuned settings (:func:`teleop_asp.scenarios.tuned`) on the same held-out seeds;
+:func:`summary_table` gives the mean and 95 % interval of each score, and
+:func:`worse_than_start` the paired Wilcoxon test that the tuned settings are no worse
+than any start point.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._stats import t_ppf, wilcoxon_greater
+from .batch import runs
+from .errors import InputError
+from .scenario import Scenario
+
+__all__ = [
+    "HELD_OUT",
+    "SCORES",
+    "add_benchmark_parser",
+    "benchmark",
+    "benchmark_command",
+    "read_csv",
+    "report",
+    "summary_table",
+    "worse_than_start",
+    "write_csv",
+]
+
+#: The held-out seeds: never used in tuning (which trains on 0–4).
+HELD_OUT: tuple[int, ...] = tuple(range(100, 120))
+
+#: The scores of the main table: (key, label, scale to the unit shown).
+SCORES: tuple[tuple[str, str, float], ...] = (
+    ("pos_rmse_free", "free-motion position RMSE (mrad)", 1e3),
+    ("pos_rmse_contact", "contact position RMSE (mrad)", 1e3),
+    ("force_rmse_contact", "contact force RMSE (mN·m)", 1e3),
+    ("force_rmse_contact_rel", "contact force RMSE / RMS T_e", 1.0),
+    ("drag_free", "free-motion drag, RMS T_h (mN·m)", 1e3),
+    ("saturation", "ticks with a motor at its limit (%)", 100.0),
+    ("benchmark_score", "benchmark score (admissible runs)", 1.0),
+)
+
+
+def _settings_of(controller: str, which: str, base: Scenario) -> Scenario:
+    from . import scenarios, tuning
+
+    if which == "tuned":
+        return scenarios.tuned(controller)
+    points = tuning._start_points(base, controller, scenarios.paper())
+    return tuning.apply(base, controller, points[which])
+
+
+def benchmark(
+    controllers: Sequence[str] | None = None,
+    seeds: Iterable[int] = HELD_OUT,
+    *,
+    base: Scenario | None = None,
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
+    """Run every controller's start points and its tuned settings on ``seeds``.
+
+    Parameters
+    ----------
+    controllers : sequence of str or None, optional
+        Default: those of :data:`teleop_asp.tuning.SPACES`.
+    seeds : iterable of int, optional
+        Default :data:`HELD_OUT`.
+    base : Scenario or None, optional
+        The plant (default ``scenarios.paper_tuned()``).
+    threads : int or None, optional
+
+    Returns
+    -------
+    list of dict
+        One per controller, settings (``"printed"``, ``"paper_tuned"``, a hand point's
+        name, ``"tuned"``) and seed: ``controller``, ``settings``, ``seed`` and the scalar
+        scores of :meth:`teleop_asp.Run.metrics` (bools as 0 or 1).
+    """
+    from . import scenarios, tuning
+
+    base = base or scenarios.paper_tuned()
+    cs = list(controllers or tuning.SPACES)
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise InputError("the benchmark needs at least one seed", field="seeds")
+    plan: list[tuple[str, str, Scenario]] = []
+    for c in cs:
+        names = [*tuning._start_points(base, c, scenarios.paper()), "tuned"]
+        for which in names:
+            plan.append((c, which, _settings_of(c, which, base)))
+    batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
+    done = runs(batch, threads)
+    rows: list[dict[str, Any]] = []
+    k = 0
+    for c, which, _ in plan:
+        for seed in seeds:
+            m = done[k].metrics()
+            k += 1
+            row: dict[str, Any] = {"controller": c, "settings": which, "seed": seed}
+            for key, v in m.items():
+                if isinstance(v, bool):
+                    row[key] = int(v)
+                elif isinstance(v, (int, float)):
+                    row[key] = float(v)
+            rows.append(row)
+    return rows
+
+
+def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """Write the rows (floats by ``repr``: exact).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+    path : str or Path
+
+    Returns
+    -------
+    Path
+    """
+    p = Path(path)
+    keys = list(rows[0])
+    with p.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: repr(v) if isinstance(v, float) else v for k, v in r.items()})
+    return p
+
+
+def read_csv(path: str | Path) -> list[dict[str, Any]]:
+    """Read what :func:`write_csv` wrote.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    list of dict
+    """
+    out: list[dict[str, Any]] = []
+    with Path(path).open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, Any] = {}
+            for k, v in r.items():
+                if k in ("controller", "settings"):
+                    row[k] = v
+                elif k == "seed":
+                    row[k] = int(v)
+                else:
+                    row[k] = float(v)
+            out.append(row)
+    return out
+
+
+def _interval(x: Sequence[float]) -> tuple[float, float, float]:
+    a = np.asarray([v for v in x if math.isfinite(v)], dtype=np.float64)
+    if a.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(a.mean())
+    if a.size == 1:
+        return m, m, m
+    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
+    return m, m - half, m + half
+
+
+def _fmt(m: float, lo: float, hi: float) -> str:
+    if math.isnan(m):
+        return "n/a"
+    return f"{m:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def summary_table(
+    rows: Sequence[dict[str, Any]], settings: Sequence[str] = ("printed", "tuned")
+) -> str:
+    """The main table: one column per controller and settings, one row per score of
+    :data:`SCORES` (mean [95 % interval, Student's t] over the seeds), with the count of
+    admissible runs; a benchmark score is averaged over the admissible runs only (it is
+    ``inf`` for the others), and says how many.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`benchmark`.
+    settings : sequence of str, optional
+        Which settings to show.
+
+    Returns
+    -------
+    str
+    """
+    cols: list[tuple[str, str]] = []
+    for r in rows:
+        key = (r["controller"], r["settings"])
+        if r["settings"] in settings and key not in cols:
+            cols.append(key)
+    cols.sort(key=lambda k: settings.index(k[1]))
+    by = {k: [r for r in rows if (r["controller"], r["settings"]) == k] for k in cols}
+    n = len(next(iter(by.values()))) if by else 0
+    lines = [
+        f"| score ({n} held-out seeds) | " + " | ".join(f"{c} {w}" for c, w in cols) + " |",
+        "|---|" + "---:|" * len(cols),
+        "| admissible | " + " | ".join(
+            f"{sum(int(r['admissible']) for r in by[k])}/{len(by[k])}" for k in cols
+        ) + " |",
+    ]  # fmt: skip
+    for score, label, scale in SCORES:
+        cells = []
+        for col in cols:
+            vals = [float(r[score]) * scale for r in by[col]]
+            cells.append(_fmt(*_interval(vals)))
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def worse_than_start(rows: Sequence[dict[str, Any]], alpha: float = 0.05) -> list[dict[str, Any]]:
+    """For each controller and start point, the paired one-sided Wilcoxon test that the
+    tuned settings score worse (a higher ``benchmark_score``, ``inf`` for an inadmissible
+    run) than the start point on the same seeds.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`benchmark`.
+    alpha : float, optional
+        The level.
+
+    Returns
+    -------
+    list of dict
+        ``controller``, ``start``, ``p`` and ``worse`` (``p < alpha``).
+    """
+    out: list[dict[str, Any]] = []
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    for c in controllers:
+        mine = [r for r in rows if r["controller"] == c]
+        tuned = {r["seed"]: r["benchmark_score"] for r in mine if r["settings"] == "tuned"}
+        for start in dict.fromkeys(r["settings"] for r in mine if r["settings"] != "tuned"):
+            other = {r["seed"]: r["benchmark_score"] for r in mine if r["settings"] == start}
+            seeds = sorted(set(tuned) & set(other))
+            p = wilcoxon_greater([tuned[s] for s in seeds], [other[s] for s in seeds])
+            out.append({"controller": c, "start": start, "p": p, "worse": p < alpha})
+    return out
+
+
+def report(rows: Sequence[dict[str, Any]]) -> str:
+    """The benchmark's Markdown: the main table (printed and tuned), the start points, and
+    the Wilcoxon tests.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`benchmark`.
+
+    Returns
+    -------
+    str
+    """
+    seeds = sorted({int(r["seed"]) for r in rows})
+    starts = [w for w in dict.fromkeys(r["settings"] for r in rows) if w != "tuned"]
+    tests = worse_than_start(rows)
+    lines = [
+        f"# The benchmark: seeds {seeds[0]}–{seeds[-1]} (held out), the paper's plant",
+        "",
+        "## Printed and tuned",
+        "",
+        summary_table(rows, ("printed", "tuned")),
+        "",
+        "## Every enqueued start point",
+        "",
+        summary_table(rows, tuple(starts)),
+        "",
+        "## Is the tuned setting worse than a start point? (paired one-sided Wilcoxon on "
+        "the benchmark score, inf for an inadmissible run)",
+        "",
+        "| controller | start point | p | worse at 5 % |",
+        "|---|---|---:|---|",
+    ]
+    for t in tests:
+        lines.append(f"| {t['controller']} | {t['start']} | {t['p']:.3g} | "
+                     f"{'**yes**' if t['worse'] else 'no'} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def add_benchmark_parser(sub: Any) -> None:
+    """Add ``benchmark`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    from .experiment import seed_range
+
+    p = sub.add_parser(
+        "benchmark",
+        help="every controller as printed and as tuned, on held-out seeds",
+        description="Run each controller's start points and its shipped tuned settings on "
+        "the held-out seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
+    )
+    p.add_argument(
+        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
+        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120)",
+    )  # fmt: skip
+    p.add_argument("--out", default="results/benchmark", help="output directory")
+
+
+def benchmark_command(args: Any) -> int:
+    """``teleop-asp benchmark``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
+    from .experiment import _out_dir
+
+    out = _out_dir(args.out)
+    rows = benchmark(seeds=list(args.seeds))
+    write_csv(rows, out / "benchmark.csv")
+    text = report(rows)
+    (out / "benchmark.md").write_text(text)
+    print(text)
+    return 0
