@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from functools import lru_cache
 from statistics import NormalDist
 
-__all__ = ["t_cdf", "t_ppf", "wilcoxon_greater"]
+__all__ = ["mean_interval", "t_cdf", "t_ppf", "wilcoxon_greater"]
 
 # The closed-form CDF sums df/2 terms; past this the expansion is exact to rounding.
 _SERIES_MAX_DF = 1000
@@ -199,3 +199,29 @@ def wilcoxon_greater(x: Sequence[float], y: Sequence[float]) -> float:
         return 1.0
     z = (w - mean - 0.5) / math.sqrt(var)
     return float(1.0 - NormalDist().cdf(z))
+
+
+def mean_interval(x: Sequence[float]) -> tuple[float, float, float]:
+    """Mean and the 95 % interval of the mean, ``mean ± t(0.975, n − 1) · s/√n`` (2.093
+    standard errors for 20 values); NaN values are left out; all NaN gives NaN, one value
+    an interval of zero width.
+
+    Parameters
+    ----------
+    x : sequence of float
+
+    Returns
+    -------
+    tuple of float
+        ``(mean, low, high)``.
+    """
+    import numpy as np
+
+    a = np.asarray([v for v in x if not math.isnan(v)], dtype=np.float64)
+    if a.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(a.mean())
+    if a.size == 1:
+        return m, m, m
+    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
+    return m, m - half, m + half

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ._stats import t_ppf
+from ._stats import mean_interval
 from .batch import runs
 from .errors import InputError
 from .scenario import Delay, Scenario
@@ -23,9 +23,7 @@ __all__ = [
     "CONDITIONS",
     "VARIANTS",
     "ablate",
-    "ablate_command",
     "ablation_table",
-    "add_ablate_parser",
     "conditions",
     "nominal_round_trip",
     "variant",
@@ -213,17 +211,6 @@ def ablate(
     return rows
 
 
-def _paired(diff: Sequence[float]) -> tuple[float, float, float]:
-    a = np.asarray([d for d in diff if math.isfinite(d)], dtype=np.float64)
-    if a.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(a.mean())
-    if a.size == 1:
-        return m, m, m
-    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
-    return m, m - half, m + half
-
-
 def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
     """A Markdown table of :func:`ablate`'s rows: per variant, the seeds admissible, the
     mean of each score, and its paired difference from ``full`` on the same seeds (mean
@@ -266,71 +253,10 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
             if v == "full":
                 cells.append(f"{mean:.3g}")
                 continue
-            d = _paired([(mine[s][k] - full[s][k]) * scale for s in mine if s in full])
+            diffs = [(mine[s][k] - full[s][k]) * scale for s in mine if s in full]
+            d = mean_interval([x for x in diffs if math.isfinite(x)])
             delta = "n/a" if math.isnan(d[0]) else f"{d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}]"
             cells.append(f"{mean:.3g}, {delta}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
-
-# --- the command line: teleop-asp ablate ------------------------------------------------
-
-
-def add_ablate_parser(sub: Any) -> None:
-    """Add ``ablate`` to an argparse subparsers object.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-    """
-    from .experiment import seed_range
-
-    p = sub.add_parser(
-        "ablate",
-        help="A1 with each of its parts switched off or frozen, at three conditions",
-        description="Run A1 and each variant of it (teleop_asp.ablation.VARIANTS) at the "
-        "scenario's wall, a 4x stiffer wall and a delay step 0.03 -> 0.15 s each way; "
-        "write OUT/ablation.md (paired differences from the full scheme) and "
-        "OUT/ablation.csv.",
-    )
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument(
-        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
-        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120, held out from "
-        "the tuning's 0-4)",
-    )  # fmt: skip
-    p.add_argument("--out", default="results/ablation", help="output directory")
-
-
-def ablate_command(args: Any) -> int:
-    """``teleop-asp ablate``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-
-    Returns
-    -------
-    int
-    """
-    import csv
-
-    from .experiment import _out_dir, load_scenario
-
-    out = _out_dir(args.out)
-    base = load_scenario(args.scenario)
-    seeds = list(args.seeds)
-    parts = [f"# Ablation of A1 on {base.name}, seeds {seeds[0]}–{seeds[-1]}", ""]
-    every: list[dict[str, Any]] = []
-    for cond, s in conditions(base).items():
-        rows = ablate(s, seeds)
-        every += [{"condition": cond, **r} for r in rows]
-        parts += [f"## {cond}", "", ablation_table(rows), ""]
-    text = "\n".join(parts)
-    (out / "ablation.md").write_text(text)
-    with (out / "ablation.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(every[0]))
-        w.writeheader()
-        w.writerows(every)
-    print(text)
-    return 0

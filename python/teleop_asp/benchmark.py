@@ -17,9 +17,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ._stats import t_ppf, wilcoxon_greater
+from ._stats import mean_interval, wilcoxon_greater
 from .batch import runs
 from .errors import InputError
 from .scenario import Scenario
@@ -27,9 +25,7 @@ from .scenario import Scenario
 __all__ = [
     "HELD_OUT",
     "SCORES",
-    "add_benchmark_parser",
     "benchmark",
-    "benchmark_command",
     "read_csv",
     "report",
     "summary_table",
@@ -165,17 +161,6 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
     return out
 
 
-def _interval(x: Sequence[float]) -> tuple[float, float, float]:
-    a = np.asarray([v for v in x if math.isfinite(v)], dtype=np.float64)
-    if a.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(a.mean())
-    if a.size == 1:
-        return m, m, m
-    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
-    return m, m - half, m + half
-
-
 def _fmt(m: float, lo: float, hi: float) -> str:
     if math.isnan(m):
         return "n/a"
@@ -220,7 +205,7 @@ def summary_table(
         cells = []
         for col in cols:
             vals = [float(r[score]) * scale for r in by[col]]
-            cells.append(_fmt(*_interval(vals)))
+            cells.append(_fmt(*mean_interval([v for v in vals if math.isfinite(v)])))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -293,46 +278,3 @@ def report(rows: Sequence[dict[str, Any]]) -> str:
                      f"{'**yes**' if t['worse'] else 'no'} |")  # fmt: skip
     return "\n".join(lines) + "\n"
 
-
-def add_benchmark_parser(sub: Any) -> None:
-    """Add ``benchmark`` to an argparse subparsers object.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-    """
-    from .experiment import seed_range
-
-    p = sub.add_parser(
-        "benchmark",
-        help="every controller as printed and as tuned, on held-out seeds",
-        description="Run each controller's start points and its shipped tuned settings on "
-        "the held-out seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
-    )
-    p.add_argument(
-        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
-        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120)",
-    )  # fmt: skip
-    p.add_argument("--out", default="results/benchmark", help="output directory")
-
-
-def benchmark_command(args: Any) -> int:
-    """``teleop-asp benchmark``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-
-    Returns
-    -------
-    int
-    """
-    from .experiment import _out_dir
-
-    out = _out_dir(args.out)
-    rows = benchmark(seeds=list(args.seeds))
-    write_csv(rows, out / "benchmark.csv")
-    text = report(rows)
-    (out / "benchmark.md").write_text(text)
-    print(text)
-    return 0

@@ -72,10 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="The delay observer and the slave's IEAOB on simulated signals, "
         "against the truth.",
     )
-    from .ablation import add_ablate_parser
-    from .benchmark import add_benchmark_parser
-    from .experiment import add_compare_parsers, add_parser
-    from .tuning import add_tune_parser
+    from .experiment import (
+        add_ablate_parser,
+        add_benchmark_parser,
+        add_compare_parsers,
+        add_parser,
+        add_tune_parser,
+    )
 
     add_parser(sub)
     add_compare_parsers(sub)
@@ -144,18 +147,15 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return demo(args)
     from . import experiment
-    from .ablation import ablate_command
-    from .benchmark import benchmark_command
-    from .tuning import tune_command
 
     command = {
         "run": experiment.run_command,
         "compare": experiment.compare_command,
         "sweep": experiment.sweep_command,
         "reproduce": experiment.reproduce_command,
-        "tune": tune_command,
-        "ablate": ablate_command,
-        "benchmark": benchmark_command,
+        "tune": experiment.tune_command,
+        "ablate": experiment.ablate_command,
+        "benchmark": experiment.benchmark_command,
     }[args.command]
     return command(args)
 

@@ -16,10 +16,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ._progress import Progress
-from ._stats import t_ppf
+from ._stats import mean_interval
 from .batch import _monte_carlo, _plan, _scenario
 from .errors import InputError
 from .scenario import CONTROLLERS, Scenario
@@ -40,20 +38,6 @@ SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
 
 #: Every controller the core runs, in the order of the comparison.
 ALL_CONTROLLERS: tuple[str, ...] = ("a1", "a2", "a3", "wave", "tdpa", "direct")
-
-
-def _interval(x: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and the 95 % interval of the mean, Student's ``t(0.975, n − 1) · s/√n`` (2.093
-    standard errors for 20 seeds); NaN values are left out; all NaN gives NaN, one value
-    an interval of zero width."""
-    a = np.asarray([v for v in x if not math.isnan(v)], dtype=np.float64)
-    if a.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(a.mean())
-    if a.size == 1:
-        return m, m, m
-    half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
-    return m, m - half, m + half
 
 
 @dataclass
@@ -91,7 +75,7 @@ class Comparison:
         out: dict[str, dict[str, tuple[float, float, float]]] = {}
         for c in self.controllers():
             mine = [r for r in self.rows if r["controller"] == c]
-            out[c] = {k: _interval([float(r[k]) for r in mine]) for k, _ in SUMMARY_METRICS}
+            out[c] = {k: mean_interval([float(r[k]) for r in mine]) for k, _ in SUMMARY_METRICS}
         return out
 
     def to_markdown(self) -> str:

@@ -23,8 +23,13 @@ from .scenario import SEED_MAX, Scenario
 
 __all__ = [
     "SWEEP_STIFFNESSES",
+    "ablate_command",
+    "add_ablate_parser",
+    "add_benchmark_parser",
     "add_compare_parsers",
     "add_parser",
+    "add_tune_parser",
+    "benchmark_command",
     "compare_command",
     "load_scenario",
     "metrics_table",
@@ -33,6 +38,7 @@ __all__ = [
     "seed_range",
     "sweep_command",
     "sweep_markdown",
+    "tune_command",
 ]
 
 #: Rows of the summary table: (metric key, label, unit scale, unit).
@@ -499,3 +505,176 @@ def add_compare_parsers(sub: Any) -> None:
         help=seeds_help + " of the stiffness sweep",
     )  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+
+# --- teleop-asp tune -------------------------------------------------------------------
+
+
+def add_tune_parser(sub: Any) -> None:
+    """Add ``tune`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    from .tuning import SPACES
+
+    p = sub.add_parser(
+        "tune",
+        help="tune one controller by the benchmark's protocol (needs teleop-asp[tune])",
+        description="Search the controller's declared tunable settings with Optuna's "
+        "seeded TPE on the scenario (the mean benchmark score over the training seeds at "
+        "its wall and a 4x stiffer one); write OUT/<controller>.toml (the tuned scenario), "
+        "OUT/<controller>_trials.csv and OUT/<controller>_convergence.png.",
+    )
+    p.add_argument(
+        "controller", choices=[*SPACES, "all"],
+        help="the controller to tune, or all of them by the same budget (tune_all)",
+    )  # fmt: skip
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
+    p.add_argument(
+        "--seeds", type=seed_range, default="5", metavar="N|A:B",
+        help="training seeds: a count N (0 to N-1) or a range A:B (default 5)",
+    )  # fmt: skip
+    p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
+    p.add_argument("--out", default="results/tune", help="output directory")
+    p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
+
+
+def tune_command(args: Any) -> int:
+    """``teleop-asp tune``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
+    from .tuning import SPACES, tune, tune_all, write_result
+
+    out = _out_dir(args.out)
+    base = load_scenario(args.scenario)
+    seeds = list(args.seeds)
+    if args.controller == "all":
+        results = tune_all(base, tuple(SPACES), args.trials, seeds, args.sampler_seed,
+                           progress=True)  # fmt: skip
+    else:
+        r = tune(base, args.controller, args.trials, seeds, args.sampler_seed, progress=True)
+        results = {r.controller: r}
+    for r in results.values():
+        write_result(r, out, plot=not args.no_plots)
+        starts = ", ".join(f"{k} {v:.4g}" for k, v in r.start_points.items())
+        print(f"{r.controller}: best {r.best_value:.4g} after {r.trials} trials ({starts})")
+        if r.improved_late:
+            print(f"{r.controller}: still improving in the last quarter: rerun with --trials "
+                  f"{2 * r.trials}")  # fmt: skip
+    return 0
+
+
+# --- teleop-asp ablate -----------------------------------------------------------------
+
+
+def add_ablate_parser(sub: Any) -> None:
+    """Add ``ablate`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    p = sub.add_parser(
+        "ablate",
+        help="A1 with each of its parts switched off or frozen, at three conditions",
+        description="Run A1 and each variant of it (teleop_asp.ablation.VARIANTS) at the "
+        "scenario's wall, a 4x stiffer wall and a delay step 0.03 -> 0.15 s each way; "
+        "write OUT/ablation.md (paired differences from the full scheme) and "
+        "OUT/ablation.csv.",
+    )
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    p.add_argument(
+        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
+        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120, held out from "
+        "the tuning's 0-4)",
+    )  # fmt: skip
+    p.add_argument("--out", default="results/ablation", help="output directory")
+
+
+def ablate_command(args: Any) -> int:
+    """``teleop-asp ablate``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
+    import csv
+
+    from .ablation import ablate, ablation_table, conditions
+
+    out = _out_dir(args.out)
+    base = load_scenario(args.scenario)
+    seeds = list(args.seeds)
+    parts = [f"# Ablation of A1 on {base.name}, seeds {seeds[0]}–{seeds[-1]}", ""]
+    every: list[dict[str, Any]] = []
+    for cond, s in conditions(base).items():
+        rows = ablate(s, seeds)
+        every += [{"condition": cond, **r} for r in rows]
+        parts += [f"## {cond}", "", ablation_table(rows), ""]
+    text = "\n".join(parts)
+    (out / "ablation.md").write_text(text)
+    with (out / "ablation.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(every[0]))
+        w.writeheader()
+        w.writerows(every)
+    print(text)
+    return 0
+
+
+# --- teleop-asp benchmark --------------------------------------------------------------
+
+
+def add_benchmark_parser(sub: Any) -> None:
+    """Add ``benchmark`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    p = sub.add_parser(
+        "benchmark",
+        help="every controller as printed and as tuned, on held-out seeds",
+        description="Run each controller's start points and its shipped tuned settings on "
+        "the held-out seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
+    )
+    p.add_argument(
+        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
+        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120)",
+    )  # fmt: skip
+    p.add_argument("--out", default="results/benchmark", help="output directory")
+
+
+def benchmark_command(args: Any) -> int:
+    """``teleop-asp benchmark``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+    """
+    from .benchmark import benchmark, report, write_csv
+
+    out = _out_dir(args.out)
+    rows = benchmark(seeds=list(args.seeds))
+    write_csv(rows, out / "benchmark.csv")
+    text = report(rows)
+    (out / "benchmark.md").write_text(text)
+    print(text)
+    return 0

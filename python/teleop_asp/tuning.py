@@ -38,7 +38,6 @@ __all__ = [
     "objective",
     "tune",
     "tune_all",
-    "tune_command",
     "write_result",
 ]
 
@@ -456,41 +455,6 @@ def tune_all(
     return out
 
 
-# --- the command line: teleop-asp tune --------------------------------------------------
-
-
-def add_tune_parser(sub: Any) -> None:
-    """Add ``tune`` to an argparse subparsers object.
-
-    Parameters
-    ----------
-    sub : argparse._SubParsersAction
-    """
-    from .experiment import seed_range
-
-    p = sub.add_parser(
-        "tune",
-        help="tune one controller by the benchmark's protocol (needs teleop-asp[tune])",
-        description="Search the controller's declared tunable settings with Optuna's "
-        "seeded TPE on the scenario (the mean benchmark score over the training seeds at "
-        "its wall and a 4x stiffer one); write OUT/<controller>.toml (the tuned scenario), "
-        "OUT/<controller>_trials.csv and OUT/<controller>_convergence.png.",
-    )
-    p.add_argument(
-        "controller", choices=[*SPACES, "all"],
-        help="the controller to tune, or all of them by the same budget (tune_all)",
-    )  # fmt: skip
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
-    p.add_argument(
-        "--seeds", type=seed_range, default="5", metavar="N|A:B",
-        help="training seeds: a count N (0 to N-1) or a range A:B (default 5)",
-    )  # fmt: skip
-    p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
-    p.add_argument("--out", default="results/tune", help="output directory")
-    p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
-
-
 def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Path]:
     """Write a study: the tuned scenario, its trials, its convergence figure.
 
@@ -523,35 +487,3 @@ def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Pa
 
         files.append(plot_convergence(result, out / f"{c}_convergence.png"))
     return files
-
-
-def tune_command(args: Any) -> int:
-    """``teleop-asp tune``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-
-    Returns
-    -------
-    int
-    """
-    from .experiment import _out_dir, load_scenario
-
-    out = _out_dir(args.out)
-    base = load_scenario(args.scenario)
-    seeds = list(args.seeds)
-    if args.controller == "all":
-        results = tune_all(base, tuple(SPACES), args.trials, seeds, args.sampler_seed,
-                           progress=True)  # fmt: skip
-    else:
-        r = tune(base, args.controller, args.trials, seeds, args.sampler_seed, progress=True)
-        results = {r.controller: r}
-    for r in results.values():
-        write_result(r, out, plot=not args.no_plots)
-        starts = ", ".join(f"{k} {v:.4g}" for k, v in r.start_points.items())
-        print(f"{r.controller}: best {r.best_value:.4g} after {r.trials} trials ({starts})")
-        if r.improved_late:
-            print(f"{r.controller}: still improving in the last quarter: rerun with --trials "
-                  f"{2 * r.trials}")  # fmt: skip
-    return 0
