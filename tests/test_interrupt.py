@@ -20,7 +20,10 @@ import time
 import pytest
 
 _CHILD = """
-import sys, time
+import signal, sys, time
+# A shell that starts a job in the background without job control hands it SIGINT
+# ignored, and Python then installs no handler of its own: restore Ctrl-C's.
+signal.signal(signal.SIGINT, signal.default_int_handler)
 import numpy as np
 import teleop_asp as ta
 from teleop_asp import _core, scenarios
@@ -71,6 +74,7 @@ def test_ctrl_c_stops_a_long_call(case: str) -> None:
         out, err = proc.communicate(timeout=20)
     finally:
         proc.kill()
+        proc.communicate()  # reap it and close its pipes, whatever happened above
     exited = time.monotonic() - sent
     lines = out.split()
     assert proc.returncode == 42, (out, err[-800:])
