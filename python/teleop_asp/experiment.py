@@ -564,8 +564,14 @@ def tune_command(args: Any) -> int:
     else:
         r = tune(base, args.controller, args.trials, seeds, args.sampler_seed, progress=True)
         results = {r.controller: r}
+    for r in results.values():  # every study's settings and trials first, then figures
+        write_result(r, out, plot=False)
+    if not args.no_plots:
+        from .plots import plot_convergence
+
+        for r in results.values():
+            plot_convergence(r, out / f"{r.controller}_convergence.png")
     for r in results.values():
-        write_result(r, out, plot=not args.no_plots)
         starts = ", ".join(f"{k} {v:.4g}" for k, v in r.start_points.items())
         print(f"{r.controller}: best {r.best_value:.4g} after {r.trials} trials ({starts})")
         if r.improved_late:

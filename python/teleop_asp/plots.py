@@ -274,9 +274,12 @@ def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
     ax.plot(trial, np.where(np.isfinite(best), best, np.nan), color="C3", label="best so far")
     n_start = len(result.start_points)
     ax.axvline(n_start - 0.5, color="k", linewidth=0.8, linestyle=":")
-    ax.text(n_start, ax.get_ylim()[1], " enqueued start points | sampled", va="top", fontsize=8)
     ax.axvline((1.0 - 0.25) * values.size - 0.5, color="0.4", linewidth=0.8, linestyle="--")
-    ax.set_yscale("log")
+    if ok.any():
+        ax.set_yscale("log")
+    else:
+        ax.text(0.5, 0.5, "no admissible trial: every objective is inf", ha="center",
+                transform=ax.transAxes)  # fmt: skip
     ax.set_xlabel("trial")
     ax.set_ylabel("objective: mean benchmark score")
     inadmissible = int(np.count_nonzero(~ok))
