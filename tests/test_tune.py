@@ -89,3 +89,19 @@ def test_a_study_that_still_improves_late_says_so() -> None:
     assert not tn.improved_late([math.inf] * 8)
     r = tn.TuneResult("a1", 1.0, {}, SHORT, values=[5.0, math.inf, 3.0, 4.0], trials=4)
     assert r.best_so_far() == [5.0, 5.0, 3.0, 3.0]
+
+
+def test_the_shipped_settings_are_the_studies_best() -> None:
+    import csv
+
+    root = Path(__file__).resolve().parent.parent / "docs" / "results" / "tuning"
+    for c in tn.SPACES:
+        s = scenarios.tuned(c, seed=7)
+        assert (s.controller, s.seed, s.name) == (c, 7, f"tuned_{c}")
+        text = (root / f"{c}_trials.csv").read_text().splitlines()
+        values = [float(r["objective"]) for r in csv.DictReader(text)]
+        assert len(values) == 400, c  # the doubled budget (docs/tuning.md)
+        if c in ("a1", "a2"):  # the objective of the shipped settings is the best trial's
+            assert tn.objective(s, range(5))[0] == min(values), c
+    with pytest.raises(ConfigError):
+        scenarios.tuned("a9")

@@ -1,0 +1,86 @@
+"""The README cannot drift from the runs: its benchmark and ablation tables are those of the
+committed results (docs/results/), and a few of those results are recomputed here, exactly.
+
+The full regeneration is its own command, outside CI: ``teleop-asp benchmark --out
+docs/results`` and ``teleop-asp ablate --out docs/results`` (tuning never runs in CI:
+``teleop-asp tune all``, docs/tuning.md).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from teleop_asp import ablation, benchmark, scenarios
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "docs" / "results"
+README = (ROOT / "README.md").read_text()
+RECOMPUTED = (100, 101)
+
+
+def _same(a: dict[str, object], b: dict[str, object]) -> bool:
+    for k, v in a.items():
+        w = b[k]
+        if isinstance(v, float) and isinstance(w, float) and math.isnan(v) and math.isnan(w):
+            continue
+        if v != w:
+            return False
+    return set(a) == set(b)
+
+
+def test_the_readme_shows_the_committed_benchmark() -> None:
+    rows = benchmark.read_csv(RESULTS / "benchmark.csv")
+    assert sorted({r["seed"] for r in rows}) == list(benchmark.HELD_OUT)
+    assert benchmark.summary_table(rows, ("printed", "tuned")) in README
+    for t in benchmark.worse_than_start(rows):
+        line = f"| {t['controller']} | {t['start']} | {t['p']:.3g} |"
+        assert line in README, line
+
+
+def test_the_committed_benchmark_is_what_the_code_computes() -> None:
+    committed = [r for r in benchmark.read_csv(RESULTS / "benchmark.csv")
+                 if r["seed"] in RECOMPUTED]  # fmt: skip
+    fresh = benchmark.benchmark(seeds=RECOMPUTED)
+    key = lambda r: (r["controller"], r["settings"], r["seed"])  # noqa: E731
+    assert sorted(map(key, fresh)) == sorted(map(key, committed))
+    by = {key(r): r for r in committed}
+    for r in fresh:
+        assert _same(r, by[key(r)]), key(r)
+
+
+def _ablation_rows() -> list[dict[str, object]]:
+    import csv
+
+    out: list[dict[str, object]] = []
+    with (RESULTS / "ablation.csv").open(newline="") as f:
+        for r in csv.DictReader(f):
+            row: dict[str, object] = {}
+            for k, v in r.items():
+                row[k] = v if k in ("condition", "variant") else (
+                    int(v) if k == "seed" else float(v))  # fmt: skip
+            out.append(row)
+    return out
+
+
+def test_the_readme_shows_the_committed_ablation() -> None:
+    rows = _ablation_rows()
+    for cond in ablation.CONDITIONS:
+        mine = [r for r in rows if r["condition"] == cond]
+        assert len(mine) == len(ablation.VARIANTS) * 20, cond
+        assert ablation.ablation_table(mine) in README, cond
+
+
+@pytest.mark.parametrize("cond", ablation.CONDITIONS[:1])
+def test_the_committed_ablation_is_what_the_code_computes(cond: str) -> None:
+    committed = {(r["variant"], r["seed"]): r for r in _ablation_rows()
+                 if r["condition"] == cond and r["seed"] in RECOMPUTED}  # fmt: skip
+    s = ablation.conditions(scenarios.paper_tuned())[cond]
+    fresh = ablation.ablate(s, seeds=RECOMPUTED)
+    assert len(fresh) == len(committed)
+    for r in fresh:
+        c = dict(committed[(r["variant"], r["seed"])])
+        del c["condition"]
+        assert _same(r, c), (r["variant"], r["seed"])
