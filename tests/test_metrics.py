@@ -636,6 +636,17 @@ def test_plot_writes_the_four_figures(tmp_path: Path, s: Scenario, arrays: Array
         assert p.stat().st_size > 5_000
 
 
+def test_plot_marks_a_stop_and_takes_a_name(tmp_path: Path, s: Scenario, arrays: Arrays) -> None:
+    pytest.importorskip("matplotlib")
+    plain = Run(s, arrays, {}).plot(tmp_path / "plain", dpi=60)[0]
+    stopped = Run(s, arrays, {"fault_tick": 2000.0}).plot(
+        tmp_path / "stopped", dpi=60, fig4_name="fig7_a2.png"
+    )
+    assert stopped[0].name == "fig7_a2.png" and stopped[0].parent == tmp_path / "stopped"
+    # the stop is drawn: the figure differs from the same run without one
+    assert stopped[0].read_bytes() != plain.read_bytes()
+
+
 def test_plot_names_a_missing_array(tmp_path: Path, s: Scenario, arrays: Arrays) -> None:
     del arrays["t_fb"]
     with pytest.raises(InputError) as e:

@@ -416,7 +416,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
     base = load_scenario(args.scenario)
     for c in ALL_CONTROLLERS:
         run = Teleop(base.replace(controller=c, seed=0)).run()
-        figs = [] if args.no_plots else run.plot(out / c)
+        # A2's and A3's Fig. 4 are the paper's Figs. 7 and 8.
+        name = {"a2": "fig7_a2.png", "a3": "fig8_a3.png"}.get(c)
+        figs = [] if args.no_plots else run.plot(out / c, fig4_name=name)
         print(f"{c}: {len(figs)} figures -> {out / c}/")
     comp = compare(base, ALL_CONTROLLERS, args.seeds, progress=True)
     comp.to_csv(out / "compare.csv")

@@ -85,7 +85,13 @@ def _parameter_column(axes: Any, t: FloatArray, est: list[FloatArray], truth: De
 
 
 def plot_run(
-    arrays: Mapping[str, FloatArray], scenario: Scenario, path: str | Path, *, dpi: int = 120
+    arrays: Mapping[str, FloatArray],
+    scenario: Scenario,
+    path: str | Path,
+    *,
+    dpi: int = 120,
+    stopped_at: float | None = None,
+    fig4_name: str | None = None,
 ) -> list[Path]:
     """Write the figures of a run (:data:`FIGURES`) into the directory ``path``.
 
@@ -109,6 +115,11 @@ def plot_run(
         Directory, created if missing.
     dpi : int, optional
         Resolution of the PNG files.
+    stopped_at : float or None, optional
+        When a fault stopped the controllers (s): marked on Fig. 4.
+    fig4_name : str or None, optional
+        The file name of Fig. 4 (default ``fig4_position_force.png``; the reproduction
+        names A2's and A3's after the paper's Figs. 7 and 8).
 
     Returns
     -------
@@ -166,7 +177,13 @@ def plot_run(
     ax2.set_title("(b) force response")
     ax2.legend(loc="best", fontsize="small", ncols=3)
     ax2.grid(True, alpha=0.3)
-    save(fig, FIGURES[0])
+    if stopped_at is not None:
+        for ax in (ax1, ax2):
+            ax.axvline(stopped_at, color="C3", linewidth=1.5, linestyle="--")
+        ax1.annotate(f"controllers stopped ({stopped_at:.2f} s)", (stopped_at, 1.0),
+                     xycoords=("data", "axes fraction"), xytext=(3, -12),
+                     textcoords="offset points", color="C3", fontsize="small")  # fmt: skip
+    save(fig, fig4_name or FIGURES[0])
 
     if a1:
         # Fig. 5: master and slave IEAOB parameters
@@ -190,10 +207,20 @@ def plot_run(
     # Delay
     fig = Figure(figsize=(9.0, 4.0), layout="constrained")
     ax = fig.subplots()
-    ax.plot(t, a["rtt_eff"], label="effective round trip", color="0.5")
-    ax.plot(t, a["t1_eff"] + a["t2_eff"], label=r"$t_{1,eff} + t_{2,eff}$", linestyle=":")
+    rtt = np.asarray(a["rtt_eff"], dtype=np.float64)
+    ax.plot(t, rtt, label="effective round trip (per tick)", color="0.75", linewidth=0.6)
+    ax.plot(t, _rolling_mean(rtt, max(1, round(0.5 / scenario.dt))), color="0.2",
+            label="effective round trip, 0.5 s mean")  # fmt: skip
     if a1:
         ax.plot(t, a["tau_hat"], label=r"$\hat\tau$", color="C3")
+    from .ablation import nominal_round_trip
+
+    low, high = nominal_round_trip(scenario)
+    for v, what in ((low, "smallest"), (high, "largest")):
+        ax.axhline(v, color="C0", linewidth=0.8, linestyle="--")
+        ax.annotate(f"channel's nominal {what} round trip, {v * 1e3:.0f} ms", (0.0, v),
+                    xycoords=("axes fraction", "data"), xytext=(4, 2),
+                    textcoords="offset points", fontsize="x-small", color="C0")  # fmt: skip
     ax.set_xlabel("t [s]")
     ax.set_ylabel("delay [s]")
     ax.set_title(f"round-trip delay: {scenario.name}")
@@ -201,6 +228,17 @@ def plot_run(
     ax.grid(True, alpha=0.3)
     save(fig, FIGURES[3])
     return written
+
+
+def _rolling_mean(x: FloatArray, n: int) -> FloatArray:
+    """Centred mean over ``n`` ticks of the defined (finite) values; NaN where none."""
+    ok = np.isfinite(x)
+    k = np.ones(n)
+    num = np.convolve(np.where(ok, x, 0.0), k, mode="same")
+    den = np.convolve(ok.astype(np.float64), k, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out: FloatArray = np.where(den > 0, num / np.maximum(den, 1.0), np.nan)
+    return out
 
 
 def plot_sweep(sweep: Mapping[str, Any], path: str | Path, *, dpi: int = 120) -> Path:
@@ -224,9 +262,11 @@ def plot_sweep(sweep: Mapping[str, Any], path: str | Path, *, dpi: int = 120) ->
     ax = fig.add_subplot()
     ks = list(sweep["stiffnesses"])
     n = float(sweep["seeds"])
+    markers = "osD^vP*X"
     for i, (c, counts) in enumerate(sweep["stable"].items()):
-        # A small vertical offset per controller keeps coinciding lines apart.
-        ax.plot(ks, [k / n + 0.012 * i for k in counts], marker="o", label=c)
+        # Coinciding lines are told apart by their markers and dashes, not by moving them.
+        ax.plot(ks, [k / n for k in counts], marker=markers[i % len(markers)],
+                linestyle=("-", "--", ":", "-.")[i % 4], alpha=0.85, label=c)  # fmt: skip
     ax.set_xscale("log")
     ax.set_xlabel("wall stiffness K_e [N·m/rad]")
     ax.set_ylabel(f"fraction of {int(n)} seeds stable")

@@ -326,7 +326,9 @@ class Run:
         out["fault"] = self._fault
         return out
 
-    def plot(self, path: str | Path, *, dpi: int = 120) -> list[Path]:
+    def plot(
+        self, path: str | Path, *, dpi: int = 120, fig4_name: str | None = None
+    ) -> list[Path]:
         """Write the figures of the run (Figs. 4–6 of the paper, and the delay) as PNG.
 
         Parameters
@@ -335,6 +337,9 @@ class Run:
             Directory, created if missing.
         dpi : int, optional
             Resolution.
+        fig4_name : str or None, optional
+            Another file name for Fig. 4 (the moment a fault stopped the controllers is
+            marked on it).
 
         Returns
         -------
@@ -350,7 +355,10 @@ class Run:
         """
         from .plots import plot_run
 
-        return plot_run(self._arrays, self._scenario, path, dpi=dpi)
+        tick = self._counters.get("fault_tick", -1.0)
+        stopped = None if tick < 0 else tick * self._scenario.dt
+        return plot_run(self._arrays, self._scenario, path, dpi=dpi, stopped_at=stopped,
+                        fig4_name=fig4_name)  # fmt: skip
 
     def save(self, path: str | Path) -> Path:
         """Write the run to one compressed ``.npz`` file, exactly.
