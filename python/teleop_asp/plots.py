@@ -100,7 +100,9 @@ def plot_run(
     - ``fig5_parameters.png``: ``M̂``, ``v̂_v``, ``v̂_c`` of the master's and the slave's
       IEAOB against the true values (Fig. 5).
     - ``fig6_vim_parameters.png``: the same for the VIM's IEAOB, against the slave (Fig. 6).
-    - ``delay.png``: ``τ̂``, the effective round trip and ``t1_eff + t2_eff``.
+    - ``delay.png``: ``τ̂``, the effective round trip per tick and as a 0.5 s mean, and the
+      channel's nominal smallest and largest round trips
+      (:func:`teleop_asp.ablation.nominal_round_trip`).
 
     A comparison controller has no IEAOB, VIM or delay observer: its run gets ``fig4`` and
     ``delay.png`` without ``τ̂``.
