@@ -105,7 +105,7 @@ def test_the_table_pairs_each_variant_with_full() -> None:
     text = ablation.ablation_table(rows)
     assert "| full | 3/3 | 3/3 | 10 | 20 | 5 | 3.5 |" in text
     assert "| no_smc | 2/3 | 3/3 | 12, +2 [+2, +2] |" in text
-    assert "inf, +0 [+0, +0] |" in text  # the inf run is left out of the difference
+    assert "inf, +0 [+0, +0] (2 pairs) |" in text  # the inf run is left out, and said so
     for r in rows[3:]:
         r["benchmark_score"] = math.inf
     assert "| inf, n/a |" in ablation.ablation_table(rows)  # no finite pair: no difference

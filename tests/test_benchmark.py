@@ -58,16 +58,40 @@ def test_the_tables_and_the_tests(tmp_path: Path) -> None:
     rows = _rows()
     text = bm.summary_table(rows)
     head = text.splitlines()[0]
-    assert head == "| score (4 held-out seeds) | a1 printed | a2 printed | a1 tuned | a2 tuned |"
+    assert head == "| score (4 seeds) | a1 printed | a2 printed | a1 tuned | a2 tuned |"
     assert "| admissible | 4/4 | 3/4 | 4/4 | 4/4 |" in text
     # the mean of 1.5 mrad · (1, 1.1, 1.2, 1.3) x 10, with its Student's t interval
     assert "| free-motion position RMSE (mrad) | 17.2 [" in text
-    # the inf run is left out of the benchmark score's mean: 3 runs of a2 printed
-    assert "| benchmark score (admissible runs) |" in text
+    # the inf run is left out of the benchmark score's mean: the 3 admissible runs of a2
+    # printed, 9 · (1.1, 1.2, 1.3), mean 10.8
+    score_row = next(x for x in text.splitlines() if x.startswith("| benchmark score"))
+    assert score_row.split(" | ")[2].startswith("10.8 [")
     tests = {(t["controller"], t["start"]): t for t in bm.worse_than_start(rows)}
     assert set(tests) == {(c, w) for c in ("a1", "a2") for w in ("printed", "paper_tuned")}
     assert all(not t["worse"] for t in tests.values())  # tuned is better on every seed
     assert tests[("a1", "printed")]["p"] == 1.0  # no pair where tuned is worse
+    assert tests[("a1", "printed")]["pairs"] == 4
     back = bm.read_csv(bm.write_csv(rows, tmp_path / "b.csv"))
     assert back == rows  # floats by repr: exact, inf included
     assert "worse at 5 %" in bm.report(rows)
+
+
+def test_a_worse_tuned_setting_is_found_and_ties_say_nothing() -> None:
+    rows = []
+    for which, f in (("printed", 1.0), ("paper_tuned", 1.0), ("hand", 2.0), ("tuned", 1.5)):
+        for s in range(8):
+            rows.append({"controller": "a2", "settings": which, "seed": s,
+                         "benchmark_score": f * (1 + 0.01 * s)})  # fmt: skip
+    rows += [{"controller": "a3", "settings": w, "seed": s, "benchmark_score": math.inf}
+             for w in ("printed", "tuned") for s in range(8)]  # fmt: skip
+    tests = bm.worse_than_start(rows)
+    by = {(t["controller"], t["start"]): t for t in tests}
+    # tuned (1.5) is worse than printed (1.0) on all 8 seeds: p = 1/256
+    assert by[("a2", "printed")]["worse"] and by[("a2", "printed")]["p"] == 1 / 256
+    assert ("a2", "paper_tuned") not in by  # the same setting as printed: tested once
+    assert not by[("a2", "hand")]["worse"] and by[("a2", "hand")]["p"] == 1.0
+    a3 = by[("a3", "printed")]
+    assert a3["pairs"] == 0 and math.isnan(a3["p"]) and not a3["worse"]
+    lines = bm.wilcoxon_lines(tests)
+    assert "| a2 | printed | 8 | 0.00391 | **yes** |" in lines
+    assert any(x.startswith("| a3 | printed | 0 | n/a | n/a: every seed ties") for x in lines)

@@ -35,8 +35,7 @@ def test_the_readme_shows_the_committed_benchmark() -> None:
     rows = benchmark.read_csv(RESULTS / "benchmark.csv")
     assert sorted({r["seed"] for r in rows}) == list(benchmark.HELD_OUT)
     assert benchmark.summary_table(rows, ("printed", "tuned")) in README
-    for t in benchmark.worse_than_start(rows):
-        line = f"| {t['controller']} | {t['start']} | {t['p']:.3g} |"
+    for line in benchmark.wilcoxon_lines(benchmark.worse_than_start(rows)):
         assert line in README, line
 
 

@@ -208,7 +208,8 @@ def mean_interval(x: Sequence[float]) -> tuple[float, float, float]:
 
     Parameters
     ----------
-    x : sequence of float
+    x : sequence of float, length n
+        The values (one per seed, say); NaN are left out.
 
     Returns
     -------

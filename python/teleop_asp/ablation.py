@@ -162,7 +162,7 @@ def _row(m: dict[str, Any]) -> dict[str, Any]:
 
 def ablate(
     scenario: Scenario,
-    seeds: Iterable[int] = range(20),
+    seeds: Iterable[int] = tuple(range(100, 120)),
     variants: Sequence[str] = tuple(VARIANTS),
     *,
     threads: int | None = None,
@@ -177,6 +177,7 @@ def ablate(
     scenario : Scenario
         The plant, world and network (run with A1).
     seeds : iterable of int, optional
+        Default 100–119, the benchmark's held-out seeds (tuning trains on 0–4).
     variants : sequence of str, optional
         Keys of :data:`VARIANTS` (``"full"`` is always run).
     threads : int or None, optional
@@ -254,8 +255,11 @@ def ablation_table(rows: Sequence[dict[str, Any]]) -> str:
                 cells.append(f"{mean:.3g}")
                 continue
             diffs = [(mine[s][k] - full[s][k]) * scale for s in mine if s in full]
-            d = mean_interval([x for x in diffs if math.isfinite(x)])
+            finite = [x for x in diffs if math.isfinite(x)]
+            d = mean_interval(finite)
             delta = "n/a" if math.isnan(d[0]) else f"{d[0]:+.3g} [{d[1]:+.3g}, {d[2]:+.3g}]"
+            if finite and len(finite) < len(diffs):  # some pairs had an inadmissible run
+                delta += f" ({len(finite)} pairs)"
             cells.append(f"{mean:.3g}, {delta}")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -29,6 +29,7 @@ __all__ = [
     "read_csv",
     "report",
     "summary_table",
+    "wilcoxon_lines",
     "worse_than_start",
     "write_csv",
 ]
@@ -75,6 +76,7 @@ def benchmark(
     base : Scenario or None, optional
         The plant (default ``scenarios.paper_tuned()``).
     threads : int or None, optional
+        Worker threads of the core (default: the machine's cores).
 
     Returns
     -------
@@ -195,7 +197,7 @@ def summary_table(
     by = {k: [r for r in rows if (r["controller"], r["settings"]) == k] for k in cols}
     n = len(next(iter(by.values()))) if by else 0
     lines = [
-        f"| score ({n} held-out seeds) | " + " | ".join(f"{c} {w}" for c, w in cols) + " |",
+        f"| score ({n} seeds) | " + " | ".join(f"{c} {w}" for c, w in cols) + " |",
         "|---|" + "---:|" * len(cols),
         "| admissible | " + " | ".join(
             f"{sum(int(r['admissible']) for r in by[k])}/{len(by[k])}" for k in cols
@@ -205,7 +207,9 @@ def summary_table(
         cells = []
         for col in cols:
             vals = [float(r[score]) * scale for r in by[col]]
-            cells.append(_fmt(*mean_interval([v for v in vals if math.isfinite(v)])))
+            if score == "benchmark_score":  # inf marks an inadmissible run: left out
+                vals = [v for v in vals if math.isfinite(v)]
+            cells.append(_fmt(*mean_interval(vals)))
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -225,18 +229,49 @@ def worse_than_start(rows: Sequence[dict[str, Any]], alpha: float = 0.05) -> lis
     Returns
     -------
     list of dict
-        ``controller``, ``start``, ``p`` and ``worse`` (``p < alpha``).
+        ``controller``, ``start``, ``pairs`` (the seeds whose two scores differ: the test
+        has nothing to say when there are none, ``p`` is then NaN), ``p`` and ``worse``
+        (``p < alpha``). A start point that is the same setting as an earlier one of the
+        same controller (a baseline's printed and ``paper_tuned`` points) is tested once.
     """
     out: list[dict[str, Any]] = []
     controllers = list(dict.fromkeys(r["controller"] for r in rows))
     for c in controllers:
         mine = [r for r in rows if r["controller"] == c]
         tuned = {r["seed"]: r["benchmark_score"] for r in mine if r["settings"] == "tuned"}
+        seen: list[dict[int, float]] = []
         for start in dict.fromkeys(r["settings"] for r in mine if r["settings"] != "tuned"):
             other = {r["seed"]: r["benchmark_score"] for r in mine if r["settings"] == start}
+            if other in seen:
+                continue
+            seen.append(other)
             seeds = sorted(set(tuned) & set(other))
-            p = wilcoxon_greater([tuned[s] for s in seeds], [other[s] for s in seeds])
-            out.append({"controller": c, "start": start, "p": p, "worse": p < alpha})
+            x, y = [tuned[s] for s in seeds], [other[s] for s in seeds]
+            pairs = sum(a != b for a, b in zip(x, y, strict=True))
+            p = wilcoxon_greater(x, y) if pairs else math.nan
+            out.append({"controller": c, "start": start, "pairs": pairs, "p": p,
+                        "worse": bool(p < alpha)})  # fmt: skip
+    return out
+
+
+def wilcoxon_lines(tests: Sequence[dict[str, Any]]) -> list[str]:
+    """The rows of the Wilcoxon table (:func:`worse_than_start`), one per test.
+
+    Parameters
+    ----------
+    tests : sequence of dict
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for t in tests:
+        if t["pairs"] == 0:
+            verdict, p = "n/a: every seed ties (the same setting, or both inadmissible)", "n/a"
+        else:
+            verdict, p = ("**yes**" if t["worse"] else "no"), f"{t['p']:.3g}"
+        out.append(f"| {t['controller']} | {t['start']} | {t['pairs']} | {p} | {verdict} |")
     return out
 
 
@@ -270,11 +305,9 @@ def report(rows: Sequence[dict[str, Any]]) -> str:
         "## Is the tuned setting worse than a start point? (paired one-sided Wilcoxon on "
         "the benchmark score, inf for an inadmissible run)",
         "",
-        "| controller | start point | p | worse at 5 % |",
-        "|---|---|---:|---|",
+        "| controller | start point | seeds that differ | p | worse at 5 % |",
+        "|---|---|---:|---:|---|",
     ]
-    for t in tests:
-        lines.append(f"| {t['controller']} | {t['start']} | {t['p']:.3g} | "
-                     f"{'**yes**' if t['worse'] else 'no'} |")  # fmt: skip
+    lines += wilcoxon_lines(tests)
     return "\n".join(lines) + "\n"
 

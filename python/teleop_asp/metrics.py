@@ -278,6 +278,7 @@ def benchmark_score(m: Mapping[str, Any]) -> float:
     Returns
     -------
     float
+        The sum of the three scaled terms (dimensionless), or ``inf``.
     """
     terms = [float(m[k]) / scale for k, scale in BENCHMARK_SCALES.items()]
     if not m["admissible"] or any(math.isnan(x) for x in terms):

@@ -316,7 +316,10 @@ def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
     ax.plot(trial, np.where(np.isfinite(best), best, np.nan), color="C3", label="best so far")
     n_start = len(result.start_points)
     ax.axvline(n_start - 0.5, color="k", linewidth=0.8, linestyle=":")
-    ax.axvline((1.0 - 0.25) * values.size - 0.5, color="0.4", linewidth=0.8, linestyle="--")
+    from .tuning import LATE_FRACTION
+
+    ax.axvline((1.0 - LATE_FRACTION) * values.size - 0.5, color="0.4", linewidth=0.8,
+               linestyle="--")  # fmt: skip
     if ok.any():
         ax.set_yscale("log")
     else:

@@ -549,8 +549,8 @@ class Predictor:
     delay : {"estimated", "fixed", "timestamp"}
         ``"estimated"``: the delay observer's ``τ̂`` (16)–(20); ``"fixed"``:
         :attr:`fixed_delay`, a fixed Smith predictor; ``"timestamp"``: the age of the
-        echoed master sample from its send time (held while no echo arrives; ``tau0``
-        before the first).
+        echoed master sample held, from its send time (growing while no fresher echo
+        arrives; frozen while the link is down; ``tau0`` before the first).
     fixed_delay : float
         The round trip held with ``delay = "fixed"`` (s, within the delay observer's
         ``[tau_min, tau_max]``).

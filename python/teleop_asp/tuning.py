@@ -207,7 +207,7 @@ def objective(
         The seeds, each run at the scenario's wall and at one :data:`STIFF_WALL_FACTOR`
         times stiffer.
     threads : int or None, optional
-        Worker threads of the core.
+        Worker threads of the core (default: the machine's cores).
 
     Returns
     -------

@@ -55,8 +55,9 @@ pub enum DelaySource {
     /// A constant, [`PredictorSettings::fixed_delay`]: a fixed Smith predictor.
     Fixed,
     /// The age of the echoed master sample, read from its send time (`t − t_sent`): what
-    /// a system with timestamped packets measures without estimating anything. Before the
-    /// first echo, and while the link is down, the last one measured (`tau0` at first).
+    /// a system with timestamped packets measures without estimating anything. Between
+    /// fresh echoes it is the held echo's age, which grows as it ages; before the first
+    /// echo, and while the link is down, the last one measured (`tau0` at first).
     Timestamp,
 }
 

@@ -1016,8 +1016,7 @@ mod tests {
             for (name, col) in log.names.iter().zip(&log.columns) {
                 let i = TickRecord::NAMES.iter().position(|n| n == name).unwrap();
                 assert_eq!(TickRecord::RECORDED[i], Recorded::Always, "{c:?} {name}");
-                // Exactly the values A1's own record of that column would hold, in a
-                // column of its length: nothing shifted.
+                // Each column as long as the run: every tick recorded.
                 assert_eq!(col.len(), a1.columns[i].len());
             }
             // What the comparison controllers have is never left out: their estimates,
