@@ -50,11 +50,11 @@ def test_the_committed_benchmark_is_what_the_code_computes() -> None:
         assert _same(r, by[key(r)]), key(r)
 
 
-def _ablation_rows() -> list[dict[str, object]]:
+def _ablation_rows(name: str = "ablation.csv") -> list[dict[str, object]]:
     import csv
 
     out: list[dict[str, object]] = []
-    with (RESULTS / "ablation.csv").open(newline="") as f:
+    with (RESULTS / name).open(newline="") as f:
         for r in csv.DictReader(f):
             row: dict[str, object] = {}
             for k, v in r.items():
@@ -78,6 +78,23 @@ def test_the_committed_ablation_is_what_the_code_computes(cond: str) -> None:
                  if r["condition"] == cond and r["seed"] in RECOMPUTED}  # fmt: skip
     s = ablation.conditions(scenarios.paper_tuned())[cond]
     fresh = ablation.ablate(s, seeds=RECOMPUTED)
+    assert len(fresh) == len(committed)
+    for r in fresh:
+        c = dict(committed[(r["variant"], r["seed"])])
+        del c["condition"]
+        assert _same(r, c), (r["variant"], r["seed"])
+
+
+def test_the_readme_shows_the_ablation_of_the_tuned_a1() -> None:
+    rows = _ablation_rows("ablation_tuned_a1/ablation.csv")
+    for cond in ablation.CONDITIONS[:2]:
+        mine = [r for r in rows if r["condition"] == cond]
+        assert ablation.ablation_table(mine) in README, cond
+    # and the committed rows are what the code computes, on two seeds at the paper's wall
+    wall = ablation.CONDITIONS[0]
+    committed = {(r["variant"], r["seed"]): r for r in rows
+                 if r["condition"] == wall and r["seed"] in RECOMPUTED}  # fmt: skip
+    fresh = ablation.ablate(scenarios.tuned("a1"), seeds=RECOMPUTED)
     assert len(fresh) == len(committed)
     for r in fresh:
         c = dict(committed[(r["variant"], r["seed"])])
