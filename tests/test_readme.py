@@ -51,17 +51,7 @@ def test_the_committed_benchmark_is_what_the_code_computes() -> None:
 
 
 def _ablation_rows(name: str = "ablation.csv") -> list[dict[str, object]]:
-    import csv
-
-    out: list[dict[str, object]] = []
-    with (RESULTS / name).open(newline="") as f:
-        for r in csv.DictReader(f):
-            row: dict[str, object] = {}
-            for k, v in r.items():
-                row[k] = v if k in ("condition", "variant") else (
-                    int(v) if k == "seed" else float(v))  # fmt: skip
-            out.append(row)
-    return out
+    return benchmark.read_csv(RESULTS / name)
 
 
 def test_the_readme_shows_the_committed_ablation() -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from ._stats import mean_interval
 from .batch import runs
 from .errors import InputError
+from .metrics import scalar_scores
 from .scenario import Delay, Scenario
 
 __all__ = [
@@ -150,16 +151,6 @@ def variant(scenario: Scenario, name: str, mean_round_trip: float) -> Scenario:
     return s.replace(**changes)
 
 
-def _row(m: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in m.items():
-        if isinstance(v, bool):
-            out[k] = int(v)
-        elif isinstance(v, (int, float)):
-            out[k] = float(v)
-    return out
-
-
 def ablate(
     scenario: Scenario,
     seeds: Iterable[int] = tuple(range(100, 120)),
@@ -208,7 +199,7 @@ def ablate(
     ]:
         p = r.scenario.predictor
         held = p.fixed_delay if p.delay == "fixed" else math.nan
-        rows.append({"variant": v, "seed": s, "tau_held": held, **_row(r.metrics())})
+        rows.append({"variant": v, "seed": s, "tau_held": held, **scalar_scores(r.metrics())})
     return rows
 
 

@@ -20,11 +20,13 @@ from typing import Any
 from ._stats import mean_interval, wilcoxon_greater
 from .batch import runs
 from .errors import InputError
+from .metrics import scalar_scores
 from .scenario import Scenario
 
 __all__ = [
     "HELD_OUT",
     "SCORES",
+    "TEXT_COLUMNS",
     "benchmark",
     "read_csv",
     "report",
@@ -47,15 +49,6 @@ SCORES: tuple[tuple[str, str, float], ...] = (
     ("saturation", "ticks with a motor at its limit (%)", 100.0),
     ("benchmark_score", "benchmark score (admissible runs)", 1.0),
 )
-
-
-def _settings_of(controller: str, which: str, base: Scenario) -> Scenario:
-    from . import scenarios, tuning
-
-    if which == "tuned":
-        return scenarios.tuned(controller)
-    points = tuning._start_points(base, controller, scenarios.paper())
-    return tuning.apply(base, controller, points[which])
 
 
 def benchmark(
@@ -94,25 +87,16 @@ def benchmark(
         raise InputError("the benchmark needs at least one seed", field="seeds")
     plan: list[tuple[str, str, Scenario]] = []
     for c in cs:
-        names = [*tuning._start_points(base, c, scenarios.paper()), "tuned"]
-        for which in names:
-            plan.append((c, which, _settings_of(c, which, base)))
+        for which, point in tuning._start_points(base, c, scenarios.paper()).items():
+            plan.append((c, which, tuning.apply(base, c, point)))
+        plan.append((c, "tuned", scenarios.tuned(c)))
     batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
     done = runs(batch, threads)
-    rows: list[dict[str, Any]] = []
-    k = 0
-    for c, which, _ in plan:
-        for seed in seeds:
-            m = done[k].metrics()
-            k += 1
-            row: dict[str, Any] = {"controller": c, "settings": which, "seed": seed}
-            for key, v in m.items():
-                if isinstance(v, bool):
-                    row[key] = int(v)
-                elif isinstance(v, (int, float)):
-                    row[key] = float(v)
-            rows.append(row)
-    return rows
+    keys = [(c, which, seed) for c, which, _ in plan for seed in seeds]
+    return [
+        {"controller": c, "settings": which, "seed": seed, **scalar_scores(r.metrics())}
+        for (c, which, seed), r in zip(keys, done, strict=True)
+    ]
 
 
 def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
@@ -137,8 +121,13 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     return p
 
 
+#: Columns of a results file that hold text, not numbers (:func:`read_csv`).
+TEXT_COLUMNS = ("controller", "settings", "condition", "variant")
+
+
 def read_csv(path: str | Path) -> list[dict[str, Any]]:
-    """Read what :func:`write_csv` wrote.
+    """Read what :func:`write_csv` wrote (the benchmark's rows, or the ablation's): the
+    columns of :data:`TEXT_COLUMNS` as text, ``seed`` as an integer, the rest as floats.
 
     Parameters
     ----------
@@ -153,7 +142,7 @@ def read_csv(path: str | Path) -> list[dict[str, Any]]:
         for r in csv.DictReader(f):
             row: dict[str, Any] = {}
             for k, v in r.items():
-                if k in ("controller", "settings"):
+                if k in TEXT_COLUMNS:
                     row[k] = v
                 elif k == "seed":
                     row[k] = int(v)

@@ -20,6 +20,7 @@ from ._progress import Progress
 from ._stats import mean_interval
 from .batch import _monte_carlo, _plan, _scenario
 from .errors import InputError
+from .metrics import scalar_scores
 from .scenario import CONTROLLERS, Scenario
 
 __all__ = ["SUMMARY_METRICS", "Comparison", "compare", "delay_sweep", "stiffness_sweep"]
@@ -121,12 +122,7 @@ class Comparison:
 
 
 def _scalar_scores(m: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in m.items():
-        if isinstance(v, bool):
-            out[k] = int(v)
-        elif isinstance(v, (int, float)):
-            out[k] = v
+    out: dict[str, Any] = dict(scalar_scores(m))
     for who in ("slave", "master", "vim"):
         for k, v in m[f"{who}_param_rel_err"].items():
             out[f"{who}_{k}_rel_err"] = v

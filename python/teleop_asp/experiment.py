@@ -144,6 +144,14 @@ def seed_range(text: str) -> range:
     return r
 
 
+def _seeds_option(p: Any, default: str, what: str = "", flag: str = "--seeds") -> None:
+    """Add a seeds option (:func:`seed_range`) to the parser ``p``; ``what`` ends its help."""
+    p.add_argument(
+        flag, type=seed_range, default=default, metavar="N|A:B",
+        help="seeds: a count N (seeds 0 to N-1) or a half-open range A:B (A to B-1)" + what,
+    )  # fmt: skip
+
+
 def _out_dir(path: str) -> Path:
     """``--out``, created (an OSError if it cannot be)."""
     out = Path(path)
@@ -450,7 +458,6 @@ def add_compare_parsers(sub: Any) -> None:
     from .compare import ALL_CONTROLLERS
 
     every = " ".join(ALL_CONTROLLERS)
-    seeds_help = "seeds: a count N (seeds 0 to N-1) or a half-open range A:B (A to B-1)"
     p = sub.add_parser(
         "compare",
         help="every controller on one scenario over seeds: a table with 95 %% intervals",
@@ -463,7 +470,7 @@ def add_compare_parsers(sub: Any) -> None:
         "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
         help=f"controllers to compare (default: {every})",
     )  # fmt: skip
-    p.add_argument("--seeds", type=seed_range, default="20", metavar="N|A:B", help=seeds_help)
+    _seeds_option(p, "20")
     p.add_argument("--out", default="results", help="output directory")
     p = sub.add_parser(
         "sweep",
@@ -481,7 +488,7 @@ def add_compare_parsers(sub: Any) -> None:
         help="wall stiffnesses, N·m/rad, increasing (default: "
         + " ".join(f"{k:g}" for k in SWEEP_STIFFNESSES) + ")",
     )  # fmt: skip
-    p.add_argument("--seeds", type=seed_range, default="5", metavar="N|A:B", help=seeds_help)
+    _seeds_option(p, "5")
     p.add_argument(
         "--delays", nargs="+", metavar="LOW:HIGH", default=None,
         help="sweep each range of uniform per-packet delays each way, s "
@@ -498,14 +505,8 @@ def add_compare_parsers(sub: Any) -> None:
     )
     p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
     p.add_argument("--out", default="results", help="output directory")
-    p.add_argument(
-        "--seeds", type=seed_range, default="20", metavar="N|A:B",
-        help=seeds_help + " of the table",
-    )  # fmt: skip
-    p.add_argument(
-        "--sweep-seeds", type=seed_range, default="5", metavar="N|A:B",
-        help=seeds_help + " of the stiffness sweep",
-    )  # fmt: skip
+    _seeds_option(p, "20", " of the table")
+    _seeds_option(p, "5", " of the stiffness sweep", flag="--sweep-seeds")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
@@ -535,10 +536,7 @@ def add_tune_parser(sub: Any) -> None:
     )  # fmt: skip
     p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
     p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
-    p.add_argument(
-        "--seeds", type=seed_range, default="5", metavar="N|A:B",
-        help="training seeds: a count N (0 to N-1) or a range A:B (default 5)",
-    )  # fmt: skip
+    _seeds_option(p, "5", " to train on (default 5)")
     p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
     p.add_argument("--out", default="results/tune", help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
@@ -601,11 +599,7 @@ def add_ablate_parser(sub: Any) -> None:
         "OUT/ablation.csv.",
     )
     p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument(
-        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
-        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120, held out from "
-        "the tuning's 0-4)",
-    )  # fmt: skip
+    _seeds_option(p, "100:120", " (default 100:120, held out from the tuning's 0-4)")
     p.add_argument("--out", default="results/ablation", help="output directory")
 
 
@@ -620,9 +614,8 @@ def ablate_command(args: Any) -> int:
     -------
     int
     """
-    import csv
-
     from .ablation import ablate, ablation_table, conditions
+    from .benchmark import write_csv
 
     out = _out_dir(args.out)
     base = load_scenario(args.scenario)
@@ -635,10 +628,7 @@ def ablate_command(args: Any) -> int:
         parts += [f"## {cond}", "", ablation_table(rows), ""]
     text = "\n".join(parts)
     (out / "ablation.md").write_text(text)
-    with (out / "ablation.csv").open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(every[0]))
-        w.writeheader()
-        w.writerows(every)
+    write_csv(every, out / "ablation.csv")
     print(text)
     return 0
 
@@ -659,10 +649,7 @@ def add_benchmark_parser(sub: Any) -> None:
         description="Run each controller's start points and its shipped tuned settings on "
         "the held-out seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
     )
-    p.add_argument(
-        "--seeds", type=seed_range, default="100:120", metavar="N|A:B",
-        help="seeds: a count N (0 to N-1) or a range A:B (default 100:120)",
-    )  # fmt: skip
+    _seeds_option(p, "100:120", " (default 100:120)")
     p.add_argument("--out", default="results/benchmark", help="output directory")
 
 

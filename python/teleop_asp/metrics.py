@@ -43,6 +43,7 @@ __all__ = [
     "regressor_rows",
     "rms",
     "saturation",
+    "scalar_scores",
     "tracking_errors",
     "windowed_gram",
 ]
@@ -749,6 +750,28 @@ def compute(
             get, arrays, scenario, counters or {}, osc_threshold, pe_window, pe_hop, pe_tol
         )
     out["counters"] = dict(counters or {})
+    return out
+
+
+def scalar_scores(m: Mapping[str, Any]) -> dict[str, float | int]:
+    """The scores of :func:`compute` that are single numbers, for a table row or CSV: each
+    number as it is, each bool as 0 or 1 (the dicts, ``counters`` and ``fault`` left out).
+
+    Parameters
+    ----------
+    m : mapping
+        The result of :func:`compute` (or :meth:`teleop_asp.Run.metrics`).
+
+    Returns
+    -------
+    dict of str to float or int
+    """
+    out: dict[str, float | int] = {}
+    for k, v in m.items():
+        if isinstance(v, bool):
+            out[k] = int(v)
+        elif isinstance(v, (int, float)):
+            out[k] = v
     return out
 
 

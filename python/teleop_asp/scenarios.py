@@ -49,7 +49,12 @@ __all__ = [
 
 def _preset(name: str, seed: int) -> Scenario:
     """The core's preset ``name`` with ``seed``, validated."""
-    s = copy.deepcopy(_read_preset(name))
+    return _fresh(_read_preset(name), seed)
+
+
+def _fresh(cached: Scenario, seed: int) -> Scenario:
+    """A copy of a cached scenario with ``seed``, validated (the seed is the caller's)."""
+    s = copy.deepcopy(cached)
     s.seed = seed
     s.validate()
     return s
@@ -123,10 +128,7 @@ def tuned(controller: str, seed: int = 0) -> Scenario:
     ConfigError
         For a controller without shipped settings.
     """
-    s = copy.deepcopy(_read_tuned(controller))
-    s.seed = seed
-    s.validate()
-    return s
+    return _fresh(_read_tuned(controller), seed)
 
 
 @functools.cache
