@@ -105,3 +105,35 @@ def test_the_shipped_settings_are_the_studies_best() -> None:
             assert tn.objective(s, range(5))[0] == min(values), c
     with pytest.raises(ConfigError):
         scenarios.tuned("a9")
+
+
+def test_a_longer_study_begins_with_the_shorter_one_and_tune_all_runs_it_on() -> None:
+    long = tn.tune(SHORT, "a2", trials=8, seeds=[0], sampler_seed=3)
+    short = tn.tune(SHORT, "a2", trials=4, seeds=[0], sampler_seed=3)
+    assert long.values[:4] == short.values and len(long.params) == 8
+    head = long.prefix(4)  # the 4-trial study, read off the 8-trial one
+    assert (head.values, head.best_values, head.scenario) == (
+        short.values, short.best_values, short.scenario)  # fmt: skip
+    assert head.improved_late == short.improved_late
+    with pytest.raises(InputError):
+        long.prefix(9)
+    with pytest.raises(InputError):
+        long.prefix(2)  # fewer than its three start points
+    # the doubling stops at max_trials, and a run-on study is the longer study
+    out = tn.tune_all(SHORT, ("a2",), trials=4, seeds=[0], sampler_seed=3, max_trials=8)
+    r = out["a2"]
+    assert r.trials in (4, 8) and r.values == long.values[: r.trials]
+    assert r.trials == 8 or not short.improved_late
+    with pytest.raises(InputError):
+        tn.tune_all(SHORT, ("a2",), trials=4, seeds=[0], max_trials=3)
+
+
+def test_the_trials_file_holds_every_trials_settings(tmp_path: Path) -> None:
+    import csv
+
+    r = tn.tune(SHORT, "wave", trials=2, seeds=[0])
+    tn.write_result(r, tmp_path, plot=False)
+    rows = list(csv.DictReader((tmp_path / "wave_trials.csv").read_text().splitlines()))
+    assert [float(x["objective"]) for x in rows] == r.values
+    for row, p in zip(rows, r.params, strict=True):
+        assert {t.path: float(row[t.path]) for t in tn.SPACES["wave"]} == p

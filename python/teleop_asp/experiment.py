@@ -536,6 +536,11 @@ def add_tune_parser(sub: Any) -> None:
     )  # fmt: skip
     p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
     p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
+    p.add_argument(
+        "--max-trials", type=int, default=None,
+        help="with all: while any study still improves in its last quarter, every study "
+        "runs on to twice the budget, up to this (default twice --trials)",
+    )  # fmt: skip
     _seeds_option(p, "5", " to train on (default 5)")
     p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
     p.add_argument("--out", default="results/tune", help="output directory")
@@ -560,7 +565,7 @@ def tune_command(args: Any) -> int:
     seeds = list(args.seeds)
     if args.controller == "all":
         results = tune_all(base, tuple(SPACES), args.trials, seeds, args.sampler_seed,
-                           progress=True)  # fmt: skip
+                           max_trials=args.max_trials, progress=True)  # fmt: skip
     else:
         r = tune(base, args.controller, args.trials, seeds, args.sampler_seed, progress=True)
         results = {r.controller: r}

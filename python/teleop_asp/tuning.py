@@ -69,12 +69,15 @@ class Tunable:
     log: bool = True
 
 
-def _gains(k_p: tuple[float, float], k_v: tuple[float, float]) -> tuple[Tunable, ...]:
-    return (
-        Tunable("gains.k_p", *k_p),
-        Tunable("gains.k_v", *k_v),
-        Tunable("gains.k_f", 0.1, 2.0, log=False),
-    )
+#: The gains every controller that reads them searches, over the same ranges: a range
+#: wide enough for A1's torque gains (printed ``K_p = 0.5``), the baselines' acceleration
+#: gains (``K_p = 100`` for A2's own position loop) and a force gain up to four times the
+#: transparent one.
+_GAINS = (
+    Tunable("gains.k_p", 0.05, 1000.0),
+    Tunable("gains.k_v", 0.05, 200.0),
+    Tunable("gains.k_f", 0.1, 4.0, log=False),
+)
 
 
 def _observers(names: Iterable[str]) -> tuple[Tunable, ...]:
@@ -90,8 +93,6 @@ def _observers(names: Iterable[str]) -> tuple[Tunable, ...]:
     return tuple(out)
 
 
-_A1_GAINS = _gains((0.05, 50.0), (0.5, 50.0))
-_BASELINE_GAINS = _gains((0.05, 1000.0), (0.05, 200.0))
 
 #: Each controller's tunable settings. A1: its gains, sliding term and its three
 #: observers' process variances; direct force reflection (no predictor, no sliding term,
@@ -99,15 +100,15 @@ _BASELINE_GAINS = _gains((0.05, 1000.0), (0.05, 200.0))
 #: cut-offs and gains (docs/tuning.md says which setting does what).
 SPACES: dict[str, tuple[Tunable, ...]] = {
     "a1": (
-        *_A1_GAINS,
+        *_GAINS,
         Tunable("smc.k_l", 0.01, 20.0),
-        Tunable("smc.k_s", 0.01, 5.0),
+        Tunable("smc.k_s", 0.01, 20.0),
         Tunable("smc.phi", 0.0, 0.1, log=False),
         *_observers(("ieaob_m", "ieaob_s", "ieaob_v")),
     ),
-    "direct": _A1_GAINS + _observers(("ieaob_m", "ieaob_s")),
+    "direct": _GAINS + _observers(("ieaob_m", "ieaob_s")),
     "a2": (
-        *_BASELINE_GAINS,
+        *_GAINS,
         Tunable("a2.g_d", 2.0, 500.0),
         Tunable("a2.g_reac", 2.0, 500.0),
         Tunable("a2.g_c", 2.0, 500.0),
@@ -121,18 +122,18 @@ SPACES: dict[str, tuple[Tunable, ...]] = {
         Tunable("a3.kappa", 1e-4, 1.0),
         Tunable("a3.width", 0.02, 2.0),
         Tunable("a3.d_d", 0.1, 20.0),
-        _BASELINE_GAINS[2],  # the force gain of its master
+        _GAINS[2],  # the force gain of its master
     ),
     "wave": (
-        *_BASELINE_GAINS[:2],  # the slave's servo; the wave transform has no force gain
+        *_GAINS[:2],  # the slave's servo; the wave transform has no force gain
         Tunable("wave.b", 0.005, 2.0),
         Tunable("wave.filter_cutoff", 1.0, 300.0),
-        Tunable("wave.drift_gain", 0.0, 20.0, log=False),
+        Tunable("wave.drift_gain", 0.0, 50.0, log=False),
         Tunable("wave.observer.bandwidth", 10.0, 400.0),
     ),
     "tdpa": (
-        *_BASELINE_GAINS,
-        Tunable("tdpa.drift_gain", 0.0, 20.0, log=False),
+        *_GAINS,
+        Tunable("tdpa.drift_gain", 0.0, 50.0, log=False),
         Tunable("tdpa.observer.bandwidth", 10.0, 400.0),
     ),
 }
@@ -247,6 +248,8 @@ class TuneResult:
     improved_late : bool
         Whether the best-so-far improved in the last :data:`LATE_FRACTION` of the trials
         (the study has not converged: rerun it with twice the budget).
+    params : list of dict of str to float
+        The tunable settings of every trial, in order.
     """
 
     controller: str
@@ -258,6 +261,38 @@ class TuneResult:
     trials: int = 0
     seeds: list[int] = field(default_factory=list)
     improved_late: bool = False
+    params: list[dict[str, float]] = field(default_factory=list)
+
+    def prefix(self, trials: int) -> TuneResult:
+        """The study as it stood after its first ``trials`` trials (the ``trials``-trial
+        study, the sampler not knowing the budget).
+
+        Parameters
+        ----------
+        trials : int
+            At least the number of start points, at most :attr:`trials`.
+
+        Returns
+        -------
+        TuneResult
+        """
+        if not len(self.start_points) <= trials <= len(self.values) == len(self.params):
+            raise InputError(f"a prefix of {trials} trials of a {len(self.values)}-trial "
+                             "study with its parameters", field="trials")  # fmt: skip
+        values, params = self.values[:trials], self.params[:trials]
+        best = min(range(trials), key=lambda i: values[i])
+        return TuneResult(
+            controller=self.controller,
+            best_value=values[best],
+            best_values=dict(params[best]),
+            scenario=self.scenario.replace(**{k: float(v) for k, v in params[best].items()}),
+            values=values,
+            start_points=self.start_points,
+            trials=trials,
+            seeds=self.seeds,
+            improved_late=improved_late(values),
+            params=params,
+        )
 
     def best_so_far(self) -> list[float]:
         """The best objective after each trial.
@@ -320,6 +355,89 @@ def improved_late(values: Sequence[float]) -> bool:
     return min(values[late:], default=math.inf) < min(values[:late], default=math.inf)
 
 
+class _Study:
+    """One seeded study that can be run on: Optuna's TPE does not know the budget, so the
+    first ``n`` trials of a longer study are the ``n``-trial study, and doubling a budget
+    costs only the new trials."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        controller: str,
+        seeds: Sequence[int],
+        sampler_seed: int,
+        printed: Scenario | None,
+        threads: int | None,
+    ) -> None:
+        import optuna
+
+        from . import scenarios
+
+        self.space = _space(controller)
+        self.scenario, self.controller, self.threads = scenario, controller, threads
+        self.seeds = [int(s) for s in seeds]
+        if not self.seeds:
+            raise InputError("tuning needs at least one training seed", field="seeds")
+        self.starts = _start_points(scenario, controller, printed or scenarios.paper())
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        self.study = optuna.create_study(
+            direction="minimize", sampler=optuna.samplers.TPESampler(seed=sampler_seed)
+        )
+        for p in self.starts.values():
+            self.study.enqueue_trial(p, skip_if_exists=False)
+        self.values: list[float] = []
+        self.params: list[dict[str, float]] = []
+
+    def check_budget(self, trials: object) -> int:
+        if isinstance(trials, bool) or not isinstance(trials, int) or trials < len(self.starts):
+            raise InputError(
+                f"trials must be an integer >= {len(self.starts)} (the start points), "
+                f"got {trials!r}",
+                field="trials",
+            )
+        return trials
+
+    def run_to(self, trials: int, progress: bool) -> None:
+        from ._progress import Progress
+
+        todo = trials - len(self.values)
+        with Progress(max(todo, 0), f"tune {self.controller}", enabled=progress) as bar:
+            for _ in range(todo):
+                trial = self.study.ask()
+                point = {t.path: trial.suggest_float(t.path, t.low, t.high, log=t.log)
+                         for t in self.space}  # fmt: skip
+                try:
+                    value, _ = objective(apply(self.scenario, self.controller, point),
+                                         self.seeds, threads=self.threads)  # fmt: skip
+                except ConfigError:  # a setting the core refuses (an unstable integrator)
+                    value = math.inf
+                self.study.tell(trial, value)
+                self.values.append(value)
+                self.params.append(point)
+                bar.update(1)
+
+    def result(self, trials: int) -> TuneResult:
+        whole = TuneResult(
+            controller=self.controller,
+            best_value=math.inf,
+            best_values={},
+            scenario=self.scenario.replace(controller=self.controller, seed=0),
+            values=self.values,
+            params=self.params,
+            start_points=dict(zip(self.starts, self.values[: len(self.starts)], strict=True)),
+            trials=len(self.values),
+            seeds=list(self.seeds),
+        )
+        return whole.prefix(trials)
+
+
+def _optuna() -> None:
+    try:
+        import optuna  # noqa: F401
+    except ImportError as exc:
+        raise ImportError('tuning needs Optuna: pip install "teleop-asp[tune]"') from exc
+
+
 def tune(
     scenario: Scenario,
     controller: str,
@@ -345,7 +463,8 @@ def tune(
     seeds : sequence of int, optional
         The training seeds (evaluate on others).
     sampler_seed : int, optional
-        Seed of the TPE sampler: a study is reproducible.
+        Seed of the TPE sampler: a study is reproducible, and its first ``n`` trials are
+        the ``n``-trial study.
     printed : Scenario or None, optional
         Where the printed settings are read (default ``scenarios.paper()``).
     threads : int or None, optional
@@ -366,54 +485,10 @@ def tune(
     InputError
         For a budget smaller than the start points, or no seed.
     """
-    try:
-        import optuna
-    except ImportError as exc:
-        raise ImportError('tuning needs Optuna: pip install "teleop-asp[tune]"') from exc
-    from . import scenarios
-    from ._progress import Progress
-
-    space = _space(controller)
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise InputError("tuning needs at least one training seed", field="seeds")
-    starts = _start_points(scenario, controller, printed or scenarios.paper())
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < len(starts):
-        raise InputError(
-            f"trials must be an integer >= {len(starts)} (the start points), got {trials!r}",
-            field="trials",
-        )
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study = optuna.create_study(
-        direction="minimize", sampler=optuna.samplers.TPESampler(seed=sampler_seed)
-    )
-    for p in starts.values():
-        study.enqueue_trial(p, skip_if_exists=False)
-    values: list[float] = []
-    with Progress(trials, f"tune {controller}", enabled=progress) as bar:
-        for _ in range(trials):
-            trial = study.ask()
-            point = {t.path: trial.suggest_float(t.path, t.low, t.high, log=t.log) for t in space}
-            try:
-                value, _ = objective(apply(scenario, controller, point), seeds, threads=threads)
-            except ConfigError:  # a setting the core refuses (an unstable integrator, say)
-                value = math.inf
-            study.tell(trial, value)
-            values.append(value)
-            bar.update(1)
-    best = min(range(len(values)), key=lambda i: values[i])
-    best_values = dict(study.trials[best].params)
-    return TuneResult(
-        controller=controller,
-        best_value=values[best],
-        best_values=best_values,
-        scenario=apply(scenario, controller, best_values).replace(seed=0),
-        values=values,
-        start_points=dict(zip(starts, values[: len(starts)], strict=True)),
-        trials=trials,
-        seeds=seeds,
-        improved_late=improved_late(values),
-    )
+    _optuna()
+    study = _Study(scenario, controller, seeds, sampler_seed, printed, threads)
+    study.run_to(study.check_budget(trials), progress)
+    return study.result(trials)
 
 
 def tune_all(
@@ -423,12 +498,16 @@ def tune_all(
     seeds: Sequence[int] = range(5),
     sampler_seed: int = 0,
     *,
+    max_trials: int | None = None,
     threads: int | None = None,
     progress: bool = False,
 ) -> dict[str, TuneResult]:
-    """:func:`tune` every controller with the same budget, seeds and sampler seed; if any
-    study still improved in its last quarter, every study is run again at twice the budget
-    (once).
+    """:func:`tune` every controller with the same budget, seeds and sampler seed; while
+    any study still improved in its last quarter, every study runs on to twice the budget,
+    up to ``max_trials``.
+
+    A doubled study is the same study run on (its first trials are the shorter study), so
+    the doubling costs only the new trials.
 
     Parameters
     ----------
@@ -439,6 +518,8 @@ def tune_all(
     seeds : sequence of int, optional
         The training seeds.
     sampler_seed : int, optional
+    max_trials : int or None, optional
+        The largest budget (default ``2 * trials``: double once).
     threads : int or None, optional
     progress : bool, optional
 
@@ -446,13 +527,28 @@ def tune_all(
     -------
     dict of str to TuneResult
         By controller, at the budget all of them ended with.
+
+    Raises
+    ------
+    InputError
+        For a budget smaller than a controller's start points, or ``max_trials < trials``.
     """
-    out = {c: tune(scenario, c, trials, seeds, sampler_seed, threads=threads,
-                   progress=progress) for c in controllers}  # fmt: skip
-    if any(r.improved_late for r in out.values()):
-        out = {c: tune(scenario, c, 2 * trials, seeds, sampler_seed, threads=threads,
-                       progress=progress) for c in controllers}  # fmt: skip
-    return out
+    _optuna()
+    studies = {c: _Study(scenario, c, seeds, sampler_seed, None, threads) for c in controllers}
+    for st in studies.values():
+        st.check_budget(trials)
+    top = 2 * trials if max_trials is None else max_trials
+    if isinstance(top, bool) or not isinstance(top, int) or top < trials:
+        raise InputError(f"max_trials must be an integer >= trials ({trials}), got {top!r}",
+                         field="max_trials")  # fmt: skip
+    budget = trials
+    while True:
+        for st in studies.values():
+            st.run_to(budget, progress)
+        out = {c: st.result(budget) for c, st in studies.items()}
+        if 2 * budget > top or not any(r.improved_late for r in out.values()):
+            return out
+        budget *= 2
 
 
 def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Path]:
@@ -478,9 +574,12 @@ def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Pa
     files = [result.scenario.replace(name=f"tuned_{c}").save(out / f"{c}.toml")]
     with (out / f"{c}_trials.csv").open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["trial", "objective", "best_so_far"])
-        for i, (v, b) in enumerate(zip(result.values, result.best_so_far(), strict=True)):
-            w.writerow([i, repr(v), repr(b)])
+        names = [t.path for t in _space(c)]
+        w.writerow(["trial", "objective", "best_so_far", *names])
+        params = result.params or [{} for _ in result.values]
+        for i, (v, b, p) in enumerate(zip(result.values, result.best_so_far(), params,
+                                          strict=True)):  # fmt: skip
+            w.writerow([i, repr(v), repr(b), *(repr(p[n]) if n in p else "" for n in names)])
     files.append(out / f"{c}_trials.csv")
     if plot:
         from .plots import plot_convergence
