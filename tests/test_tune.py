@@ -137,3 +137,22 @@ def test_the_trials_file_holds_every_trials_settings(tmp_path: Path) -> None:
     assert [float(x["objective"]) for x in rows] == r.values
     for row, p in zip(rows, r.params, strict=True):
         assert {t.path: float(row[t.path]) for t in tn.SPACES["wave"]} == p
+
+
+def test_a_study_reads_back_from_its_trials_file_and_tabulates(tmp_path: Path) -> None:
+    r = tn.tune(SHORT, "a2", trials=5, seeds=[0], sampler_seed=1)
+    tn.write_result(r, tmp_path, plot=False)
+    back = tn.read_result(tmp_path, "a2", base=SHORT)
+    assert (back.values, back.params, back.best_values) == (r.values, r.params, r.best_values)
+    assert back.start_points == r.start_points and back.scenario == r.scenario
+    text = tn.studies_table({"a2": back}, budgets=[4])
+    head, rule, row = text.splitlines()
+    assert head.count("|") == row.count("|") == rule.count("|")
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[:2] == ["a2", "7"] and cells[5] == f"{min(r.values[:4]):.3g}"
+    assert cells[-2] == str(sum(math.isfinite(v) for v in r.values))
+    with pytest.raises(FileNotFoundError):
+        tn.read_result(tmp_path, "wave")
+    (tmp_path / "wave_trials.csv").write_text((tmp_path / "a2_trials.csv").read_text())
+    with pytest.raises(InputError):
+        tn.read_result(tmp_path, "wave")  # a2's settings are not wave's

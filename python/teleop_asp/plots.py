@@ -8,7 +8,7 @@ left open in a registry.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -336,6 +336,76 @@ def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
     ax.grid(True, alpha=0.3)
     FigureCanvasAgg(fig)
     p = Path(path)
+    fig.savefig(p, dpi=dpi)
+    fig.clear()
+    return p
+
+
+def plot_pareto(
+    summary: Sequence[Mapping[str, Any]], path: str | Path, *, dpi: int = 120
+) -> Path:
+    """Accuracy against the stiffest wall (:func:`teleop_asp.pareto.pareto`): free-motion
+    position error and absolute contact-force error at the paper's wall against the
+    stiffest wall stable on every seed, one colour per controller, one marker per setting
+    (printed hollow, ``paper_tuned`` square, tuned filled), a line from each controller's
+    printed setting to its tuned one. Down and to the right is better.
+
+    Parameters
+    ----------
+    summary : sequence of mapping
+        The summary rows of :func:`teleop_asp.pareto.pareto`.
+    path : str or Path
+        The PNG file.
+    dpi : int, optional
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    """
+    Figure, FigureCanvasAgg = _matplotlib()
+    fig = Figure(figsize=(11.0, 4.6), layout="constrained")
+    axes = fig.subplots(1, 2, sharex=True)
+    stiff = [float(r["stable_k_e"]) for r in summary if float(r["stable_k_e"]) > 0]
+    none_at = 0.5 * min(stiff) if stiff else 0.5  # where "no wall held" is drawn
+    controllers = list(dict.fromkeys(str(r["controller"]) for r in summary))
+    style = {"printed": ("o", "none"), "paper_tuned": ("s", "none"), "tuned": ("o", None)}
+    panels = (("pos_rmse_free", "free-motion position RMSE [mrad]"),
+              ("force_rmse_contact", "contact force RMSE [mN·m]"))  # fmt: skip
+    for ax, (key, label) in zip(axes, panels, strict=True):
+        for i, c in enumerate(controllers):
+            color = f"C{i}"
+            mine = [r for r in summary if r["controller"] == c]
+            xs, ys = [], []
+            for r in mine:
+                k = float(r["stable_k_e"]) or none_at
+                y, lo, hi = (1e3 * float(r[k2]) for k2 in (key, f"{key}_lo", f"{key}_hi"))
+                marker, face = style.get(str(r["settings"]), ("D", None))
+                ax.errorbar([k], [y], yerr=[[max(y - lo, 0.0)], [max(hi - y, 0.0)]],
+                            marker=marker, color=color, markerfacecolor=face or color,
+                            markersize=8, capsize=3, linestyle="none",
+                            label=f"{c} {r['settings']}")  # fmt: skip
+                if r["settings"] in ("printed", "tuned"):
+                    xs.append(k)
+                    ys.append(y)
+            if len(xs) == 2:
+                ax.plot(xs, ys, color=color, linewidth=0.8, alpha=0.6)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.axvline(none_at, color="0.7", linestyle=":", linewidth=0.8)
+        ax.set_xlabel("stiffest wall stable on every seed, K_e [N·m/rad] (dotted: none)")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    n = summary[0]["seeds"] if summary else 0
+    axes[0].set_title(f"errors at the paper's wall, {n} held-out seeds (mean, 95 % interval)")
+    axes[1].legend(loc="best", fontsize="x-small", ncol=2)
+    FigureCanvasAgg(fig)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(p, dpi=dpi)
     fig.clear()
     return p

@@ -36,6 +36,8 @@ __all__ = [
     "apply",
     "improved_late",
     "objective",
+    "read_result",
+    "studies_table",
     "tune",
     "tune_all",
     "write_result",
@@ -586,3 +588,101 @@ def write_result(result: TuneResult, out: Path, *, plot: bool = True) -> list[Pa
 
         files.append(plot_convergence(result, out / f"{c}_convergence.png"))
     return files
+
+
+def read_result(
+    directory: str | Path, controller: str, base: Scenario | None = None
+) -> TuneResult:
+    """A study back from the trials file :func:`write_result` wrote.
+
+    Parameters
+    ----------
+    directory : str or Path
+        Where ``<controller>_trials.csv`` is.
+    controller : str
+    base : Scenario or None, optional
+        The scenario the study ran on (default ``scenarios.paper_tuned()``): the start
+        points are read from it, the best trial's scenario is built on it.
+
+    Returns
+    -------
+    TuneResult
+        With every trial's objective and settings; ``seeds`` is empty (the file does not
+        name them).
+
+    Raises
+    ------
+    InputError
+        If the file lacks a tunable setting's column or holds no trial.
+    """
+    import csv
+
+    from . import scenarios
+
+    base = base or scenarios.paper_tuned()
+    space = _space(controller)
+    path = Path(directory) / f"{controller}_trials.csv"
+    rows = list(csv.DictReader(path.read_text().splitlines()))
+    if not rows or any(t.path not in rows[0] for t in space):
+        raise InputError(f"{path} holds no trials with the settings of {controller!r}",
+                         field="directory")  # fmt: skip
+    values = [float(r["objective"]) for r in rows]
+    params = [{t.path: float(r[t.path]) for t in space} for r in rows]
+    starts = _start_points(base, controller, scenarios.paper())
+    whole = TuneResult(
+        controller=controller,
+        best_value=math.inf,
+        best_values={},
+        scenario=base.replace(controller=controller, seed=0),
+        values=values,
+        params=params,
+        start_points=dict(zip(starts, values[: len(starts)], strict=True)),
+        trials=len(values),
+    )
+    return whole.prefix(len(values))
+
+
+def _late_gain(values: Sequence[float]) -> str:
+    late = math.ceil(len(values) * (1.0 - LATE_FRACTION))
+    before, after = min(values[:late], default=math.inf), min(values, default=math.inf)
+    if not after < before:
+        return "no"
+    if math.isinf(before):
+        return "yes (first admissible trial)"
+    return f"yes (−{100.0 * (before - after) / before:.2g} % after trial {late - 1})"
+
+
+def studies_table(results: Mapping[str, TuneResult], budgets: Sequence[int] = ()) -> str:
+    """The table of docs/tuning.md: per controller, the size of its space, the objective
+    of each start point, the best after each budget of ``budgets`` (a prefix of the
+    study), the best trial, the admissible trials and whether the last quarter still
+    improved.
+
+    Parameters
+    ----------
+    results : mapping of str to TuneResult
+        By controller, every study at the same budget.
+    budgets : sequence of int, optional
+        Shorter budgets to show (default: the halvings down to 200).
+
+    Returns
+    -------
+    str
+    """
+    n = max(r.trials for r in results.values())
+    shown = list(budgets) or [b for b in (200, 400, 800, 1600) if b < n]
+    names = list(dict.fromkeys(k for r in results.values() for k in r.start_points))
+    head = (["controller", "settings searched", *names]
+            + [f"best of {b}" for b in shown]
+            + [f"best of {n} (trial)", "admissible trials",
+               f"still improving in the last quarter of {n}"])  # fmt: skip
+    lines = ["| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 2) + "---|"]
+    for c, r in results.items():
+        best = min(range(len(r.values)), key=lambda i: r.values[i])
+        cells = [c, str(len(_space(c)))]
+        cells += [f"{r.start_points[k]:.3g}" if k in r.start_points else "" for k in names]
+        cells += [f"{min(r.values[:b]):.3g}" for b in shown]
+        cells += [f"{r.values[best]:.3g} ({best})" if math.isfinite(r.values[best]) else "inf",
+                  str(sum(math.isfinite(v) for v in r.values)), _late_gain(r.values)]  # fmt: skip
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
