@@ -15,7 +15,15 @@ from collections.abc import Sequence
 from functools import lru_cache
 from statistics import NormalDist
 
-__all__ = ["mean_interval", "t_cdf", "t_ppf", "wilcoxon_greater"]
+__all__ = [
+    "clopper_pearson",
+    "holm",
+    "mean_interval",
+    "t_cdf",
+    "t_ppf",
+    "wilcoxon_greater",
+    "wilcoxon_two_sided",
+]
 
 # The closed-form CDF sums df/2 terms; past this the expansion is exact to rounding.
 _SERIES_MAX_DF = 1000
@@ -226,3 +234,112 @@ def mean_interval(x: Sequence[float]) -> tuple[float, float, float]:
         return m, m, m
     half = t_ppf(0.975, a.size - 1) * float(a.std(ddof=1)) / math.sqrt(a.size)
     return m, m - half, m + half
+
+
+def wilcoxon_two_sided(x: Sequence[float], y: Sequence[float]) -> float:
+    """Two-sided p-value of the paired Wilcoxon signed-rank test (H1: the differences
+    ``x − y`` are not centred on zero): twice the smaller one-sided p-value of
+    :func:`wilcoxon_greater`, at most 1.
+
+    Parameters
+    ----------
+    x, y : sequence of float, length n
+        Paired values.
+
+    Returns
+    -------
+    float
+    """
+    return min(1.0, 2.0 * min(wilcoxon_greater(x, y), wilcoxon_greater(y, x)))
+
+
+def holm(p: Sequence[float]) -> list[float]:
+    """Holm's step-down adjustment of a family of p-values: the ``i``-th smallest is
+    multiplied by ``m − i`` (``i`` from 0), made non-decreasing in that order and capped
+    at 1. Rejecting where the adjusted value is below ``α`` holds the family-wise error
+    rate at ``α`` under any dependence. NaN (a test that could not be made) stays NaN and
+    does not count in ``m``.
+
+    Parameters
+    ----------
+    p : sequence of float, length m
+        The p-values, in any order.
+
+    Returns
+    -------
+    list of float, length m
+        The adjusted p-values, in the order given.
+    """
+    idx = sorted((i for i, v in enumerate(p) if not math.isnan(v)), key=lambda i: p[i])
+    out = [math.nan] * len(p)
+    running = 0.0
+    for rank, i in enumerate(idx):
+        running = max(running, min(1.0, (len(idx) - rank) * p[i]))
+        out[i] = running
+    return out
+
+
+def _binom_tail(k: int, n: int, p: float) -> float:
+    """``P(X >= k)`` for ``X ~ Binomial(n, p)``, summed in log space."""
+    if k <= 0:
+        return 1.0
+    if p <= 0.0:
+        return 0.0
+    if p >= 1.0:
+        return 1.0
+    lp, lq = math.log(p), math.log1p(-p)
+    logs = [math.lgamma(n + 1) - math.lgamma(j + 1) - math.lgamma(n - j + 1) + j * lp
+            + (n - j) * lq for j in range(k, n + 1)]  # fmt: skip
+    top = max(logs)
+    return min(1.0, math.exp(top) * sum(math.exp(v - top) for v in logs))
+
+
+def _solve_p(f: object, target: float) -> float:
+    """The ``p`` in [0, 1] where the increasing ``f(p)`` reaches ``target``, by bisection
+    to rounding."""
+    lo, hi = 0.0, 1.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if f(mid) < target:  # type: ignore[operator]
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15:
+            break
+    return 0.5 * (lo + hi)
+
+
+def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float, float]:
+    """A fraction ``k/n`` and its Clopper–Pearson (exact binomial) interval: the ``p`` at
+    which ``P(X >= k) = α/2`` and the one at which ``P(X <= k) = α/2``, ``α = 1 − level``
+    (0 and 1 at the ends: 20 of 20 stable gives [0.832, 1]).
+
+    Parameters
+    ----------
+    k : int
+        Successes, ``0 <= k <= n``.
+    n : int
+        Trials, ``n >= 1``.
+    level : float, optional
+        Coverage, in (0, 1).
+
+    Returns
+    -------
+    tuple of float
+        ``(k / n, low, high)``.
+
+    Raises
+    ------
+    ValueError
+        For counts or a level out of range.
+    """
+    if isinstance(k, bool) or isinstance(n, bool) or not 0 <= int(k) <= int(n) or n < 1:
+        raise ValueError(f"need 0 <= k <= n and n >= 1, got k = {k!r}, n = {n!r}")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"the level must be in (0, 1), got {level!r}")
+    k, n = int(k), int(n)
+    a = 0.5 * (1.0 - level)
+    lo = 0.0 if k == 0 else _solve_p(lambda p: _binom_tail(k, n, p), a)
+    # P(X <= k) = 1 − P(X >= k + 1) decreases in p: solve P(X >= k + 1) = 1 − α/2
+    hi = 1.0 if k == n else _solve_p(lambda p: _binom_tail(k + 1, n, p), 1.0 - a)
+    return k / n, lo, hi
