@@ -152,6 +152,53 @@ def _seeds_option(p: Any, default: str, what: str = "", flag: str = "--seeds") -
     )  # fmt: skip
 
 
+def _scenario_argument(p: Any) -> None:
+    """Add the positional scenario of a command (:func:`load_scenario`) to the parser ``p``."""
+    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+
+
+def _command(
+    sub: Any,
+    name: str,
+    about: tuple[str, str],
+    *,
+    scenario: bool = True,
+    seeds: tuple[str, str] | None = None,
+    out: str = "results",
+    plots: str | None = None,
+) -> Any:
+    """Add the subcommand ``name`` with the arguments the commands share; the caller adds
+    its own to the parser this returns.
+
+    ``about`` is its help and description; ``scenario`` adds the positional scenario,
+    ``seeds`` a ``--seeds`` option (its default and the end of its help), ``out`` is the
+    default of ``--out`` and ``plots``, when given, the help of ``--no-plots``.
+    """
+    p = sub.add_parser(name, help=about[0], description=about[1])
+    if scenario:
+        _scenario_argument(p)
+    if seeds is not None:
+        _seeds_option(p, *seeds)
+    p.add_argument("--out", default=out, help="output directory")
+    if plots is not None:
+        p.add_argument("--no-plots", action="store_true", help=plots)
+    return p
+
+
+def _inputs(args: argparse.Namespace) -> tuple[Path, Scenario]:
+    """The first steps of a command on one scenario: ``--out``, created, then the
+    scenario, loaded (so that an output directory that cannot be written fails first)."""
+    return _out_dir(args.out), load_scenario(args.scenario)
+
+
+def _report(path: Path, text: str, end: str = "") -> int:
+    """The last step of a command: write ``text + end`` to ``path``, print ``text``, and
+    return the exit status 0."""
+    path.write_text(text + end)
+    print(text)
+    return 0
+
+
 def _out_dir(path: str) -> Path:
     """``--out``, created (an OSError if it cannot be)."""
     out = Path(path)
@@ -261,10 +308,8 @@ def run_command(args: argparse.Namespace) -> int:
             print(f"  fault: {run.fault}")
         results.append((f"{s.name} (seed {s.seed})", m))
     table = metrics_table(results)
-    (out / "metrics.md").write_text(table + "\n")
     print()
-    print(table)
-    return 0
+    return _report(out / "metrics.md", table, "\n")
 
 
 def add_parser(sub: Any) -> None:
@@ -273,33 +318,26 @@ def add_parser(sub: Any) -> None:
     Parameters
     ----------
     sub : argparse._SubParsersAction
-        From :meth:`argparse.ArgumentParser.add_subparsers`.
+        From :meth:`argparse.ArgumentParser.add_subparsers`; so for every ``add_*parser``.
     """
-    p = sub.add_parser(
-        "run",
-        help="run scenarios and write their figures and metrics",
-        description=(
-            "Run one or more scenarios (built-in names: "
-            + ", ".join(scenarios.available())
-            + "; or .toml files written by Scenario.save) and write, per scenario, "
-            "OUT/<name>/ with the figures in the manner of the paper's Figs. 4-6, "
-            "metrics.json, scenario.toml and run.npz, and OUT/metrics.md comparing them."
-        ),
+    about = (
+        "run scenarios and write their figures and metrics",
+        "Run one or more scenarios (built-in names: "
+        + ", ".join(scenarios.available())
+        + "; or .toml files written by Scenario.save) and write, per scenario, "
+        "OUT/<name>/ with the figures in the manner of the paper's Figs. 4-6, "
+        "metrics.json, scenario.toml and run.npz, and OUT/metrics.md comparing them.",
     )
+    p = _command(sub, "run", about, scenario=False,
+                 plots="skip the figures (no matplotlib needed)")  # fmt: skip
     p.add_argument(
-        "scenarios",
-        nargs="*",
-        default=["paper", "paper_tuned"],
+        "scenarios", nargs="*", default=["paper", "paper_tuned"],
         help="scenario names or .toml files (default: paper paper_tuned)",
-    )
+    )  # fmt: skip
     p.add_argument(
         "--seed", type=int, default=None,
         help="seed of every scenario, 0 .. 2**63 - 1 (default: each scenario's own)",
     )  # fmt: skip
-    p.add_argument("--out", default="results", help="output directory")
-    p.add_argument(
-        "--no-plots", action="store_true", help="skip the figures (no matplotlib needed)"
-    )
 
 
 #: Wall stiffnesses of the default sweep, N·m/rad.
@@ -341,21 +379,19 @@ def compare_command(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
+        ``scenario``, ``controllers``, ``seeds`` and ``out``.
 
     Returns
     -------
     int
+        Exit status: 0; so for every ``*_command``.
     """
     from .compare import compare
 
-    out = _out_dir(args.out)
-    s = load_scenario(args.scenario)
+    out, s = _inputs(args)
     c = compare(s, args.controllers, args.seeds, progress=True)
-    table = c.to_markdown()
-    (out / "compare.md").write_text(table + "\n")
     c.to_csv(out / "compare.csv")
-    print(table)
-    return 0
+    return _report(out / "compare.md", c.to_markdown(), "\n")
 
 
 def sweep_command(args: argparse.Namespace) -> int:
@@ -364,6 +400,8 @@ def sweep_command(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
+        ``scenario``, ``controllers``, ``stiffness``, ``delays`` (None: the scenario's),
+        ``seeds`` and ``out``.
 
     Returns
     -------
@@ -371,8 +409,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     """
     from .compare import delay_sweep, stiffness_sweep
 
-    out = _out_dir(args.out)
-    s = load_scenario(args.scenario)
+    out, s = _inputs(args)
     if args.delays:
         ranges = [_delay_range(r) for r in args.delays]
         sweeps = delay_sweep(s, ranges, args.stiffness, args.controllers, args.seeds, progress=True)
@@ -385,11 +422,8 @@ def sweep_command(args: argparse.Namespace) -> int:
             lo, hi = sw["delay"]
             head = f"Delays U[{lo:g}, {hi:g}] s each way.\n\n"
         parts.append(head + sweep_markdown(sw))
-    table = "\n\n".join(parts)
-    (out / "sweep.md").write_text(table + "\n")
     (out / "sweep.json").write_text(json.dumps(sweeps if args.delays else sweeps[0], indent=2))
-    print(table)
-    return 0
+    return _report(out / "sweep.md", "\n\n".join(parts), "\n")
 
 
 def _delay_range(text: str) -> tuple[float, float]:
@@ -413,6 +447,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
+        ``scenario``, ``seeds`` (of the table), ``sweep_seeds``, ``out`` and ``no_plots``.
 
     Returns
     -------
@@ -420,8 +455,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
     """
     from .compare import ALL_CONTROLLERS, compare, stiffness_sweep
 
-    out = _out_dir(args.out)
-    base = load_scenario(args.scenario)
+    out, base = _inputs(args)
     for c in ALL_CONTROLLERS:
         run = Teleop(base.replace(controller=c, seed=0)).run()
         # A2's and A3's Fig. 4 are the paper's Figs. 7 and 8.
@@ -431,21 +465,13 @@ def reproduce_command(args: argparse.Namespace) -> int:
     comp = compare(base, ALL_CONTROLLERS, args.seeds, progress=True)
     comp.to_csv(out / "compare.csv")
     sw = stiffness_sweep(base, SWEEP_STIFFNESSES, ALL_CONTROLLERS, args.sweep_seeds, progress=True)
-    text = (
-        f"# {base.name}: every controller\n\n"
-        + comp.to_markdown()
-        + "\n\n"
-        + sweep_markdown(sw)
-        + "\n"
-    )
-    (out / "reproduce.md").write_text(text)
     (out / "sweep.json").write_text(json.dumps(sw, indent=2))
     if not args.no_plots:
         from .plots import plot_sweep
 
         plot_sweep(sw, out / "stiffness_sweep.png")
-    print(text)
-    return 0
+    text = f"# {base.name}: every controller\n\n{comp.to_markdown()}\n\n{sweep_markdown(sw)}\n"
+    return _report(out / "reproduce.md", text)
 
 
 def add_compare_parsers(sub: Any) -> None:
@@ -458,56 +484,44 @@ def add_compare_parsers(sub: Any) -> None:
     from .compare import ALL_CONTROLLERS
 
     every = " ".join(ALL_CONTROLLERS)
-    p = sub.add_parser(
-        "compare",
-        help="every controller on one scenario over seeds: a table with 95 %% intervals",
-        description="Run each controller on the scenario (name or .toml) over the same seeds "
-        "and write OUT/compare.md (mean [95 % interval, Student's t] per score) and "
-        "OUT/compare.csv.",
-    )
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument(
-        "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
-        help=f"controllers to compare (default: {every})",
-    )  # fmt: skip
-    _seeds_option(p, "20")
-    p.add_argument("--out", default="results", help="output directory")
-    p = sub.add_parser(
-        "sweep",
-        help="the stiffest wall each controller keeps stable",
-        description="For each controller, count the seeds that stay stable at each wall "
-        "stiffness; write OUT/sweep.md and OUT/sweep.json.",
-    )
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument(
-        "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
-        help=f"controllers to sweep (default: {every})",
-    )  # fmt: skip
+    for name, about, seeds in (
+        ("compare", (
+            "every controller on one scenario over seeds: a table with 95 %% intervals",
+            "Run each controller on the scenario (name or .toml) over the same seeds and "
+            "write OUT/compare.md (mean [95 % interval, Student's t] per score) and "
+            "OUT/compare.csv.",
+        ), "20"),
+        ("sweep", (
+            "the stiffest wall each controller keeps stable",
+            "For each controller, count the seeds that stay stable at each wall stiffness; "
+            "write OUT/sweep.md and OUT/sweep.json.",
+        ), "5"),
+    ):  # fmt: skip
+        p = _command(sub, name, about, seeds=(seeds, ""))
+        p.add_argument(
+            "--controllers", nargs="+", default=list(ALL_CONTROLLERS), metavar="NAME",
+            help=f"controllers to {name} (default: {every})",
+        )  # fmt: skip
     p.add_argument(
         "--stiffness", nargs="+", type=float, default=list(SWEEP_STIFFNESSES), metavar="K_E",
         help="wall stiffnesses, N·m/rad, increasing (default: "
         + " ".join(f"{k:g}" for k in SWEEP_STIFFNESSES) + ")",
     )  # fmt: skip
-    _seeds_option(p, "5")
     p.add_argument(
         "--delays", nargs="+", metavar="LOW:HIGH", default=None,
         help="sweep each range of uniform per-packet delays each way, s "
         "(default: the scenario's delays)",
     )  # fmt: skip
-    p.add_argument("--out", default="results", help="output directory")
-    p = sub.add_parser(
-        "reproduce",
-        help="the paper's experiment with every controller: figures, table, sweep",
-        description="Run A1, A2, A3, wave variables, TDPA and direct force reflection on the "
-        "scenario; write per controller the figures of seed 0 (Figs. 4, 7, 8 for A1, A2, "
-        "A3), OUT/compare.csv, and OUT/reproduce.md with the table over the seeds "
+    about = (
+        "the paper's experiment with every controller: figures, table, sweep",
+        "Run A1, A2, A3, wave variables, TDPA and direct force reflection on the scenario; "
+        "write per controller the figures of seed 0 (Figs. 4, 7, 8 for A1, A2, A3), "
+        "OUT/compare.csv, and OUT/reproduce.md with the table over the seeds "
         "(mean [95 % interval]) and the stiffness sweep.",
     )
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    p.add_argument("--out", default="results", help="output directory")
-    _seeds_option(p, "20", " of the table")
+    p = _command(sub, "reproduce", about, seeds=("20", " of the table"),
+                 plots="skip the figures")  # fmt: skip
     _seeds_option(p, "5", " of the stiffness sweep", flag="--sweep-seeds")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
 # --- teleop-asp tune -------------------------------------------------------------------
@@ -522,37 +536,37 @@ def add_tune_parser(sub: Any) -> None:
     """
     from .tuning import SPACES
 
-    p = sub.add_parser(
-        "tune",
-        help="tune one controller by the benchmark's protocol (needs teleop-asp[tune])",
-        description="Search the controller's declared tunable settings with Optuna's "
-        "seeded TPE on the scenario (the mean benchmark score over the training seeds at "
-        "its wall and a 4x stiffer one); write OUT/<controller>.toml (the tuned scenario), "
+    about = (
+        "tune one controller by the benchmark's protocol (needs teleop-asp[tune])",
+        "Search the controller's declared tunable settings with Optuna's seeded TPE on the "
+        "scenario (the mean benchmark score over the training seeds at its wall and a 4x "
+        "stiffer one); write OUT/<controller>.toml (the tuned scenario), "
         "OUT/<controller>_trials.csv and OUT/<controller>_convergence.png.",
     )
+    p = _command(sub, "tune", about, scenario=False, seeds=("5", " to train on (default 5)"),
+                 out="results/tune", plots="skip the convergence figure")  # fmt: skip
     p.add_argument(
         "controller", choices=[*SPACES, "all"],
         help="the controller to tune, or all of them by the same budget (tune_all)",
     )  # fmt: skip
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
+    _scenario_argument(p)
     p.add_argument("--trials", type=int, default=200, help="the budget (default 200)")
     p.add_argument(
         "--max-trials", type=int, default=None,
         help="with all: while any study still improves in its last quarter, every study "
         "runs on to twice the budget, up to this (default twice --trials)",
     )  # fmt: skip
-    _seeds_option(p, "5", " to train on (default 5)")
     p.add_argument("--sampler-seed", type=int, default=0, help="seed of the sampler")
-    p.add_argument("--out", default="results/tune", help="output directory")
-    p.add_argument("--no-plots", action="store_true", help="skip the convergence figure")
 
 
-def tune_command(args: Any) -> int:
+def tune_command(args: argparse.Namespace) -> int:
     """``teleop-asp tune``.
 
     Parameters
     ----------
     args : argparse.Namespace
+        ``controller`` (a name or ``all``), ``scenario``, ``trials``, ``max_trials``,
+        ``seeds``, ``sampler_seed``, ``out`` and ``no_plots``.
 
     Returns
     -------
@@ -560,8 +574,7 @@ def tune_command(args: Any) -> int:
     """
     from .tuning import SPACES, tune, tune_all, write_result
 
-    out = _out_dir(args.out)
-    base = load_scenario(args.scenario)
+    out, base = _inputs(args)
     seeds = list(args.seeds)
     if args.controller == "all":
         results = tune_all(base, tuple(SPACES), args.trials, seeds, args.sampler_seed,
@@ -595,25 +608,23 @@ def add_ablate_parser(sub: Any) -> None:
     ----------
     sub : argparse._SubParsersAction
     """
-    p = sub.add_parser(
-        "ablate",
-        help="A1 with each of its parts switched off or frozen, at three conditions",
-        description="Run A1 and each variant of it (teleop_asp.ablation.VARIANTS) at the "
-        "scenario's wall, a 4x stiffer wall and a delay step 0.03 -> 0.15 s each way; "
-        "write OUT/ablation.md (paired differences from the full scheme) and "
-        "OUT/ablation.csv.",
+    about = (
+        "A1 with each of its parts switched off or frozen, at three conditions",
+        "Run A1 and each variant of it (teleop_asp.ablation.VARIANTS) at the scenario's "
+        "wall, a 4x stiffer wall and a delay step 0.03 -> 0.15 s each way; write "
+        "OUT/ablation.md (paired differences from the full scheme) and OUT/ablation.csv.",
     )
-    p.add_argument("scenario", nargs="?", default="paper_tuned", help="name or .toml file")
-    _seeds_option(p, "100:120", " (default 100:120, held out from the tuning's 0-4)")
-    p.add_argument("--out", default="results/ablation", help="output directory")
+    _command(sub, "ablate", about, out="results/ablation",
+             seeds=("100:120", " (default 100:120, held out from the tuning's 0-4)"))  # fmt: skip
 
 
-def ablate_command(args: Any) -> int:
+def ablate_command(args: argparse.Namespace) -> int:
     """``teleop-asp ablate``.
 
     Parameters
     ----------
     args : argparse.Namespace
+        ``scenario``, ``seeds`` and ``out``.
 
     Returns
     -------
@@ -622,8 +633,7 @@ def ablate_command(args: Any) -> int:
     from .ablation import ablate, ablation_table, conditions
     from .benchmark import write_csv
 
-    out = _out_dir(args.out)
-    base = load_scenario(args.scenario)
+    out, base = _inputs(args)
     seeds = list(args.seeds)
     parts = [f"# Ablation of A1 on {base.name}, seeds {seeds[0]}–{seeds[-1]}", ""]
     every: list[dict[str, Any]] = []
@@ -631,11 +641,8 @@ def ablate_command(args: Any) -> int:
         rows = ablate(s, seeds)
         every += [{"condition": cond, **r} for r in rows]
         parts += [f"## {cond}", "", ablation_table(rows), ""]
-    text = "\n".join(parts)
-    (out / "ablation.md").write_text(text)
     write_csv(every, out / "ablation.csv")
-    print(text)
-    return 0
+    return _report(out / "ablation.md", "\n".join(parts))
 
 
 # --- teleop-asp benchmark --------------------------------------------------------------
@@ -648,22 +655,22 @@ def add_benchmark_parser(sub: Any) -> None:
     ----------
     sub : argparse._SubParsersAction
     """
-    p = sub.add_parser(
-        "benchmark",
-        help="every controller as printed and as tuned, on held-out seeds",
-        description="Run each controller's start points and its shipped tuned settings on "
-        "the held-out seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
+    about = (
+        "every controller as printed and as tuned, on held-out seeds",
+        "Run each controller's start points and its shipped tuned settings on the held-out "
+        "seeds; write OUT/benchmark.md and OUT/benchmark.csv.",
     )
-    _seeds_option(p, "100:120", " (default 100:120)")
-    p.add_argument("--out", default="results/benchmark", help="output directory")
+    _command(sub, "benchmark", about, scenario=False, seeds=("100:120", " (default 100:120)"),
+             out="results/benchmark")  # fmt: skip
 
 
-def benchmark_command(args: Any) -> int:
+def benchmark_command(args: argparse.Namespace) -> int:
     """``teleop-asp benchmark``.
 
     Parameters
     ----------
     args : argparse.Namespace
+        ``seeds`` and ``out``.
 
     Returns
     -------
@@ -674,7 +681,4 @@ def benchmark_command(args: Any) -> int:
     out = _out_dir(args.out)
     rows = benchmark(seeds=list(args.seeds))
     write_csv(rows, out / "benchmark.csv")
-    text = report(rows)
-    (out / "benchmark.md").write_text(text)
-    print(text)
-    return 0
+    return _report(out / "benchmark.md", report(rows))
