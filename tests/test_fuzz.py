@@ -26,7 +26,7 @@ import sys
 import tempfile
 import zipfile
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 from typing import Any
@@ -44,28 +44,7 @@ from teleop_asp.cli import main
 from teleop_asp.errors import TeleopError
 from teleop_asp.experiment import seed_range
 from teleop_asp.run import ARRAYS as RUN_ARRAYS
-from teleop_asp.scenario import (
-    SEED_MAX,
-    CdobCfg,
-    Channel,
-    Delay,
-    DelayObserverCfg,
-    Device,
-    Gains,
-    Intent,
-    Loss,
-    Observer,
-    Operator,
-    RbfnnCfg,
-    Safety,
-    Scenario,
-    Smc,
-    TdpaCfg,
-    Vim,
-    Wall,
-    WaveCfg,
-    WaveObserverCfg,
-)
+from teleop_asp.scenario import SEED_MAX, Scenario
 
 # Each test keeps to a few dozen examples: the whole file runs in well under a minute.
 FAST = settings(
@@ -166,15 +145,21 @@ wild = st.one_of(
     st.just(np.array(1.0)),
 )
 
-# Every part, and where it sits in a Scenario.
-PARTS: list[tuple[type, str]] = [
-    (Device, "master_device"), (Device, "slave_device"), (Intent, "operator.intent"),
-    (Operator, "operator"), (Wall, "wall"), (Delay, "forward.delay"), (Loss, "feedback.loss"),
-    (Channel, "forward"), (Gains, "gains"), (Smc, "smc"), (Observer, "ieaob_s"),
-    (Observer, "ieaob_v"), (DelayObserverCfg, "delay_observer"), (Vim, "vim"),
-    (CdobCfg, "a2"), (RbfnnCfg, "a3"), (WaveCfg, "wave"), (WaveObserverCfg, "wave.observer"),
-    (TdpaCfg, "tdpa"), (Safety, "safety"),
-]  # fmt: skip
+def _get(root: Any, path: str) -> Any:
+    for p in path.split("."):
+        root = getattr(root, p)
+    return root
+
+
+# Every part (Device, Intent, Operator, Wall, Delay, Loss, Channel, Gains, Smc, Observer,
+# DelayObserverCfg, Vim, CdobCfg, RbfnnCfg, WaveCfg, WaveObserverCfg, TdpaCfg, Safety) by
+# where it sits in a Scenario, with its class: the type of the default held there.
+PART_PATHS = (
+    "master_device", "slave_device", "operator.intent", "operator", "wall", "forward.delay",
+    "feedback.loss", "forward", "gains", "smc", "ieaob_s", "ieaob_v", "delay_observer", "vim",
+    "a2", "a3", "wave", "wave.observer", "tdpa", "safety",
+)  # fmt: skip
+PARTS: list[tuple[type, str]] = [(type(_get(Scenario(), p)), p) for p in PART_PATHS]
 SCENARIO_FIELDS = [f.name for f in dataclasses.fields(Scenario)]
 
 
@@ -192,12 +177,6 @@ def _all_paths(cls: type, at: str = "") -> list[str]:
 
 SETTING_PATHS = _all_paths(Scenario)
 SHORT = Scenario(duration=0.02)
-
-
-def _get(root: Any, path: str) -> Any:
-    for p in path.split("."):
-        root = getattr(root, p)
-    return root
 
 
 def _dict_set(d: dict[str, Any], path: str, value: Any) -> None:
@@ -881,6 +860,38 @@ settings_values = st.one_of(
 step_values = st.one_of(floats, arrays, st.lists(floats, max_size=3), st.none(), str_arrays)
 
 
+def _calls_without_nan(
+    obj: Any, name: str, method: str, calls: Sequence[Sequence[Any]], state: Sequence[str] = ()
+) -> list[Any]:
+    """``obj.method(*args)`` for each ``args`` of ``calls``: refused, or a result without
+    NaN; after each call the attributes ``state`` hold no NaN either.
+
+    Parameters
+    ----------
+    obj : object
+    name : str
+        Names ``obj`` in the messages.
+    method : str
+    calls : sequence of sequence
+        The arguments of each call.
+    state : sequence of str, optional
+
+    Returns
+    -------
+    list
+        The results of the calls that were not refused.
+    """
+    out = []
+    for args in calls:
+        r = call(getattr(obj, method), *args)
+        if not refused(r):
+            no_nan(f"{name}.{method}", r)
+            out.append(r)
+        for attr in state:
+            no_nan(f"{name}.{attr}", getattr(obj, attr))
+    return out
+
+
 @FAST
 @given(
     side=st.sampled_from(["master", "slave", "Slave", "", "vim"]),
@@ -894,16 +905,8 @@ def test_ieaob_with_arbitrary_settings_and_inputs(
     obs = call(ta.Ieaob, side, **kw)
     if refused(obs):
         return
-    for y, u in steps:
-        x = call(obs.step, y, u)
-        if not refused(x):
-            no_nan("Ieaob.step", x)
-        no_nan("Ieaob.x", obs.x)
-        no_nan("Ieaob.P", obs.P)
-    for y, u in steps[:3]:
-        X = call(obs.run, y, u)
-        if not refused(X):
-            no_nan("Ieaob.run", X)
+    _calls_without_nan(obs, "Ieaob", "step", steps, ("x", "P"))
+    _calls_without_nan(obs, "Ieaob", "run", steps[:3])
     assert isinstance(obs.recoveries, int)
     for prop in ("skipped", "detections", "held", "learn_gate", "cusum", "nis", "side"):
         getattr(obs, prop)
@@ -924,15 +927,9 @@ def test_delay_observer_with_arbitrary_settings_and_inputs(
     obs = call(ta.DelayObserver, **kw)
     if refused(obs):
         return
-    for u, y in steps:
-        tau = call(obs.step, u, y)
-        if not refused(tau):
-            no_nan("DelayObserver.step", tau)
-            assert obs.tau_min <= tau <= obs.tau_max
-        no_nan("DelayObserver.x", obs.x)
-    out = call(obs.run, *arrays_)
-    if not refused(out):
-        no_nan("DelayObserver.run", out)
+    for tau in _calls_without_nan(obs, "DelayObserver", "step", steps, ("x",)):
+        assert obs.tau_min <= tau <= obs.tau_max
+    _calls_without_nan(obs, "DelayObserver", "run", [arrays_])
     no_nan("DelayObserver.tau", obs.tau)
     assert isinstance(obs.nis_avg, float)
     assert isinstance(obs.recoveries, int)
