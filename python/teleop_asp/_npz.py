@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 import zipfile
 import zlib
+from contextlib import AbstractContextManager
 from pathlib import Path
-from types import TracebackType
 from typing import Any, Literal
 
 import numpy as np
@@ -48,7 +48,7 @@ class BadArchiveError(Exception):
     """The archive, or one of its members, is not what it must be; the message says why."""
 
 
-class Archive:
+class Archive(AbstractContextManager["Archive"]):
     """An ``.npz`` file opened for bounded reading; use it as a context manager.
 
     Parameters
@@ -108,15 +108,7 @@ class Archive:
             raise
         self.names = list(self._members)
 
-    def __enter__(self) -> Archive:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def close(self) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from types import TracebackType
+from contextlib import AbstractContextManager
 from typing import Any, TextIO
 
 from tqdm import tqdm
@@ -28,7 +28,7 @@ def _isatty(stream: TextIO) -> bool:
         return False
 
 
-class Progress:
+class Progress(AbstractContextManager["Progress"]):
     """``done/total`` of one job, shown as it goes; a context manager.
 
     Parameters
@@ -91,13 +91,5 @@ class Progress:
             self._bar.close()
             self._bar = None
 
-    def __enter__(self) -> Progress:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
