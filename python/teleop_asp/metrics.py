@@ -618,46 +618,25 @@ def pe_min_eig(
         positive semi-definite, so a negative eigenvalue is rounding of a 0 and is
         reported as 0.
     """
-    G = windowed_gram(regressor_rows(m_hat, qdd_hat, qd_hat, eps, sign), dt, window, hop)
-    if G.shape[0] == 0 or not np.all(np.isfinite(G)):
-        return math.nan
-    return max(float(np.min(np.linalg.eigvalsh(G)[:, 0])), 0.0)
+    rows = regressor_rows(m_hat, qdd_hat, qd_hat, eps, sign)
+    return _pe_scores(rows, dt, window, hop, 0.0)[0]
 
 
-def pe_excited_fraction(
-    m_hat: npt.ArrayLike,
-    qdd_hat: npt.ArrayLike,
-    qd_hat: npt.ArrayLike,
-    eps: float,
-    sign: float,
-    dt: float,
-    window: float = 1.0,
-    hop: float = 0.1,
-    tol: float = 1e-3,
-) -> float:
-    """The fraction of windows whose Gram's smallest eigenvalue exceeds ``tol``.
+def _pe_scores(
+    rows: FloatArray, dt: float, window: float, hop: float, tol: float
+) -> tuple[float, float]:
+    """:func:`pe_min_eig` of the regressor ``rows``, and the fraction of the windows whose
+    Gram's smallest eigenvalue exceeds ``tol`` (in the Gram's SI units), from one Gram.
 
     :func:`pe_min_eig` is the worst window: a single window of rest, or of a static
-    contact, makes it 0. This says how much of the run met conditions 5–7.
-
-    Parameters
-    ----------
-    m_hat, qdd_hat, qd_hat : array_like, shape (T,)
-        As :func:`regressor_rows`.
-    eps, sign, dt, window, hop : float
-        As :func:`pe_min_eig`.
-    tol : float, optional
-        Threshold on the smallest eigenvalue, in the Gram's SI units.
-
-    Returns
-    -------
-    float
-        In ``[0, 1]``; NaN as :func:`pe_min_eig`.
+    contact, makes it 0; the fraction says how much of the run met conditions 5–7. Both
+    NaN if no full window fits or some window holds a non-finite value.
     """
-    G = windowed_gram(regressor_rows(m_hat, qdd_hat, qd_hat, eps, sign), dt, window, hop)
+    G = windowed_gram(rows, dt, window, hop)
     if G.shape[0] == 0 or not np.all(np.isfinite(G)):
-        return math.nan
-    return float(np.mean(np.linalg.eigvalsh(G)[:, 0] > tol))
+        return math.nan, math.nan
+    smallest = np.linalg.eigvalsh(G)[:, 0]
+    return max(float(np.min(smallest)), 0.0), float(np.mean(smallest > tol))
 
 
 # --- everything, for Run.metrics ----------------------------------------------------------
@@ -697,7 +676,7 @@ def compute(
         Window length and spacing of the persistence-of-excitation Gram (s).
     pe_tol : float, optional
         Smallest eigenvalue above which a window counts as excited
-        (:func:`pe_excited_fraction`).
+        (``pe_excited_fraction``).
 
     Returns
     -------
@@ -831,19 +810,13 @@ def _compute(
     out["admissible"] = bool(out["stable"] and out["saturation"] <= MAX_SATURATION)
     out["benchmark_score"] = benchmark_score(out)
     by_obs: dict[str, float] = {}
-    for obs, (m_name, a_name, v_name, settings, sign) in _PE_OBSERVERS.items():
-        eps = getattr(scenario, settings).eps
-        by_obs[obs] = pe_min_eig(
-            get(m_name), get(a_name), get(v_name), eps, sign, dt, pe_window, pe_hop
-        )
-    vals = list(by_obs.values())
-    out["pe_min_eig"] = math.nan if any(math.isnan(v) for v in vals) else min(vals)
-    out["pe_min_eig_by_observer"] = by_obs
     frac: dict[str, float] = {}
     for obs, (m_name, a_name, v_name, settings, sign) in _PE_OBSERVERS.items():
         eps = getattr(scenario, settings).eps
-        frac[obs] = pe_excited_fraction(
-            get(m_name), get(a_name), get(v_name), eps, sign, dt, pe_window, pe_hop, pe_tol
-        )
+        rows = regressor_rows(get(m_name), get(a_name), get(v_name), eps, sign)
+        by_obs[obs], frac[obs] = _pe_scores(rows, dt, pe_window, pe_hop, pe_tol)
+    vals = list(by_obs.values())
+    out["pe_min_eig"] = math.nan if any(math.isnan(v) for v in vals) else min(vals)
+    out["pe_min_eig_by_observer"] = by_obs
     out["pe_excited_fraction"] = frac
     return out

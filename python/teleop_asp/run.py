@@ -274,25 +274,17 @@ class Run:
 
     # --- scores, figures, files ---------------------------------------------------------
 
-    def metrics(
-        self,
-        osc_threshold: float = 0.02,
-        pe_window: float = 1.0,
-        pe_hop: float = 0.1,
-        pe_tol: float = 1e-3,
-    ) -> dict[str, Any]:
+    def metrics(self, **options: float) -> dict[str, Any]:
         """The scores of the run (docs/metrics.md, :func:`teleop_asp.metrics.compute`).
 
         Parameters
         ----------
-        osc_threshold : float, optional
-            ``stable`` requires ``osc_rms`` below this (rad).
-        pe_window : float, optional
-            Window of the persistence-of-excitation Gram (s).
-        pe_hop : float, optional
-            Spacing of the windows (s).
-        pe_tol : float, optional
-            Smallest eigenvalue above which a window counts as excited.
+        **options : float
+            The scoring options of :func:`teleop_asp.metrics.compute`, by name (its
+            defaults where left out): ``osc_threshold`` (``stable`` requires ``osc_rms``
+            below this, rad), ``pe_window`` and ``pe_hop`` (length and spacing of the
+            windows of the persistence-of-excitation Gram, s), ``pe_tol`` (smallest
+            eigenvalue above which a window counts as excited).
 
         Returns
         -------
@@ -314,15 +306,7 @@ class Run:
         InputError
             If an array the scores need is missing.
         """
-        out = _metrics.compute(
-            self._arrays,
-            self._scenario,
-            self._counters,
-            osc_threshold=osc_threshold,
-            pe_window=pe_window,
-            pe_hop=pe_hop,
-            pe_tol=pe_tol,
-        )
+        out = _metrics.compute(self._arrays, self._scenario, self._counters, **options)
         out["fault"] = self._fault
         return out
 
