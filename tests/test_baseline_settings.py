@@ -148,36 +148,26 @@ def test_bad_values_are_refused_by_the_scenario(
     assert e.value.field == field
 
 
-@pytest.mark.parametrize(("controller", "key", "value", "field"), BAD)
-def test_bad_values_are_refused_by_the_core(
-    controller: str, key: str, value: Any, field: str
-) -> None:
-    d = Scenario(controller=controller, duration=0.1).to_dict()
-    _set(d[controller], key, value)
-    with pytest.raises(ConfigError) as e:
-        _run(d)
-    assert e.value.field == field
+# Unknown keys and values of the wrong type, which the core refuses too.
+UNKNOWN_OR_WRONG_TYPE = [
+    ("a2", "g_q", 1.0, "a2.g_q"),
+    ("a3", "lambda", 5.0, "a3.lambda"),
+    ("wave", "observer.width", 1.0, "wave.observer.width"),
+    ("tdpa", "b", 0.1, "tdpa.b"),
+    ("a2", "cdob", 1, "a2.cdob"),  # not a bool
+    ("a2", "g_d", True, "a2.g_d"),  # not a number
+    ("a2", "gain_dimension", 1.0, "a2.gain_dimension"),
+    ("wave", "rate_window", 1.5, "wave.rate_window"),
+    ("wave", "observer", 3.0, "wave.observer"),
+    ("a3", "centres", [[0.0] * 7] * 4, "a3.centres"),
+    # (the core names the first row that does not fit)
+    ("a3", "centres", [[0.0] * 6] * 5, "a3.centres[0]"),
+    ("a3", "centres", [0.0] * 35, "a3.centres[0]"),
+]
 
 
-@pytest.mark.parametrize(
-    ("controller", "key", "value", "field"),
-    [
-        ("a2", "g_q", 1.0, "a2.g_q"),
-        ("a3", "lambda", 5.0, "a3.lambda"),
-        ("wave", "observer.width", 1.0, "wave.observer.width"),
-        ("tdpa", "b", 0.1, "tdpa.b"),
-        ("a2", "cdob", 1, "a2.cdob"),  # not a bool
-        ("a2", "g_d", True, "a2.g_d"),  # not a number
-        ("a2", "gain_dimension", 1.0, "a2.gain_dimension"),
-        ("wave", "rate_window", 1.5, "wave.rate_window"),
-        ("wave", "observer", 3.0, "wave.observer"),
-        ("a3", "centres", [[0.0] * 7] * 4, "a3.centres"),
-        # (the core names the first row that does not fit)
-        ("a3", "centres", [[0.0] * 6] * 5, "a3.centres[0]"),
-        ("a3", "centres", [0.0] * 35, "a3.centres[0]"),
-    ],
-)
-def test_unknown_keys_and_wrong_types_are_refused_by_the_core(
+@pytest.mark.parametrize(("controller", "key", "value", "field"), BAD + UNKNOWN_OR_WRONG_TYPE)
+def test_bad_values_unknown_keys_and_wrong_types_are_refused_by_the_core(
     controller: str, key: str, value: Any, field: str
 ) -> None:
     d = Scenario(controller=controller, duration=0.1).to_dict()

@@ -100,6 +100,9 @@ class Tick(NamedTuple):
 
 # A side: sent (reading, the packet held or None), yields that tick's Tick.
 Side = Generator[Tick, tuple[float, Any], None]
+# A law of the wave and TDPA sides: sent (the joint observer's estimate, the packet held or
+# None), yields that tick's Tick (:func:`observed`).
+Law = Generator[Tick, tuple[Any, Any], None]
 
 
 def clamp(x: float, limit: float) -> float:
@@ -135,72 +138,87 @@ def joint_observer(c: Plain, m: Model) -> Callable[[Any, float, float], Any]:
     return tick
 
 
-def wave_in(c: Plain, r: Any, sent: deque[float], h: Any) -> tuple[Any, float]:
-    """The wave rebuilt from the packet held (0 before the first)."""
-    if h is None:
-        return r, 0.0
+def observed(law: Callable[[Plain, float], Law], who: str) -> Callable[[Plain], Side]:
+    """A wave or TDPA side: ``law(c, q0)`` behind the joint observer of ``c.master`` or
+    ``c.slave`` (``who``), started at rest at the first reading ``q0``. Each tick the law is
+    sent the estimate ``[q, q̇, d]`` and the packet held; the torque of the Tick it yields
+    is fed back to the observer with the next reading."""
+
+    def side(c: Plain) -> Side:
+        observe = joint_observer(c, getattr(c, who))
+        y, h = yield
+        x = np.array([y, 0.0, 0.0])
+        tick = law(c, y)
+        next(tick)
+        while True:
+            t = tick.send((x, h))
+            y, h = yield t
+            x = observe(x, t.torque, y)
+
+    return side
+
+
+def wave_receiver(c: Plain) -> Callable[[Any], Any]:
+    """The wave rebuilt from the packet held, each tick (0 before the first): the receiving
+    filter's state and the send times held kept from tick to tick."""
     w = c.table
-    sent.append(h.sent)
-    x = wave.rate_scale(np.array(sent), c.dt) * h.aux[0]
-    return wave.receive(
-        r, x, h.aux[1], h.aux[2], w.filter_cutoff, w.drift_gain, w.energy_limit, c.dt
-    )
+    r, held_sent = np.zeros(3), deque[float](maxlen=w.rate_window + 1)
+
+    def receive(h: Any) -> Any:
+        nonlocal r
+        if h is None:
+            return 0.0
+        held_sent.append(h.sent)
+        x = wave.rate_scale(np.array(held_sent), c.dt) * h.aux[0]
+        r, v = wave.receive(
+            r, x, h.aux[1], h.aux[2], w.filter_cutoff, w.drift_gain, w.energy_limit, c.dt
+        )
+        return v
+
+    return receive
 
 
-def wave_master(c: Plain) -> Side:
+def wave_master(c: Plain, q0: float) -> Law:
     w, m = c.table, c.master
-    observe = joint_observer(c, m)
-    y, h = yield
-    x, q0, impulse = np.array([y, 0.0, 0.0]), y, 0.0
-    r, sent, held_sent = np.zeros(3), np.zeros(2), deque[float](maxlen=w.rate_window + 1)
+    receive, sent, impulse = wave_receiver(c), np.zeros(2), 0.0
+    x, h = yield
     while True:
         q, qd, d = x
-        r, v = wave_in(c, r, held_sent, h)
-        tau, u = wave.wave_master_force(w.b, qd, v)
+        tau, u = wave.wave_master_force(w.b, qd, receive(h))
         sent = wave.send(sent, u, c.dt)
         impulse += tau * c.dt
         aux = (u, wave.master_wave_integral(w.b, q, q0, impulse), sent[1], tau)
-        t = master_tick(-tau, m, q, qd, aux, d, 0.0 if h is None else h.t_e, tau)
-        y, h = yield t
-        x = observe(x, t.torque, y)
+        x, h = yield master_tick(-tau, m, q, qd, aux, d, 0.0 if h is None else h.t_e, tau)
 
 
-def wave_slave(c: Plain) -> Side:
+def wave_slave(c: Plain, q_sd: float) -> Law:
     w, m = c.table, c.slave
-    observe = joint_observer(c, m)
-    y, h = yield
-    x, q_sd = np.array([y, 0.0, 0.0]), y
-    r, sent, held_sent = np.zeros(3), np.zeros(2), deque[float](maxlen=w.rate_window + 1)
+    receive, sent = wave_receiver(c), np.zeros(2)
+    x, h = yield
     while True:
         q, qd, d = x
-        r, u = wave_in(c, r, held_sent, h)
-        tau, qd_sd, v = wave.wave_decode_slave(w.b, c.k_p, c.k_v, u, q_sd, q, qd)
+        tau, qd_sd, v = wave.wave_decode_slave(w.b, c.k_p, c.k_v, receive(h), q_sd, q, qd)
         sent = wave.send(sent, v, c.dt)
         t = slave_tick(tau, m, q, qd, -d, (v, sent[0], sent[1], tau), q_sd, qd_sd)
         q_sd += c.dt * qd_sd
-        y, h = yield t
-        x = observe(x, t.torque, y)
+        x, h = yield t
 
 
-def tdpa_master(c: Plain) -> Side:
+def tdpa_master(c: Plain, q0: float) -> Law:
     p, m = c.table, c.master
-    observe = joint_observer(c, m)
-    y, h = yield
-    x, e = np.array([y, 0.0, 0.0]), np.zeros(3)
+    e = np.zeros(3)
+    x, h = yield
     while True:
         q, qd, d = x
         f, e_remote = (0.0, 0.0) if h is None else (h.t_e, h.aux[0])
         e, f_pc, alpha = tdpa.impedance_pc(e, e_remote, f, qd, c.dt, p.passivity_control)
-        t = master_tick(-c.k_f * f_pc, m, q, qd, (*e, alpha), d, f, f_pc)
-        y, h = yield t
-        x = observe(x, t.torque, y)
+        x, h = yield master_tick(-c.k_f * f_pc, m, q, qd, (*e, alpha), d, f, f_pc)
 
 
-def tdpa_slave(c: Plain) -> Side:
+def tdpa_slave(c: Plain, q_hold: float) -> Law:
     p, m = c.table, c.slave
-    observe = joint_observer(c, m)
-    y, h = yield
-    x, e, delta, f, q_hold = np.array([y, 0.0, 0.0]), np.zeros(3), 0.0, 0.0, y
+    e, delta, f = np.zeros(3), 0.0, 0.0
+    x, h = yield
     while True:
         q, qd, d = x
         if h is None:
@@ -212,8 +230,7 @@ def tdpa_slave(c: Plain) -> Side:
         raw = c.k_p * (q_ref - q) + c.k_v * (qd_ref - qd)
         t = slave_tick(raw, m, q, qd, -d, (*e, beta), q_ref, qd_ref)
         f = -d
-        y, h = yield t
-        x = observe(x, t.torque, y)
+        x, h = yield t
 
 
 def cdob_side(c: Plain, m: Model) -> tuple[float, float, Callable[..., Any]]:
@@ -342,8 +359,8 @@ def rbfnn_slave(c: Plain) -> Side:
 SIDES: dict[str, tuple[Callable[[Plain], Side], Callable[[Plain], Side]]] = {
     "a2": (cdob_master, cdob_slave),
     "a3": (rbfnn_master, rbfnn_slave),
-    "wave": (wave_master, wave_slave),
-    "tdpa": (tdpa_master, tdpa_slave),
+    "wave": (observed(wave_master, "master"), observed(wave_slave, "slave")),
+    "tdpa": (observed(tdpa_master, "master"), observed(tdpa_slave, "slave")),
 }
 
 
