@@ -9,6 +9,8 @@ be, and the torques stayed within the device limit on every tick.
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,18 +18,19 @@ import pytest
 
 from teleop_asp import Run, Scenario, Teleop, batch, scenarios
 
+# The faults as benches/faults.py, which measures the table, writes them: both(), sensor(),
+# and GE and SPIKE (the Gilbert–Elliott bursts and the delay spike).
+_spec = importlib.util.spec_from_file_location(
+    "faults_bench", Path(__file__).resolve().parents[1] / "benches" / "faults.py"
+)
+assert _spec is not None and _spec.loader is not None
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
+both, sensor = bench.both, bench.sensor
+
 SEEDS = range(5)
 LIMIT = 0.5  # the Phantom's torque limit, N·m
 DT = 1e-3
-
-
-def both(**settings: Any) -> dict[str, Any]:
-    """The same channel settings for both directions, as dotted keys."""
-    out: dict[str, Any] = {}
-    for k, v in settings.items():
-        out[f"forward.{k}"] = v
-        out[f"feedback.{k}"] = v
-    return out
 
 
 def run(seed: int = 0, **changes: Any) -> Run:
@@ -92,14 +95,7 @@ def test_bernoulli_loss(p: float) -> None:
 
 def test_gilbert_elliott_bursts() -> None:
     # Bursts of 20 lost packets on average, 17 % of the packets lost.
-    ge = {
-        "loss.kind": "gilbert_elliott",
-        "loss.p_good_to_bad": 0.01,
-        "loss.p_bad_to_good": 0.05,
-        "loss.loss_good": 0.0,
-        "loss.loss_bad": 1.0,
-    }
-    for r in runs(**both(**ge)):
+    for r in runs(**both(**bench.GE)):
         assert_sound(r)
         c = r.counters
         assert 0.10 < c["feedback_lost"] / c["feedback_sent"] < 0.25
@@ -118,9 +114,7 @@ def test_duplication_and_reordering() -> None:
 def test_a_delay_spike_above_t_max_enters_and_leaves_the_safe_state() -> None:
     # Both directions jump from 0.1 s to 0.6 s for the packets sent in [5, 5.5) s: the
     # receivers hear nothing fresh from 5.1 s until the first packet sent after 5.5 s.
-    spike = both(**{"delay.kind": "piecewise", "delay.times": [0.0, 5.0, 5.5],
-                    "delay.delays": [0.1, 0.6, 0.1]})  # fmt: skip
-    r = run(**spike)
+    r = run(**both(**bench.SPIKE))
     assert_sound(r)
     for side in ("master", "slave"):
         (w,) = safe_windows(r, side)
@@ -187,12 +181,6 @@ def test_corrupted_packets_are_dropped_and_counted() -> None:
 
 
 # --- the sensors ---------------------------------------------------------------------
-
-
-def sensor(side: str, kind: str, start: float, end: float, offset: float = 0.0) -> dict[str, Any]:
-    d = f"{side}_device"
-    return {f"{d}.fault": kind, f"{d}.fault_start": start, f"{d}.fault_end": end,
-            f"{d}.fault_offset": offset}  # fmt: skip
 
 
 def test_a_short_nan_dropout_is_skipped_without_a_safe_state() -> None:
