@@ -50,6 +50,13 @@ def test_the_objective_is_the_mean_score_at_two_walls() -> None:
     # an inadmissible run anywhere makes the objective inf: A3 as printed is a relay
     value, scores = tn.objective(SHORT.replace(controller="a3"), [0])
     assert value == math.inf and math.inf in scores
+    # stopping at the first inadmissible run gives the same value from fewer runs
+    early, some = tn.objective(SHORT.replace(controller="a3"), [0, 1], threads=1,
+                               stop_early=True)  # fmt: skip
+    assert early == math.inf and some == [math.inf]
+    same = tn.objective(SHORT.replace(controller="wave"), [0, 1], threads=1, stop_early=True)
+    assert same == (value_wave := tn.objective(SHORT.replace(controller="wave"), [0, 1]))
+    assert len(value_wave[1]) == 4
 
 
 def test_a_short_study_starts_from_its_enqueued_points(tmp_path: Path) -> None:

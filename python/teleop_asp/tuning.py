@@ -198,7 +198,11 @@ def _walls(base: Scenario) -> tuple[float, float]:
 
 
 def objective(
-    scenario: Scenario, seeds: Iterable[int], *, threads: int | None = None
+    scenario: Scenario,
+    seeds: Iterable[int],
+    *,
+    threads: int | None = None,
+    stop_early: bool = False,
 ) -> tuple[float, list[float]]:
     """The tuning objective of one setting of a controller.
 
@@ -211,19 +215,30 @@ def objective(
         times stiffer.
     threads : int or None, optional
         Worker threads of the core (default: the machine's cores).
+    stop_early : bool, optional
+        Run ``threads`` runs at a time and stop at the first inadmissible one: the value
+        is ``inf`` whatever the others score (:func:`tune` does; the value is the same).
 
     Returns
     -------
     value : float
         The mean ``benchmark_score`` of the runs; ``inf`` if any is not admissible.
     scores : list of float
-        Each run's ``benchmark_score``, walls outer, seeds inner.
+        Each run's ``benchmark_score``, walls outer, seeds inner (with ``stop_early``,
+        those run).
     """
+    import os
+
     seeds = list(seeds)
     batch = [scenario.replace(seed=s, **{"wall.k_e": k}) for k in _walls(scenario) for s in seeds]
-    scores = [float(r.metrics()["benchmark_score"]) for r in runs(batch, threads)]
-    value = math.inf if not all(math.isfinite(x) for x in scores) else sum(scores) / len(scores)
-    return value, scores
+    step = max(1, threads or os.cpu_count() or 1) if stop_early else len(batch)
+    scores: list[float] = []
+    for i in range(0, len(batch), step):
+        done = runs(batch[i : i + step], threads)
+        scores += [float(r.metrics()["benchmark_score"]) for r in done]
+        if not all(math.isfinite(x) for x in scores):
+            return math.inf, scores
+    return sum(scores) / len(scores), scores
 
 
 @dataclass
@@ -409,8 +424,9 @@ class _Study:
                 point = {t.path: trial.suggest_float(t.path, t.low, t.high, log=t.log)
                          for t in self.space}  # fmt: skip
                 try:
-                    value, _ = objective(apply(self.scenario, self.controller, point),
-                                         self.seeds, threads=self.threads)  # fmt: skip
+                    setting = apply(self.scenario, self.controller, point)
+                    value, _ = objective(setting, self.seeds, threads=self.threads,
+                                         stop_early=True)  # fmt: skip
                 except ConfigError:  # a setting the core refuses (an unstable integrator)
                     value = math.inf
                 self.study.tell(trial, value)
