@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -180,22 +181,23 @@ def test_per_tick_controllers_reproduce_the_whole_run() -> None:
     # Rebuild the packets each side received from the logged ages.
     fwd: list[_core.ForwardPacket] = []
     fb: list[_core.FeedbackPacket] = []
+
+    def received(sent: list[Any], age: float, k: int, held: int) -> tuple[Any, int]:
+        """The packet of ``sent`` whose age at tick ``k`` is ``age``, if it is fresher than
+        the one ``held`` (its index), and the index held after tick ``k``."""
+        if np.isfinite(age):
+            seq = k - round(age / s.dt)
+            if seq > held:
+                return sent[seq], seq
+        return None, held
+
     held_m = held_s = -1
     for k in range(len(run)):
-        y_m, y_s = run.q_m_meas[k], run.q_s_meas[k]
-        p_in = None
-        if np.isfinite(run.t2_eff[k]):
-            seq = k - round(run.t2_eff[k] / s.dt)
-            if seq > held_m:
-                p_in, held_m = fb[seq], seq
-        t_m, pf = master.step(y_m, p_in)
+        p_in, held_m = received(fb, run.t2_eff[k], k, held_m)
+        t_m, pf = master.step(run.q_m_meas[k], p_in)
         fwd.append(pf)
-        q_in = None
-        if np.isfinite(run.t1_eff[k]):
-            seq = k - round(run.t1_eff[k] / s.dt)
-            if seq > held_s:
-                q_in, held_s = fwd[seq], seq
-        t_s, pb = slave.step(y_s, q_in)
+        q_in, held_s = received(fwd, run.t1_eff[k], k, held_s)
+        t_s, pb = slave.step(run.q_s_meas[k], q_in)
         fb.append(pb)
         assert t_m == run.t_m[k], k
         assert t_s == run.t_s[k], k
