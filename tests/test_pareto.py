@@ -73,3 +73,19 @@ def test_a_short_search_end_to_end(tmp_path: Path) -> None:
     from teleop_asp.plots import plot_pareto
 
     assert plot_pareto(summary, tmp_path / "p.png").stat().st_size > 10_000
+
+
+def test_the_command_writes_its_table_files_and_figure(tmp_path: Path) -> None:
+    from teleop_asp.benchmark import read_csv
+    from teleop_asp.cli import main
+
+    short = scenarios.paper_tuned().replace(duration=0.5).save(tmp_path / "short.toml")
+    out = tmp_path / "out"
+    pytest.importorskip("matplotlib")
+    assert main(["pareto", str(short), "--seeds", "1", "--out", str(out)]) == 0
+    summary = read_csv(out / "pareto.csv")
+    assert len(summary) == 14  # six controllers printed and tuned, A1's and direct's paper_tuned
+    assert (out / "pareto.md").read_text().count("\n") == 2 + 2 + 14
+    walls = read_csv(out / "pareto_walls.csv")
+    assert {w["k_e"] for w in walls} >= {1.0}  # the scenario's own wall is always run
+    assert (out / "pareto.png").stat().st_size > 10_000

@@ -76,6 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         add_ablate_parser,
         add_benchmark_parser,
         add_compare_parsers,
+        add_pareto_parser,
         add_parser,
         add_tune_parser,
     )
@@ -85,6 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_tune_parser(sub)
     add_ablate_parser(sub)
     add_benchmark_parser(sub)
+    add_pareto_parser(sub)
     return parser
 
 
@@ -156,6 +158,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         "tune": experiment.tune_command,
         "ablate": experiment.ablate_command,
         "benchmark": experiment.benchmark_command,
+        "pareto": experiment.pareto_command,
     }[args.command]
     return command(args)
 

@@ -27,12 +27,14 @@ __all__ = [
     "add_ablate_parser",
     "add_benchmark_parser",
     "add_compare_parsers",
+    "add_pareto_parser",
     "add_parser",
     "add_tune_parser",
     "benchmark_command",
     "compare_command",
     "load_scenario",
     "metrics_table",
+    "pareto_command",
     "reproduce_command",
     "run_command",
     "seed_range",
@@ -682,3 +684,55 @@ def benchmark_command(args: argparse.Namespace) -> int:
     rows = benchmark(seeds=list(args.seeds))
     write_csv(rows, out / "benchmark.csv")
     return _report(out / "benchmark.md", report(rows))
+
+
+# --- teleop-asp pareto -----------------------------------------------------------------
+
+
+def add_pareto_parser(sub: Any) -> None:
+    """Add ``pareto`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    about = (
+        "each controller's errors against the stiffest wall it holds, printed and tuned",
+        "For each controller as printed, as paper_tuned where that differs, and as tuned, "
+        "find the stiffest wall it keeps stable, and admissible, on every seed (a grid of 1 "
+        "to 256 times the scenario's K_e, bisected twice past the last wall that held), "
+        "beside its "
+        "free-motion position and contact-force errors at the scenario's wall; write "
+        "OUT/pareto.md, OUT/pareto.csv, OUT/pareto_walls.csv and OUT/pareto.png.",
+    )
+    _command(sub, "pareto", about, seeds=("100:120", " (default 100:120)"),
+             out="results/pareto", plots="skip the figure")  # fmt: skip
+
+
+def pareto_command(args: argparse.Namespace) -> int:
+    """``teleop-asp pareto``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``scenario`` (the plant), ``seeds``, ``out``, ``no_plots``.
+
+    Returns
+    -------
+    int
+    """
+    from .benchmark import write_csv
+    from .pareto import pareto, pareto_table
+
+    out, base = _inputs(args)
+    summary, walls = pareto(seeds=list(args.seeds), base=base)
+    write_csv(summary, out / "pareto.csv")
+    write_csv(walls, out / "pareto_walls.csv")
+    if not args.no_plots:
+        from .plots import plot_pareto
+
+        plot_pareto(summary, out / "pareto.png")
+    seeds = list(args.seeds)
+    head = (f"# Errors at the scenario's wall against the stiffest wall held, seeds "
+            f"{seeds[0]}–{seeds[-1]}\n\n")  # fmt: skip
+    return _report(out / "pareto.md", head + pareto_table(summary), "\n")

@@ -1,7 +1,8 @@
 """Accuracy against the stiffest wall: the trade-off a controller's settings buy (README
 "The comparison controllers", docs/tuning.md).
 
-For each controller as printed and as tuned (and A1's ``paper_tuned``), :func:`pareto`
+For each controller as printed and as tuned (and A1's and direct force reflection's
+``paper_tuned``), :func:`pareto`
 finds the stiffest wall it keeps stable on every held-out seed, and the stiffest it keeps
 admissible (stable, with no motor at its limit on more than 20 % of ticks), and puts them
 beside its free-motion position error and absolute contact-force error at the paper's wall
@@ -97,8 +98,9 @@ def stiffest_wall(
 
 
 def settings_of(base: Scenario, controllers: Sequence[str]) -> list[tuple[str, str, Scenario]]:
-    """The settings the figure shows: each controller as printed and as tuned, and A1 also
-    as ``paper_tuned`` (a baseline's printed and ``paper_tuned`` settings are one).
+    """The settings the figure shows: each controller as printed and as tuned, and as
+    ``paper_tuned`` where that differs from printed (A1, and direct force reflection's
+    observers; a baseline's printed and ``paper_tuned`` settings are one).
 
     Parameters
     ----------
@@ -225,7 +227,7 @@ def pareto_table(summary: Sequence[dict[str, Any]]) -> str:
         cells = []
         for key in ("pos_rmse_free", "force_rmse_contact"):
             m, lo, hi = (1e3 * float(r[k]) for k in (key, f"{key}_lo", f"{key}_hi"))
-            cells.append(f"{m:.3g} [{lo:.3g}, {hi:.3g}]")
+            cells.append("n/a" if math.isnan(m) else f"{m:.3g} [{lo:.3g}, {hi:.3g}]")
         cells += [_wall(r[f"{c}_k_e"], r[f"{c}_failed_k_e"]) for c in _CRITERIA]
         lines.append(f"| {r['controller']} | {r['settings']} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
