@@ -42,6 +42,11 @@ def test_compare_rows_are_the_runs_and_the_summary_their_mean() -> None:
     assert mean == pytest.approx(sum(vals) / 3)
     assert lo <= mean <= hi
     assert "| position RMSE (rad) |" in c.to_markdown()
+    # the stable fraction comes with its exact binomial interval, not a t interval
+    from teleop_asp._stats import clopper_pearson
+
+    k = sum(int(r["stable"]) for r in c.rows[:3])
+    assert c.summary()["a1"]["stable"] == clopper_pearson(k, 3)
 
 
 def test_compare_refuses_unknown_controllers() -> None:
@@ -123,3 +128,45 @@ def test_intervals_are_students_t(n: int) -> None:
     assert (mean - lo) / se == pytest.approx(t_ppf(0.975, n - 1), rel=1e-12)
     if n == 20:
         assert (hi - lo) / (2 * se) == pytest.approx(2.093, abs=5e-4)
+
+
+def test_paired_comparisons_match_scipy_and_holm() -> None:
+    stats = pytest.importorskip("scipy.stats")
+    from teleop_asp._stats import holm
+
+    rng = np.random.default_rng(4)
+    base = rng.normal(10.0, 1.0, 20)
+    shifts = {"a2": 1.0, "wave": 0.05, "tdpa": -0.6}
+    rows = [{"controller": "a1", "seed": s, "score": float(v), "stable": 1.0}
+            for s, v in enumerate(base)]  # fmt: skip
+    for c, d in shifts.items():
+        rows += [{"controller": c, "seed": s, "score": float(v + d + rng.normal(0, 0.5)),
+                  "stable": float(s % 4 != 0)} for s, v in enumerate(base)]  # fmt: skip
+    cmp = Comparison(scenarios.paper_tuned(), rows)
+    got = cmp.paired("score")
+    assert [r["controller"] for r in got] == list(shifts)
+    for r in got:
+        x = np.array([q["score"] for q in rows if q["controller"] == r["controller"]])
+        ref = stats.wilcoxon(x, base, alternative="two-sided", method="exact")
+        assert r["p"] == pytest.approx(ref.pvalue, rel=1e-12) and r["pairs"] == 20
+        assert r["statistic"] == stats.wilcoxon(x, base, alternative="greater").statistic
+        diff = x - base
+        half = stats.t.ppf(0.975, 19) * diff.std(ddof=1) / np.sqrt(20)
+        assert r["effect"] == pytest.approx(diff.mean(), rel=1e-12)
+        assert r["ci"] == pytest.approx((diff.mean() - half, diff.mean() + half), rel=1e-9)
+    assert [r["p_holm"] for r in got] == holm([r["p"] for r in got])
+    assert got[0]["p_holm"] < 0.05 and got[1]["p_holm"] > 0.05  # a2 differs; wave does not
+
+
+def test_paired_comparisons_refuse_what_was_not_compared() -> None:
+    rows = [{"controller": c, "seed": 0, "score": 1.0} for c in ("a1", "a2")]
+    cmp = Comparison(scenarios.paper_tuned(), rows)
+    with pytest.raises(InputError):
+        cmp.paired("score", baseline="wave")
+    with pytest.raises(InputError):
+        cmp.paired("nope")
+    # one tie: nothing to test, p = 1; an inf score leaves the effect undefined
+    assert cmp.paired("score")[0]["p"] == 1.0
+    rows[1]["score"] = math.inf
+    r = Comparison(scenarios.paper_tuned(), rows).paired("score")[0]
+    assert math.isnan(r["effect"]) and r["statistic"] == 1.0

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from ._progress import Progress
-from ._stats import mean_interval
+from ._stats import clopper_pearson, holm, mean_interval, wilcoxon_two_sided
 from .batch import _monte_carlo, _plan, _scenario
 from .errors import InputError
 from .metrics import scalar_scores
@@ -67,7 +67,9 @@ class Comparison:
 
     def summary(self) -> dict[str, dict[str, tuple[float, float, float]]]:
         """Per controller and score of :data:`SUMMARY_METRICS`: ``(mean, low, high)``, the
-        95 % interval of the mean over the seeds (NaN scores, e.g. no contact, left out).
+        95 % interval of the mean over the seeds (Student's t; NaN scores, e.g. no
+        contact, left out); for ``stable``, the fraction of seeds stable and its
+        Clopper–Pearson (exact binomial) 95 % interval.
 
         Returns
         -------
@@ -77,6 +79,62 @@ class Comparison:
         for c in self.controllers():
             mine = [r for r in self.rows if r["controller"] == c]
             out[c] = {k: mean_interval([float(r[k]) for r in mine]) for k, _ in SUMMARY_METRICS}
+            out[c]["stable"] = clopper_pearson(sum(bool(r["stable"]) for r in mine), len(mine))
+        return out
+
+    def paired(self, metric: str, baseline: str = "a1") -> list[dict[str, Any]]:
+        """Each other controller against ``baseline`` on ``metric``, paired by seed: the
+        two-sided Wilcoxon signed-rank test, Holm's adjustment over the family of those
+        tests, and the effect, the mean paired difference (controller − baseline) with its
+        95 % interval (Student's t).
+
+        Seeds where either score is NaN (no contact, say) are left out of that pair; an
+        infinite score (an inadmissible run's ``benchmark_score``) ranks above every finite
+        one in the test, and leaves the effect undefined (NaN).
+
+        Parameters
+        ----------
+        metric : str
+            A scalar score of the rows (``"pos_rmse_free"``, ``"benchmark_score"``...).
+        baseline : str, optional
+            The controller the others are compared with.
+
+        Returns
+        -------
+        list of dict
+            One per other controller, in order: ``controller``, ``pairs`` (the seeds
+            compared), ``statistic`` (``W+``, the sum of the ranks of the positive
+            differences), ``p``, ``p_holm``, ``effect``, ``ci`` (``(low, high)``). With no
+            pair that differs, ``p`` is 1.
+
+        Raises
+        ------
+        InputError
+            For a baseline that was not compared or a metric the rows do not hold.
+        """
+        cs = self.controllers()
+        if baseline not in cs:
+            raise InputError(f"{baseline!r} was not compared; compared: {', '.join(cs)}",
+                             field="baseline")  # fmt: skip
+        if not self.rows or metric not in self.rows[0]:
+            raise InputError(f"no score {metric!r} in the comparison's rows", field="metric")
+        by = {c: {r["seed"]: float(r[metric]) for r in self.rows if r["controller"] == c}
+              for c in cs}  # fmt: skip
+        out: list[dict[str, Any]] = []
+        for c in cs:
+            if c == baseline:
+                continue
+            seeds = [s for s in by[c] if s in by[baseline]
+                     and not (math.isnan(by[c][s]) or math.isnan(by[baseline][s]))]  # fmt: skip
+            x, y = [by[c][s] for s in seeds], [by[baseline][s] for s in seeds]
+            finite = all(math.isfinite(v) for v in x + y)
+            m, lo, hi = (mean_interval([a - b for a, b in zip(x, y, strict=True)]) if finite
+                         else (math.nan, math.nan, math.nan))  # fmt: skip
+            out.append({"controller": c, "pairs": len(seeds), "statistic": _w_plus(x, y),
+                        "p": wilcoxon_two_sided(x, y) if seeds else math.nan,
+                        "effect": m, "ci": (lo, hi)})  # fmt: skip
+        for row, adj in zip(out, holm([r["p"] for r in out]), strict=True):
+            row["p_holm"] = adj
         return out
 
     def to_markdown(self) -> str:
@@ -119,6 +177,16 @@ class Comparison:
             w.writeheader()
             w.writerows(self.rows)
         return p
+
+
+def _w_plus(x: Sequence[float], y: Sequence[float]) -> float:
+    """Wilcoxon's ``W+``: the sum of the (mid)ranks of ``|x − y|`` over the pairs with
+    ``x > y``, zero differences dropped (an infinite difference ranks last)."""
+    d = [math.inf if math.isinf(a - b) and a > b else -math.inf if math.isinf(a - b) else a - b
+         for a, b in zip(x, y, strict=True) if a != b]  # fmt: skip
+    order = sorted(abs(v) for v in d)
+    rank = {v: (order.index(v) + 1 + len(order) - order[::-1].index(v)) / 2 for v in set(order)}
+    return float(sum(rank[abs(v)] for v in d if v > 0))
 
 
 def _scalar_scores(m: dict[str, Any]) -> dict[str, Any]:
