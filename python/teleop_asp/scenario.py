@@ -1173,8 +1173,6 @@ def _join(at: str, name: str) -> str:
     return f"{at}.{name}" if at else name
 
 
-
-
 def _text(value: object) -> str:
     if isinstance(value, int) and value.bit_length() > 4000:  # str() refuses > 4300 digits
         return f"<an integer of {value.bit_length()} bits>"
@@ -1184,34 +1182,6 @@ def _text(value: object) -> str:
 def _refuse(field: str, value: object, reason: str) -> ConfigError:
     text = _text(value)
     return ConfigError(f"invalid setting {field} = {text}: {reason}", field=field, value=text)
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 
 
 # --- types: one walk for validation, to_dict, from_dict and replace ---------------------
@@ -1322,28 +1292,23 @@ def _default_at(parts: Sequence[str]) -> Any:
 def _set_path(root: Scenario, key: str, value: Any) -> None:
     """Set the setting at dotted ``key`` (last part optionally ``name[i]``) of ``root``."""
     parts = key.split(".")
+
+    def unknown(why: str) -> ConfigError:
+        return ConfigError(f"unknown setting {key!r}: {why}", field=key, value=_text(value))
+
     obj: Any = root
     for depth, part in enumerate(parts):
         m = _KEY.match(part)
         cls = type(obj)
         if m is None or m.group(1) not in _field_names(cls):
             known = ", ".join(_field_names(cls))
-            raise ConfigError(
-                f"unknown setting {key!r}: {'.'.join(parts[: depth + 1])!r} is not one of "
-                f"{known}",
-                field=key,
-                value=_text(value),
-            )
+            raise unknown(f"{'.'.join(parts[: depth + 1])!r} is not one of {known}")
         name, index = m.group(1), m.group(2)
         tp = _hints(cls)[name]
         last = depth == len(parts) - 1
         if not last:
             if index is not None or not dataclasses.is_dataclass(tp):
-                raise ConfigError(
-                    f"unknown setting {key!r}: {part!r} has no settings below it",
-                    field=key,
-                    value=_text(value),
-                )
+                raise unknown(f"{part!r} has no settings below it")
             obj = getattr(obj, name)
         elif index is None:
             # checked first, copied after: a value that cannot be copied (a generator, say)
@@ -1355,17 +1320,9 @@ def _set_path(root: Scenario, key: str, value: Any) -> None:
             items = getattr(obj, name)
             i = int(index)
             if not isinstance(items, list):
-                raise ConfigError(
-                    f"unknown setting {key!r}: {name!r} is not a list",
-                    field=key,
-                    value=_text(value),
-                )
+                raise unknown(f"{name!r} is not a list")
             if i >= len(items):
-                raise ConfigError(
-                    f"unknown setting {key!r}: {name!r} has {len(items)} values",
-                    field=key,
-                    value=_text(value),
-                )
+                raise unknown(f"{name!r} has {len(items)} values")
             # a list of floats, or of lists of floats (``a3.centres``)
             item = typing.get_args(tp)[0] if typing.get_origin(tp) is list else float
             items[i] = copy.deepcopy(_coerce(item, value, key))
