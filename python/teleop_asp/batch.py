@@ -3,11 +3,15 @@
 :func:`runs` simulates a list of scenarios with ``_core.simulate_many`` (the GIL released,
 one run at a time handed to each of ``threads`` worker threads) and returns them as
 :class:`~teleop_asp.Run`; :func:`monte_carlo` does so for one scenario over many seeds in
-chunks, keeping only each run's metrics, so that memory stays bounded however many seeds.
+chunks, keeping only each run's metrics, so that memory stays bounded however many seeds;
+given an ``executor`` (any ``concurrent.futures``-style object with ``submit``, a
+``dask.distributed.Client`` included) it sends the seeds out in chunks, the scenario as TOML
+text, and gathers the results in seed order (docs/scaling.md).
 """
 
 from __future__ import annotations
 
+import operator
 import os
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
@@ -16,9 +20,9 @@ from ._core import simulate_many
 from ._progress import Progress
 from .errors import InputError
 from .run import Run
-from .scenario import Scenario
+from .scenario import SEED_MAX, Scenario
 
-__all__ = ["monte_carlo", "runs"]
+__all__ = ["TASK_SEEDS", "monte_carlo", "runs"]
 
 
 def _threads(threads: int | None) -> int:
@@ -70,6 +74,7 @@ def monte_carlo(
     threads: int | None = None,
     chunk: int | None = None,
     progress: bool = False,
+    executor: Any = None,
     **metrics_options: Any,
 ) -> list[dict[str, Any]]:
     """The metrics of ``scenario`` over many seeds (the channel and noise change, nothing else).
@@ -83,11 +88,17 @@ def monte_carlo(
     threads : int or None, optional
         Worker threads of the core (default: the machine's cores).
     chunk : int or None, optional
-        Runs simulated at once (default ``4 × threads``); their arrays are dropped once
-        scored.
+        Runs simulated at once (default ``4 × threads``; with an executor, the seeds of one
+        task, default :data:`TASK_SEEDS`); their arrays are dropped once scored.
     progress : bool, optional
         Show ``done/total`` on standard error as chunks finish (a bar on a terminal, whole
         lines elsewhere).
+    executor : object or None, optional
+        Where the chunks run: anything with ``submit(fn, *args)`` returning a future with
+        ``result()``, e.g. ``concurrent.futures.ProcessPoolExecutor`` or a
+        ``dask.distributed.Client``. Each task rebuilds the scenario from its TOML text and
+        runs its chunk on ``threads`` threads of the core (default 1 with an executor: one
+        task per worker process). The results are those of a local run, in seed order.
     **metrics_options
         Passed to :meth:`teleop_asp.Run.metrics`.
 
@@ -97,10 +108,69 @@ def monte_carlo(
         One :meth:`~teleop_asp.Run.metrics` per seed, in order, each with its ``"seed"``.
     """
     _scenario(scenario, "scenario")
-    plan = _plan(threads, chunk)
     all_seeds = list(seeds)
+    if executor is not None:
+        return _distributed(scenario, all_seeds, executor, threads, chunk, progress,
+                            metrics_options)  # fmt: skip
+    plan = _plan(threads, chunk)
     with Progress(len(all_seeds), "runs", enabled=progress) as bar:
         return _monte_carlo(scenario, all_seeds, plan, bar.update, metrics_options)
+
+
+#: Seeds per task when a Monte-Carlo goes to an executor: enough that a task's minute of
+#: work dwarfs its scheduling and the scenario's trip (hundreds of runs per task).
+TASK_SEEDS = 200
+
+
+def _seed(s: object) -> int:
+    """A seed as a plain ``int`` for the trip to a worker (NumPy integers too)."""
+    try:
+        if isinstance(s, bool):
+            raise TypeError
+        n = operator.index(s)  # type: ignore[arg-type]
+    except TypeError:
+        raise InputError(f"a seed must be an integer, got {s!r}", field="seeds") from None
+    if not 0 <= n <= SEED_MAX:
+        raise InputError(f"a seed must be in [0, {SEED_MAX}], got {n}", field="seeds")
+    return n
+
+
+def _task(
+    text: str, seeds: list[int], threads: int, options: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """One chunk of a distributed Monte-Carlo, as a worker runs it (module-level, so that
+    it pickles by reference)."""
+    scenario = Scenario.from_toml(text)
+    return _monte_carlo(scenario, seeds, _plan(threads, None), lambda n: None, options)
+
+
+def _distributed(
+    scenario: Scenario,
+    seeds: list[int],
+    executor: Any,
+    threads: int | None,
+    chunk: int | None,
+    progress: bool,
+    options: dict[str, Any],
+) -> list[dict[str, Any]]:
+    if not callable(getattr(executor, "submit", None)):
+        kind = type(executor).__name__
+        raise InputError(f"the executor must have a submit method, got {kind}", field="executor")
+    size = TASK_SEEDS if chunk is None else chunk
+    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+        raise InputError(f"chunk must be an integer >= 1, got {chunk!r}", field="chunk")
+    n_threads = 1 if threads is None else _threads(threads)
+    seeds = [_seed(s) for s in seeds]  # refused here, not on a worker
+    text = scenario.to_toml()
+    parts = [seeds[i : i + size] for i in range(0, len(seeds), size)]
+    futures = [executor.submit(_task, text, part, n_threads, options) for part in parts]
+    out: list[dict[str, Any]] = []
+    with Progress(len(seeds), "runs", enabled=progress) as bar:
+        for part, fut in zip(parts, futures, strict=True):
+            got = fut.result()
+            out += got
+            bar.update(len(part))
+    return out
 
 
 def _plan(threads: int | None, chunk: int | None) -> tuple[int, int]:
