@@ -471,18 +471,13 @@ mod tests {
         FeedbackPacket {
             seq,
             sent: seq as f64 * 1e-3,
-            q: 0.0,
-            qd: 0.0,
             t_e,
-            torque: 0.0,
-            impulse: 0.0,
             echo: echo_seq.map(|s| crate::control::packet::Echo {
                 seq: s,
                 sent: s as f64 * 1e-3,
                 q: 0.0,
             }),
-            aux: [0.0; AUX],
-            link_up: true,
+            ..FeedbackPacket::default()
         }
     }
 

@@ -207,6 +207,20 @@ pub struct ForwardPacket {
 /// Number of controller-specific values a packet carries ([`ForwardPacket::aux`]).
 pub const AUX: usize = 4;
 
+impl Default for ForwardPacket {
+    /// Tick 0, sent at 0, the master at rest at 0, no `aux`, the link up.
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            sent: 0.0,
+            q: 0.0,
+            qd: 0.0,
+            aux: [0.0; AUX],
+            link_up: true,
+        }
+    }
+}
+
 impl Sequenced for ForwardPacket {
     fn seq(&self) -> u64 {
         self.seq
@@ -278,6 +292,25 @@ pub struct FeedbackPacket {
     pub link_up: bool,
 }
 
+impl Default for FeedbackPacket {
+    /// Tick 0, sent at 0, the slave at rest at 0 with no torque, nothing to echo, no
+    /// `aux`, the link up.
+    fn default() -> Self {
+        Self {
+            seq: 0,
+            sent: 0.0,
+            q: 0.0,
+            qd: 0.0,
+            t_e: 0.0,
+            torque: 0.0,
+            impulse: 0.0,
+            echo: None,
+            aux: [0.0; AUX],
+            link_up: true,
+        }
+    }
+}
+
 impl Sequenced for FeedbackPacket {
     fn seq(&self) -> u64 {
         self.seq
@@ -334,10 +367,7 @@ mod tests {
         ForwardPacket {
             seq,
             sent: seq as f64 * 1e-3,
-            q: 0.0,
-            qd: 0.0,
-            aux: [0.0; AUX],
-            link_up: true,
+            ..ForwardPacket::default()
         }
     }
 

@@ -511,14 +511,7 @@ mod tests {
         let p = FeedbackPacket {
             seq: 10,
             sent: 0.01,
-            q: 0.0,
-            qd: 0.0,
-            t_e: 0.0,
-            torque: 0.0,
-            impulse: 0.0,
-            echo: None,
-            aux: [0.0; crate::control::packet::AUX],
-            link_up: true,
+            ..FeedbackPacket::default()
         };
         vim.observe(&p).unwrap();
         let x = *vim.observer().x();

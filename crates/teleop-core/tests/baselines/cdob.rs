@@ -7,14 +7,12 @@ use teleop_core::control::baselines::cdob::*;
 use teleop_core::control::baselines::Common;
 use teleop_core::control::friction;
 use teleop_core::control::link::Controller;
-use teleop_core::control::packet::{FeedbackPacket, ForwardPacket, AUX};
+use teleop_core::control::packet::{FeedbackPacket, ForwardPacket};
 use teleop_core::error::Safety;
 use teleop_core::scenario::{Controller as Which, Scenario};
 use teleop_core::Error;
 
-use crate::{field_of, run, scenario, Delay};
-
-const DT: f64 = 1e-3;
+use crate::{feedback, field_of, forward, run, scenario, Delay, DT};
 
 // --- pieces -------------------------------------------------------------------------
 
@@ -232,27 +230,19 @@ fn settings_errors_name_their_fields() {
 
 fn fb(seq: u64, q: f64, qd: f64, t_e: f64) -> FeedbackPacket {
     FeedbackPacket {
-        seq,
-        sent: seq as f64 * DT,
         q,
         qd,
         t_e,
-        torque: 0.0,
-        impulse: 0.0,
-        echo: None,
-        aux: [0.0; AUX],
-        link_up: true,
+        ..feedback(seq)
     }
 }
 
 fn fwd(seq: u64, q: f64, qd: f64, t_h: f64) -> ForwardPacket {
     ForwardPacket {
-        seq,
-        sent: seq as f64 * DT,
         q,
         qd,
         aux: [t_h, 0.0, 0.0, 0.0],
-        link_up: true,
+        ..forward(seq)
     }
 }
 
@@ -448,6 +438,16 @@ fn simulate(s: &Scenario) -> Measured {
     m
 }
 
+/// `s` run with the CDOB and without it (the rest of A2 as it is), both printed under
+/// `what`.
+fn with_and_without(mut s: Scenario, what: &str) -> (Measured, Measured) {
+    let with = simulate(&s);
+    s.a2.cdob = false;
+    let without = simulate(&s);
+    eprintln!("cdob {what}: with {with:?}\n without {without:?}");
+    (with, without)
+}
+
 const NONE: Delay = Delay::Constant(0.0);
 const C120: Delay = Delay::Constant(0.12);
 
@@ -520,21 +520,14 @@ fn cdob_restores_free_motion_tracking_under_delay_with_stiff_position_gains() {
     t.gains.k_p = 900.0;
     t.gains.k_v = 60.0;
     t.wall.position = 10.0;
-    let with = simulate(&t);
-    t.a2.cdob = false;
-    let without = simulate(&t);
-    eprintln!("cdob stiff gains, 120 ms: with {with:?}\n without {without:?}");
+    let (with, without) = with_and_without(t, "stiff gains, 120 ms");
     // Measured 0.0095 vs 0.54 rad, the latter growing until the soft limits stopped it.
     assert!(with.free_max < 0.012 && with.stopped.is_none(), "{with:?}");
     assert!(without.free_max > 0.4, "{without:?}");
     // At the printed gains the loop is too slow (5 rad/s) for the delay to matter, and
     // the CDOB changes little: measured a mean of 0.0434 vs 0.0409 rad on the paper's
     // channel.
-    let mut t = trial(Delay::Paper);
-    let with = simulate(&t);
-    t.a2.cdob = false;
-    let without = simulate(&t);
-    eprintln!("cdob printed gains, U: with {with:?}\n without {without:?}");
+    let (with, without) = with_and_without(trial(Delay::Paper), "printed gains, U");
     assert!(
         (with.free_mean - without.free_mean).abs() < 0.01,
         "{with:?} {without:?}"
@@ -548,10 +541,7 @@ fn cdob_costs_force_tracking_in_contact() {
     let mut t = trial(C120);
     t.gains.k_p = 100.0;
     t.gains.k_v = 20.0;
-    let with = simulate(&t);
-    t.a2.cdob = false;
-    let without = simulate(&t);
-    eprintln!("cdob contact, K_p = 100: with {with:?}\n without {without:?}");
+    let (with, without) = with_and_without(t, "contact, K_p = 100");
     // Measured 0.056 vs 0.0094 N·m.
     assert!(
         with.force_mean > 4.0 * without.force_mean,

@@ -10,9 +10,32 @@ mod rbfnn;
 mod tdpa;
 mod wave;
 
+use teleop_core::control::packet::{FeedbackPacket, ForwardPacket};
 use teleop_core::scenario::{Controller as Which, DelayKind, Intent, IntentKind, Scenario};
 use teleop_core::sim::system::{System, TickRecord};
 use teleop_core::{Error, Result};
+
+/// The tick of every test here, s.
+pub const DT: f64 = 1e-3;
+
+/// A slave packet of tick `seq`, sent at `seq·DT`, with nothing in it (the default's
+/// zeros). Tests set the values they send with `..feedback(seq)`.
+pub fn feedback(seq: u64) -> FeedbackPacket {
+    FeedbackPacket {
+        seq,
+        sent: seq as f64 * DT,
+        ..FeedbackPacket::default()
+    }
+}
+
+/// A master packet of tick `seq` with nothing in it (as [`feedback`]).
+pub fn forward(seq: u64) -> ForwardPacket {
+    ForwardPacket {
+        seq,
+        sent: seq as f64 * DT,
+        ..ForwardPacket::default()
+    }
+}
 
 /// The field a configuration error names.
 pub fn field_of<T: core::fmt::Debug>(r: Result<T>) -> String {
@@ -30,6 +53,14 @@ pub enum Delay {
     /// The paper's i.i.d. `U[0.04, 0.2]` s.
     Paper,
 }
+
+/// The channels of the docs' figures: no delay, and the paper's on seeds 0, 1, 2.
+pub const FIGURE_DELAYS: [(&str, Delay, u64); 4] = [
+    ("none", Delay::Constant(0.0), 0),
+    ("U0", Delay::Paper, 0),
+    ("U1", Delay::Paper, 1),
+    ("U2", Delay::Paper, 2),
+];
 
 /// `paper_tuned(seed)` running `controller` over `delay`, for `seconds`.
 pub fn scenario(controller: Which, delay: Delay, seconds: f64, seed: u64) -> Scenario {
@@ -164,6 +195,21 @@ impl Run {
             .filter(|r| r.contact == 1.0)
             .fold((0.0, 0u32), |(s, n), r| (s + f(r), n + 1));
         s / f64::from(n.max(1))
+    }
+
+    /// The figures every closed loop reports: tracking in free motion, the slave's reach,
+    /// contact, the forces in contact and the chattering of both torques.
+    pub fn summary(&self) -> String {
+        format!(
+            "rms_free {:.4} max_q_s {:.4} contact {:.2} T_e {:.4} T_h {:.4} chat {:.2} {:.2}",
+            self.rms_free(),
+            self.max_q_s(),
+            self.contact_fraction(),
+            self.mean_in_contact(|r| r.t_e),
+            self.mean_in_contact(|r| r.t_h),
+            self.chattering(|r| r.t_m_cmd),
+            self.chattering(|r| r.t_s_cmd),
+        )
     }
 
     /// Total variation of `f` per second (DESIGN's chattering), N·m/s for a torque.

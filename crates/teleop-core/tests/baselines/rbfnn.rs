@@ -9,34 +9,17 @@ use teleop_core::control::link::Controller;
 use teleop_core::control::packet::{Echo, FeedbackPacket, ForwardPacket};
 use teleop_core::scenario::Controller as Which;
 
-use crate::{field_of, run, scenario, waypoints, Delay, Run};
-
-const DT: f64 = 1e-3;
+use crate::{feedback, field_of, forward, run, scenario, waypoints, Delay, Run, DT};
 
 fn fb(seq: u64, t_e: f64) -> FeedbackPacket {
     FeedbackPacket {
-        seq,
-        sent: seq as f64 * DT,
-        q: 0.0,
-        qd: 0.0,
         t_e,
-        torque: 0.0,
-        impulse: 0.0,
-        echo: None,
-        aux: [0.0; 4],
-        link_up: true,
+        ..feedback(seq)
     }
 }
 
 fn fwd(seq: u64, q: f64) -> ForwardPacket {
-    ForwardPacket {
-        seq,
-        sent: seq as f64 * DT,
-        q,
-        qd: 0.0,
-        aux: [0.0; 4],
-        link_up: true,
-    }
+    ForwardPacket { q, ..forward(seq) }
 }
 
 /// The printed law with the nominal model, the robust term and the network's

@@ -9,9 +9,7 @@ use teleop_core::control::packet::{FeedbackPacket, ForwardPacket};
 use teleop_core::scenario::{Controller as Which, Scenario};
 use teleop_core::sim::system::System;
 
-use crate::{field_of, push, run, scenario, Delay, Run};
-
-const DT: f64 = 1e-3;
+use crate::{feedback, field_of, forward, push, run, scenario, Delay, Run, DT, FIGURE_DELAYS};
 
 #[test]
 fn the_observer_splits_power_into_input_and_output() {
@@ -96,16 +94,9 @@ fn settings_errors_name_their_fields() {
 
 fn fb(seq: u64, t_e: f64, e_in: f64) -> FeedbackPacket {
     FeedbackPacket {
-        seq,
-        sent: seq as f64 * DT,
-        q: 0.0,
-        qd: 0.0,
         t_e,
-        torque: 0.0,
-        impulse: 0.0,
-        echo: None,
         aux: [e_in, 0.0, 0.0, 0.0],
-        link_up: true,
+        ..feedback(seq)
     }
 }
 
@@ -133,12 +124,9 @@ fn the_slave_tracks_the_master_sample_and_reports_its_energies() {
     assert_eq!(t0, 0.0);
     assert!(p0.echo.is_none());
     let fw = ForwardPacket {
-        seq: 3,
-        sent: 3.0 * DT,
         q: 0.01,
         qd: 0.02,
-        aux: [0.0; 4],
-        link_up: true,
+        ..forward(3)
     };
     let (t1, p1) = s.step(0.0, Some(&fw)).unwrap();
     // No force yet: the PD on the master's sample.
@@ -175,14 +163,8 @@ impl Watched {
     fn report(&self, name: &str) {
         let (r, (m, s)) = (&self.r, self.ports());
         eprintln!(
-            "tdpa {name}: rms_free {:.4} max_q_s {:.4} contact {:.2} T_e {:.4} T_h {:.4} chat {:.2} {:.2} W_min {:.2e} {:.2e} E_pc {:.3e} {:.3e} E_in {:.3e} {:.3e} max|q| {:.3}",
-            r.rms_free(),
-            r.max_q_s(),
-            r.contact_fraction(),
-            r.mean_in_contact(|r| r.t_e),
-            r.mean_in_contact(|r| r.t_h),
-            r.chattering(|r| r.t_m_cmd),
-            r.chattering(|r| r.t_s_cmd),
+            "tdpa {name}: {} W_min {:.2e} {:.2e} E_pc {:.3e} {:.3e} E_in {:.3e} {:.3e} max|q| {:.3}",
+            r.summary(),
             self.w_min[0],
             self.w_min[1],
             m.e_pc,
@@ -315,12 +297,7 @@ fn the_drift_pull_brings_the_reference_back_in_free_motion() {
 #[ignore = "prints the figures of the docs; about a minute"]
 fn figures_for_the_docs() {
     for k_e in [1.0, 3.0, 10.0] {
-        for (name, delay, seed) in [
-            ("none", Delay::Constant(0.0), 0),
-            ("U0", Delay::Paper, 0),
-            ("U1", Delay::Paper, 1),
-            ("U2", Delay::Paper, 2),
-        ] {
+        for (name, delay, seed) in FIGURE_DELAYS {
             for pc in [true, false] {
                 let mut s = scenario(Which::Tdpa, delay, 18.0, seed);
                 s.tdpa.passivity_control = pc;

@@ -9,9 +9,7 @@ use teleop_core::control::packet::{FeedbackPacket, ForwardPacket};
 use teleop_core::scenario::{Controller as Which, Scenario};
 use teleop_core::sim::system::System;
 
-use crate::{field_of, push, run, scenario, Delay, Run};
-
-const DT: f64 = 1e-3;
+use crate::{feedback, field_of, forward, push, run, scenario, Delay, Run, DT, FIGURE_DELAYS};
 
 #[test]
 fn a_huge_reading_is_missing_and_the_packet_stays_finite() {
@@ -203,16 +201,8 @@ fn settings_errors_name_their_fields() {
 
 fn fb(seq: u64, v: f64) -> FeedbackPacket {
     FeedbackPacket {
-        seq,
-        sent: seq as f64 * DT,
-        q: 0.0,
-        qd: 0.0,
-        t_e: 0.0,
-        torque: 0.0,
-        impulse: 0.0,
-        echo: None,
         aux: [v, v * DT, 0.5 * v * v * DT, 0.0],
-        link_up: true,
+        ..feedback(seq)
     }
 }
 
@@ -248,12 +238,9 @@ fn the_slave_echoes_and_sends_its_impulse_and_energies() {
     let s = bare(0, 0.0, 0.0, false);
     let mut sl = WaveSlave::new(&s, &Common::paper()).unwrap();
     let fw = |seq: u64, u: f64| ForwardPacket {
-        seq,
-        sent: seq as f64 * DT,
         q: 0.01,
-        qd: 0.0,
         aux: [u, 0.0, 1.0, 0.0],
-        link_up: true,
+        ..forward(seq)
     };
     let (t0, p0) = sl.step(0.0, None).unwrap();
     assert_eq!((t0, p0.impulse), (0.0, 0.0));
@@ -300,14 +287,8 @@ fn waves(settings: WaveSettings, delay: Delay, peak: f64, seconds: f64) -> Scena
 
 fn report(name: &str, r: &Run, worst: f64) {
     eprintln!(
-        "wave {name}: rms_free {:.4} max_q_s {:.4} contact {:.2} T_e {:.4} T_h {:.4} chat {:.2} {:.2} slack {:.2e} max|q| {:.3}",
-        r.rms_free(),
-        r.max_q_s(),
-        r.contact_fraction(),
-        r.mean_in_contact(|r| r.t_e),
-        r.mean_in_contact(|r| r.t_h),
-        r.chattering(|r| r.t_m_cmd),
-        r.chattering(|r| r.t_s_cmd),
+        "wave {name}: {} slack {:.2e} max|q| {:.3}",
+        r.summary(),
         worst,
         r.max_q(),
     );
@@ -417,12 +398,7 @@ fn figures_for_the_docs() {
         ("b = 0.3", WaveSettings { b: 0.3, ..p() }),
     ];
     for k_e in [1.0, 3.0, 10.0] {
-        for (name, delay, seed) in [
-            ("none", Delay::Constant(0.0), 0),
-            ("U0", Delay::Paper, 0),
-            ("U1", Delay::Paper, 1),
-            ("U2", Delay::Paper, 2),
-        ] {
+        for (name, delay, seed) in FIGURE_DELAYS {
             for (v, settings) in &variants {
                 if k_e != 1.0 && *v != "defaults" {
                     continue;
