@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from importlib.metadata import version as _version
 
-from . import reference, scenarios
+from . import analysis, identifiability, reference, scenarios
 from ._core import (
     DelayObserver,
     FeedbackPacket,
@@ -77,8 +77,10 @@ __all__ = [
     "Wall",
     "__version__",
     "ablate",
+    "analysis",
     "compare",
     "delay_sweep",
+    "identifiability",
     "load",
     "monte_carlo",
     "pade_ss",

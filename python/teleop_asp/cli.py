@@ -87,6 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_ablate_parser(sub)
     add_benchmark_parser(sub)
     add_pareto_parser(sub)
+    from .identifiability import add_parser as add_identifiability_parser
+
+    add_identifiability_parser(sub)
     return parser
 
 
@@ -143,6 +146,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def _identifiability(args: argparse.Namespace) -> int:
+    from .identifiability import command
+
+    return command(args)
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "demo":
         from .demo import demo
@@ -159,6 +168,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         "ablate": experiment.ablate_command,
         "benchmark": experiment.benchmark_command,
         "pareto": experiment.pareto_command,
+        "identifiability": _identifiability,
     }[args.command]
     return command(args)
 
