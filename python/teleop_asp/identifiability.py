@@ -969,13 +969,10 @@ def command(args: argparse.Namespace) -> int:
     int
         0.
     """
-    from .experiment import load_scenario
+    from .experiment import _inputs
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    s = load_scenario(args.scenario)
-    rows = identifiability_table(s, args.seeds)
-    md, _ = write_table(rows, out, s.name)
+    out, s = _inputs(args)
+    md, _ = write_table(identifiability_table(s, args.seeds), out, s.name)
     print(md.read_text(), end="")
     return 0
 

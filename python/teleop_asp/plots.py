@@ -48,6 +48,17 @@ def _matplotlib() -> tuple[Any, Any]:
     return Figure, FigureCanvasAgg
 
 
+def _save(fig: Any, canvas: Any, path: str | Path, dpi: int) -> Path:
+    """Draw ``fig`` on an Agg ``canvas`` into the PNG ``path`` (its directory created), and
+    free what it holds (no pyplot registry to close it from)."""
+    canvas(fig)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=dpi)
+    fig.clear()
+    return p
+
+
 def _contact_spans(t: FloatArray, contact: FloatArray) -> list[tuple[float, float]]:
     """``(start, end)`` times of the runs of ticks with ``contact > 0.5``."""
     on = np.concatenate(([False], contact > 0.5, [False]))
@@ -148,11 +159,7 @@ def plot_run(
     written: list[Path] = []
 
     def save(fig: Any, name: str) -> None:
-        FigureCanvasAgg(fig)
-        p = out_dir / name
-        fig.savefig(p, dpi=dpi)
-        fig.clear()  # no pyplot registry to close it from; free what it holds
-        written.append(p)
+        written.append(_save(fig, FigureCanvasAgg, out_dir / name, dpi))
 
     # Fig. 4: position and force
     fig = Figure(figsize=(9.0, 7.0), layout="constrained")
@@ -276,12 +283,7 @@ def plot_sweep(sweep: Mapping[str, Any], path: str | Path, *, dpi: int = 120) ->
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
     ax.set_title("stiffest wall kept stable, paper's delays")
-    FigureCanvasAgg(fig)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
-    fig.clear()
-    return p
+    return _save(fig, FigureCanvasAgg, path, dpi)
 
 
 def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
@@ -334,11 +336,7 @@ def plot_convergence(result: Any, path: str | Path, *, dpi: int = 120) -> Path:
     )
     ax.legend(loc="best", fontsize="small")
     ax.grid(True, alpha=0.3)
-    FigureCanvasAgg(fig)
-    p = Path(path)
-    fig.savefig(p, dpi=dpi)
-    fig.clear()
-    return p
+    return _save(fig, FigureCanvasAgg, path, dpi)
 
 
 def plot_pareto(
@@ -403,9 +401,4 @@ def plot_pareto(
     n = summary[0]["seeds"] if summary else 0
     axes[0].set_title(f"errors at the paper's wall, {n} held-out seeds (mean, 95 % interval)")
     axes[1].legend(loc="best", fontsize="x-small", ncol=2)
-    FigureCanvasAgg(fig)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=dpi)
-    fig.clear()
-    return p
+    return _save(fig, FigureCanvasAgg, path, dpi)
