@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -60,3 +62,31 @@ def test_the_audit_of_a_run_and_its_bad_input() -> None:
     with pytest.raises(InputError) as err:
         energy({"t_h": bad, "q_m": T, "t_e": T, "q_s": T})
     assert err.value.field == "t_h"
+
+
+def test_the_audit_runs_each_setting_on_both_plants() -> None:
+    from teleop_asp.analysis import DAMPED_PLANT, energy_audit, energy_table
+
+    base = scenarios.paper_tuned().replace(duration=1.0)
+    rows = energy_audit(["wave"], seeds=[0, 1], base=base)
+    assert [(r["settings"], r["plant"], r["seed"]) for r in rows] == [
+        (w, p, s) for w in ("printed", "tuned") for p in ("printed", "damped") for s in (0, 1)]
+    assert DAMPED_PLANT["slave_device.v_v"] > 0 > base.slave_device.v_v
+    for r in rows:
+        assert r["min"] <= 0.0 <= r["passive"] <= 1.0 and np.isfinite(r["final"])
+        assert r["passive"] == float(r["min"] >= -PASSIVITY_TOLERANCE)
+    text = energy_table(rows)
+    assert text.count("\n") == 1 + 4 and "| wave | tuned | damped |" in text
+    with pytest.raises(InputError):
+        energy_audit(["wave"], seeds=[0], base=base, plants=["rubber"])
+
+
+def test_the_analyse_command_writes_the_audit(tmp_path: Path) -> None:
+    from teleop_asp.benchmark import read_csv
+    from teleop_asp.cli import main
+
+    short = scenarios.paper_tuned().replace(duration=0.5).save(tmp_path / "short.toml")
+    assert main(["analyse", str(short), "--seeds", "1", "--out", str(tmp_path / "o")]) == 0
+    rows = read_csv(tmp_path / "o" / "energy.csv")
+    assert len(rows) == 14 * 2  # 14 settings (as the Pareto search's), two plants, one seed
+    assert (tmp_path / "o" / "energy.md").read_text().count("\n") == 2 + 2 + 28

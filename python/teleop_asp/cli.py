@@ -74,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     from .experiment import (
         add_ablate_parser,
+        add_analyse_parser,
         add_benchmark_parser,
         add_compare_parsers,
         add_pareto_parser,
@@ -87,6 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_ablate_parser(sub)
     add_benchmark_parser(sub)
     add_pareto_parser(sub)
+    add_analyse_parser(sub)
     from .identifiability import add_parser as add_identifiability_parser
 
     add_identifiability_parser(sub)
@@ -168,6 +170,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         "ablate": experiment.ablate_command,
         "benchmark": experiment.benchmark_command,
         "pareto": experiment.pareto_command,
+        "analyse": experiment.analyse_command,
         "identifiability": _identifiability,
     }[args.command]
     return command(args)

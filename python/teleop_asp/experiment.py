@@ -25,11 +25,13 @@ __all__ = [
     "SWEEP_STIFFNESSES",
     "ablate_command",
     "add_ablate_parser",
+    "add_analyse_parser",
     "add_benchmark_parser",
     "add_compare_parsers",
     "add_pareto_parser",
     "add_parser",
     "add_tune_parser",
+    "analyse_command",
     "benchmark_command",
     "compare_command",
     "load_scenario",
@@ -736,3 +738,47 @@ def pareto_command(args: argparse.Namespace) -> int:
     head = (f"# Errors at the scenario's wall against the stiffest wall held, seeds "
             f"{seeds[0]}–{seeds[-1]}\n\n")  # fmt: skip
     return _report(out / "pareto.md", head + pareto_table(summary), "\n")
+
+
+# --- teleop-asp analyse ----------------------------------------------------------------
+
+
+def add_analyse_parser(sub: Any) -> None:
+    """Add ``analyse`` to an argparse subparsers object.
+
+    Parameters
+    ----------
+    sub : argparse._SubParsersAction
+    """
+    about = (
+        "the analyses beyond two RMSEs (so far: the energy audit), printed and tuned",
+        "Run every controller, printed and tuned, on the paper's active plant and on a "
+        "damped one, and audit the energy the operator and the wall deliver to the "
+        "teleoperator; write OUT/energy.md and OUT/energy.csv (docs/analysis.md).",
+    )
+    _command(sub, "analyse", about, seeds=("100:120", " (default 100:120)"),
+             out="results/analysis")  # fmt: skip
+
+
+def analyse_command(args: argparse.Namespace) -> int:
+    """``teleop-asp analyse``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``scenario`` (the plant), ``seeds``, ``out``.
+
+    Returns
+    -------
+    int
+    """
+    from .analysis import energy_audit, energy_table
+    from .benchmark import write_csv
+
+    out, base = _inputs(args)
+    seeds = list(args.seeds)
+    rows = energy_audit(seeds=seeds, base=base)
+    write_csv(rows, out / "energy.csv")
+    head = (f"# Energy audit on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the energy the "
+            "operator and the wall deliver to the teleoperator\n\n")  # fmt: skip
+    return _report(out / "energy.md", head + energy_table(rows), "\n")
