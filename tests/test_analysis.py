@@ -90,3 +90,62 @@ def test_the_analyse_command_writes_the_audit(tmp_path: Path) -> None:
     rows = read_csv(tmp_path / "o" / "energy.csv")
     assert len(rows) == 14 * 2  # 14 settings (as the Pareto search's), two plants, one seed
     assert (tmp_path / "o" / "energy.md").read_text().count("\n") == 2 + 2 + 28
+
+
+def test_the_multisine_lines_sit_on_the_grid_with_a_low_crest_factor() -> None:
+    from teleop_asp.analysis import multisine
+
+    freq, x = multisine(60.0, 1e-3, (0.1, 10.0), lines=24, peak=0.04, resolution=0.05)
+    assert np.allclose(freq / 0.05, np.round(freq / 0.05)) and freq[0] == pytest.approx(0.1)
+    assert freq[-1] == pytest.approx(10.0) and len(freq) == len(set(freq)) >= 20
+    assert np.abs(x).max() == pytest.approx(0.04, rel=1e-12)
+    crest = np.abs(x).max() / np.sqrt(np.mean(x**2))
+    assert crest < 2.5  # 2.37; Schroeder's phases alone give 3.8 on log-spaced lines
+    with pytest.raises(InputError):
+        multisine(10.0, 1e-3, (10.0, 1.0))
+
+
+def _derivative(x: np.ndarray, dt: float) -> np.ndarray:
+    """The exact derivative of a periodic record (whole periods), spectrally."""
+    w = 2 * np.pi * np.fft.rfftfreq(x.size, dt)
+    return np.fft.irfft(1j * w * np.fft.rfft(x), x.size)
+
+
+@pytest.mark.parametrize("what", ["spring", "mass", "spring-damper"])
+def test_the_impedance_of_a_spring_and_of_a_mass(what: str) -> None:
+    from teleop_asp.analysis import impedance, multisine
+
+    dt = 1e-3
+    freq, q = multisine(60.0, dt, (0.1, 10.0), lines=16)  # three whole periods
+    v = _derivative(q, dt)
+    k, m, b = 2.0, 5e-3, 0.05
+    w = 2 * np.pi * freq
+    if what == "spring":
+        force, want = k * q, k / (1j * w)
+    elif what == "mass":
+        force, want = m * _derivative(v, dt), 1j * w * m
+    else:
+        force, want = k * q + b * v, b + k / (1j * w)
+    if what != "mass":  # a mass's force at 0.1 Hz is 1e-4 of its force at 10 Hz: no noise
+        rng = np.random.default_rng(0)
+        force = force + 1e-3 * force.std() * rng.normal(size=force.size)
+    z, coh = impedance(v, force, dt, freq)
+    np.testing.assert_allclose(z, want, rtol=2e-3)
+    assert coh.min() > 0.99
+    with pytest.raises(InputError):
+        impedance(v[:1000], force[:1000], dt, freq)  # shorter than a segment
+
+
+def test_transparency_of_a_run_against_the_wall() -> None:
+    from teleop_asp.analysis import SEGMENT, SETTLE, transparency
+
+    s = scenarios.paper_tuned()
+    r = transparency(s, seeds=[0], duration=SETTLE + SEGMENT)
+    k = len(r["freq"])
+    assert r["z_t"].shape == r["z_e"].shape == r["coherence"].shape == (k,)
+    assert np.all(np.isfinite(r["z_t"])) and r["stable"] == 1
+    assert r["z_e"][0] == pytest.approx(s.wall.b_e + s.wall.k_e / (2j * np.pi * r["freq"][0]))
+    # at 10 Hz the operator feels about the master's own inertia, jωM
+    assert abs(r["z_t"][-1]) / (2 * np.pi * r["freq"][-1]) == pytest.approx(5e-3, rel=0.3)
+    band = r["band_3db"]
+    assert band is None or r["freq"][0] <= band[0] <= band[1] <= r["freq"][-1]

@@ -23,8 +23,10 @@ from ._stats import clopper_pearson
 from .errors import InputError
 from .scenario import Scenario
 
+FloatArray = NDArray[np.float64]
+
 __all__ = ["DAMPED_PLANT", "PASSIVITY_TOLERANCE", "PLANTS", "energy", "energy_audit",
-           "energy_table"]  # fmt: skip
+           "energy_table", "impedance", "multisine", "transparency"]  # fmt: skip
 
 #: An energy this far below zero (J) still counts as passive: the integral's rounding and
 #: the trapezoidal rule's error on a damped motion are far below it, the energies of the
@@ -205,3 +207,220 @@ def energy_table(rows: Sequence[dict[str, Any]]) -> str:
         lines.append(f"| {' | '.join(key)} | {k}/{n} [{lo:.2f}, {hi:.2f}] | "
                      f"{np.median(back):.3g} ({back.max():.3g}) | {stable}/{n} |")  # fmt: skip
     return "\n".join(lines)
+
+
+# --- transparency in frequency ----------------------------------------------------------
+
+#: Length of one Welch segment of the transparency estimate, s: its inverse (0.05 Hz) is
+#: the frequency grid every excited line sits on.
+SEGMENT = 20.0
+
+
+def multisine(
+    duration: float,
+    dt: float,
+    band: tuple[float, float] = (0.1, 10.0),
+    lines: int = 24,
+    peak: float = 0.04,
+    resolution: float = 1.0 / SEGMENT,
+) -> tuple[FloatArray, FloatArray]:
+    """A periodic multisine of log-spaced lines over ``band``, each on the grid
+    ``resolution`` (so that a segment of ``1/resolution`` s holds whole periods of every
+    line and needs no window), of equal amplitude, its crest factor lowered by clipping
+    (Schroeder's phases to start, then 200 rounds of clipping the peaks at 80 % and
+    restoring the lines' amplitudes), and scaled to the peak ``peak``.
+
+    Parameters
+    ----------
+    duration, dt : float
+        The samples ``t = 0, dt, ...`` below ``duration``, s.
+    band : (float, float), optional
+        Lowest and highest line, Hz.
+    lines : int, optional
+        Lines asked for (fewer where two land on one grid point).
+    peak : float, optional
+        The largest ``|x|``, rad.
+    resolution : float, optional
+        The frequency grid, Hz; its inverse is the signal's period.
+
+    Returns
+    -------
+    freq : ndarray, shape (k,)
+        The lines, Hz.
+    x : ndarray, shape (n,)
+        The signal.
+    """
+    lo, hi = band
+    if not (0 < lo < hi < 0.5 / dt) or lines < 1 or not peak > 0 or not resolution > 0:
+        raise InputError(f"a multisine needs 0 < low < high < Nyquist, lines >= 1 and a "
+                         f"positive peak; got band {band}, {lines} lines, peak {peak}",
+                         field="band")  # fmt: skip
+    k = np.unique(np.round(np.geomspace(lo, hi, lines) / resolution)).astype(np.int64)
+    k = k[k > 0]
+    n = len(k)
+    period = round(1.0 / (resolution * dt))  # samples in one period
+    spectrum = np.zeros(period // 2 + 1, dtype=np.complex128)
+    # Schroeder (1970): phi_k = -pi k (k - 1) / n for lines of equal power
+    spectrum[k] = np.exp(-1j * np.pi * np.arange(1, n + 1) * np.arange(n) / n)
+    x = np.fft.irfft(spectrum, period)
+    for _ in range(200):
+        top = 0.8 * np.abs(x).max()
+        phase = np.angle(np.fft.rfft(np.clip(x, -top, top))[k])
+        spectrum[k] = np.exp(1j * phase)
+        x = np.fft.irfft(spectrum, period)
+    reps = int(np.ceil(round(duration / dt) / period))
+    x = np.tile(x, reps)[: round(duration / dt)]
+    freq = np.asarray(k * resolution, dtype=np.float64)
+    return freq, np.asarray(x * (peak / float(np.abs(x).max())), dtype=np.float64)
+
+
+def impedance(
+    velocity: FloatArray, force: FloatArray, dt: float, freq: FloatArray,
+    segment: float = SEGMENT,
+) -> tuple[NDArray[np.complex128], FloatArray]:  # fmt: skip
+    """The impedance ``F/v`` at the lines ``freq`` by the ratio of cross-spectra (the H1
+    estimate ``S_vF / S_vv``, Welch's average over segments of ``segment`` s, half
+    overlapping) and the coherence of ``v`` and ``F`` there. The segments are not
+    windowed: the excitation is periodic in ``segment`` (:func:`multisine`), so each line
+    falls on a bin with no leakage.
+
+    Parameters
+    ----------
+    velocity, force : ndarray, shape (n,) or (m, n)
+        One record, or ``m`` records whose spectra are averaged (seeds), rad/s and N·m.
+    dt : float
+        Sample period, s.
+    freq : ndarray, shape (k,)
+        Where to read it, Hz (on the grid ``1/segment``).
+    segment : float, optional
+        Welch segment, s.
+
+    Returns
+    -------
+    z : ndarray of complex, shape (k,)
+        N·m·s/rad.
+    coherence : ndarray, shape (k,)
+        In [0, 1].
+    """
+    v = np.atleast_2d(np.asarray(velocity, dtype=np.float64))
+    f = np.atleast_2d(np.asarray(force, dtype=np.float64))
+    if v.shape != f.shape:
+        raise InputError(f"velocity and force differ in shape: {v.shape}, {f.shape}",
+                         field="force")  # fmt: skip
+    m = round(segment / dt)
+    if v.shape[1] < m:
+        raise InputError(f"a record of {v.shape[1] * dt:.3g} s is shorter than one "
+                         f"segment of {segment} s", field="velocity")  # fmt: skip
+    starts = range(0, v.shape[1] - m + 1, m // 2)
+    bins = np.round(np.asarray(freq) * m * dt).astype(np.int64)
+    s_vv = np.zeros(len(bins))
+    s_ff = np.zeros(len(bins))
+    s_vf = np.zeros(len(bins), dtype=np.complex128)
+    for rv, rf in zip(v, f, strict=True):
+        for a in starts:
+            fv = np.fft.rfft(rv[a : a + m] - rv[a : a + m].mean())[bins]
+            ff = np.fft.rfft(rf[a : a + m] - rf[a : a + m].mean())[bins]
+            s_vv += np.abs(fv) ** 2
+            s_ff += np.abs(ff) ** 2
+            s_vf += np.conj(fv) * ff
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(s_vv > 0, s_vf / s_vv, 0.0)
+        coh = np.where(s_vv * s_ff > 0, np.abs(s_vf) ** 2 / (s_vv * s_ff), 0.0)
+    return z.astype(np.complex128), np.clip(coh, 0.0, 1.0)
+
+
+#: Where the transparency is read after the start: the ramp into the wall settles.
+SETTLE = 4.0
+
+
+def _band(freq: FloatArray, ok: NDArray[np.bool_]) -> tuple[float, float] | None:
+    """The widest run of consecutive lines where ``ok`` holds: ``(low, high)`` Hz."""
+    best: tuple[int, int] | None = None
+    i = 0
+    while i < len(ok):
+        if ok[i]:
+            j = i
+            while j + 1 < len(ok) and ok[j + 1]:
+                j += 1
+            if best is None or j - i > best[1] - best[0]:
+                best = (i, j)
+            i = j + 1
+        else:
+            i += 1
+    return None if best is None else (float(freq[best[0]]), float(freq[best[1]]))
+
+
+def transparency(
+    scenario: Scenario,
+    seeds: Iterable[int] = range(5),
+    band: tuple[float, float] = (0.1, 10.0),
+    *,
+    contact: bool = True,
+    duration: float = 4.0 + 3 * SEGMENT,
+    threads: int | None = None,
+) -> dict[str, Any]:
+    """The impedance the operator feels, against the environment's, in frequency.
+
+    The operator's intent is a multisine (:func:`multisine`, 0.04 rad peak) about a push
+    into the wall (``contact=True``: centred 0.1 rad past it, so the slave stays in
+    contact) or about the start in free space (``contact=False``), reached by a 2 s
+    ramp; after :data:`SETTLE` s the transmitted impedance ``Z_t = T_h / q̇_m``
+    (:func:`impedance`, spectra averaged over the seeds) is read at the lines.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The controller and plant; its operator's intent and duration are replaced.
+    seeds : iterable of int, optional
+    band : (float, float), optional
+        Hz.
+    contact : bool, optional
+        Against the wall, or in free space.
+    duration : float, optional
+        Of each run, s (at least ``SETTLE`` plus one segment).
+    threads : int or None, optional
+
+    Returns
+    -------
+    dict
+        ``freq`` (Hz, shape (k,)), ``z_t``, ``z_e`` (complex, shape (k,)): the
+        transmitted impedance and the environment's (``b_e + K_e/(jω)`` against the
+        wall; in free space the bare master device's, ``jωM + v_v``, the least an
+        operator can feel without the master cancelling its own dynamics), ``coherence``
+        (shape (k,)), ``band_3db``: the widest run of lines with ``|Z_t/Z_e|`` within
+        ±3 dB and coherence at least 0.9, ``(low, high)`` Hz, or ``None``; ``stable``:
+        the seeds that stayed stable, of ``seeds``.
+    """
+    import dataclasses
+
+    from . import Intent
+    from .batch import runs
+
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise InputError("transparency needs at least one seed", field="seeds")
+    dt = scenario.dt
+    trace_dt = 5e-3
+    freq, x = multisine(duration, trace_dt, band)
+    t = np.arange(len(x)) * trace_dt
+    centre = scenario.wall.position + 0.1 if contact else 0.0
+    ramp = np.clip(t / 2.0, 0.0, 1.0)
+    q_i = ramp * centre + np.where(t >= 2.0, x, 0.0) * ramp
+    intent = Intent(kind="trace", positions=[float(v) for v in q_i], trace_dt=trace_dt)
+    operator = dataclasses.replace(scenario.operator, intent=intent)
+    s = scenario.replace(duration=duration, operator=operator)
+    done = runs([s.replace(seed=seed) for seed in seeds], threads)
+    a = round(SETTLE / dt)
+    z_t, coh = impedance(np.array([r["qd_m"][a:] for r in done]),
+                         np.array([r["t_h"][a:] for r in done]), dt, freq)  # fmt: skip
+    w = 2.0 * np.pi * freq
+    if contact:
+        z_e = scenario.wall.b_e + scenario.wall.k_e / (1j * w)
+    else:
+        z_e = 1j * w * scenario.master_device.m + scenario.master_device.v_v
+    ratio = np.abs(z_t / z_e)
+    ok = (np.abs(20.0 * np.log10(np.maximum(ratio, 1e-300))) <= 3.0) & (coh >= 0.9)
+    return {"freq": freq, "z_t": z_t, "z_e": np.asarray(z_e, dtype=np.complex128),
+            "coherence": coh, "band_3db": _band(freq, ok),
+            "stable": sum(bool(r.metrics()["stable"]) for r in done)}  # fmt: skip
+
