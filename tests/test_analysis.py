@@ -149,3 +149,36 @@ def test_transparency_of_a_run_against_the_wall() -> None:
     assert abs(r["z_t"][-1]) / (2 * np.pi * r["freq"][-1]) == pytest.approx(5e-3, rel=0.3)
     band = r["band_3db"]
     assert band is None or r["freq"][0] <= band[0] <= band[1] <= r["freq"][-1]
+
+
+def test_the_zwidth_locates_a_known_boundary_to_half_a_step() -> None:
+    from teleop_asp.analysis import zwidth
+
+    # a known region: stable (on all 20 seeds) while K_e < 10 (1 + 20 b_e), else on none
+    def evaluate(k: float, b: float) -> int:
+        return 20 if k < 10.0 * (1.0 + 20.0 * b) else 0
+
+    rows = zwidth(scenarios.paper_tuned(), k_e=(1.0, 4.0, 16.0, 64.0), b_e=(0.0, 0.05, 0.5),
+                  seeds=range(20), evaluate=evaluate)  # fmt: skip
+    grid = rows[:12]
+    assert [(r["k_e"], r["b_e"]) for r in grid] == [(k, b) for k in (1.0, 4.0, 16.0, 64.0)
+                                                   for b in (0.0, 0.05, 0.5)]  # fmt: skip
+    extra = rows[12:]
+    # b_e = 0: the boundary (10) lies between 4 and 16: the midpoint 8 runs, and holds
+    assert {"k_e": 8.0, "b_e": 0.0} in [{"k_e": r["k_e"], "b_e": r["b_e"]} for r in extra]
+    for r in rows:
+        assert r["stable_fraction"] == (1.0 if r["k_e"] < 10 * (1 + 20 * r["b_e"]) else 0.0)
+        assert r["lo"] <= r["stable_fraction"] <= r["hi"]
+    # every refined point sits between two grid neighbours whose verdicts differ
+    assert len(extra) == 4  # b=0: 4|16; b=0.05: 16|64; at K_e=16: b 0|0.05; at 64: 0.05|0.5
+    with pytest.raises(InputError):
+        zwidth(scenarios.paper_tuned(), k_e=(4.0, 1.0), evaluate=evaluate)
+
+
+def test_the_zwidth_of_a_short_run() -> None:
+    from teleop_asp.analysis import zwidth
+
+    rows = zwidth(scenarios.paper_tuned().replace(duration=1.0), k_e=(1.0, 4.0), b_e=(0.005,),
+                  seeds=[0, 1])  # fmt: skip
+    assert all(r["seeds"] == 2 and 0 <= r["stable"] <= 2 for r in rows)
+    assert rows[0]["stable"] == 2  # A1 holds the paper's wall

@@ -13,6 +13,7 @@ controller does; the audit says how much.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -26,7 +27,7 @@ from .scenario import Scenario
 FloatArray = NDArray[np.float64]
 
 __all__ = ["DAMPED_PLANT", "PASSIVITY_TOLERANCE", "PLANTS", "energy", "energy_audit",
-           "energy_table", "impedance", "multisine", "transparency"]  # fmt: skip
+           "energy_table", "impedance", "multisine", "transparency", "zwidth"]  # fmt: skip
 
 #: An energy this far below zero (J) still counts as passive: the integral's rounding and
 #: the trapezoidal rule's error on a damped motion are far below it, the energies of the
@@ -424,3 +425,92 @@ def transparency(
             "coherence": coh, "band_3db": _band(freq, ok),
             "stable": sum(bool(r.metrics()["stable"]) for r in done)}  # fmt: skip
 
+
+
+# --- Z-width ---------------------------------------------------------------------------
+
+
+def _refine(ks: list[float], bs: list[float], held: dict[tuple[float, float], bool]
+            ) -> list[tuple[float, float]]:  # fmt: skip
+    """The points between neighbours of the grid ``ks × bs`` whose verdicts differ: the
+    geometric midpoint in ``K_e`` (and in ``b_e`` where both are positive, else the
+    arithmetic one)."""
+    def mid(a: float, b: float) -> float:
+        return math.sqrt(a * b) if a > 0 and b > 0 else 0.5 * (a + b)
+
+    out: list[tuple[float, float]] = []
+    for i, k in enumerate(ks):
+        for j, b in enumerate(bs):
+            if i + 1 < len(ks) and held[(k, b)] != held[(ks[i + 1], b)]:
+                out.append((mid(k, ks[i + 1]), b))
+            if j + 1 < len(bs) and held[(k, b)] != held[(k, bs[j + 1])]:
+                out.append((k, mid(b, bs[j + 1])))
+    return list(dict.fromkeys(out))
+
+
+def zwidth(
+    scenario: Scenario,
+    k_e: Sequence[float] = (0.25, 1.0, 4.0, 16.0, 64.0, 256.0),
+    b_e: Sequence[float] = (0.0, 0.005, 0.05, 0.5),
+    seeds: Iterable[int] = range(20),
+    *,
+    refine: bool = True,
+    threads: int | None = None,
+    evaluate: Any = None,
+) -> list[dict[str, Any]]:
+    """The stiffness–damping region of walls a controller renders stably (its Z-width).
+
+    Every wall ``(K_e, b_e)`` of the grid runs on every seed; with ``refine``, the points
+    between grid neighbours whose verdicts (stable on every seed or not) differ run too,
+    so the boundary is located to half a grid step.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The controller, plant and operator; its wall's ``k_e`` and ``b_e`` are replaced.
+    k_e, b_e : sequence of float
+        The grid, N·m/rad and N·m·s/rad (``k_e > 0``, ``b_e >= 0``), ascending.
+    seeds : iterable of int, optional
+    refine : bool, optional
+    threads : int or None, optional
+    evaluate : callable or None, optional
+        ``evaluate(k_e, b_e)`` giving the number of seeds stable, in place of running the
+        scenario (for a known boundary; tests).
+
+    Returns
+    -------
+    list of dict
+        One per wall run, in the order run: ``k_e``, ``b_e``, ``stable`` (seeds stable),
+        ``seeds``, ``stable_fraction``, ``lo``, ``hi`` (its Clopper–Pearson 95 %
+        interval).
+    """
+    from .batch import runs
+
+    seeds = [int(s) for s in seeds]
+    ks, bs = [float(k) for k in k_e], [float(b) for b in b_e]
+    if not seeds or not ks or not bs:
+        raise InputError("the Z-width needs seeds and a grid", field="seeds")
+    if any(not k > 0 for k in ks) or any(not b >= 0 for b in bs) or ks != sorted(ks) \
+            or bs != sorted(bs):  # fmt: skip
+        raise InputError("the grid must be ascending, k_e > 0, b_e >= 0", field="k_e")
+
+    def run(points: list[tuple[float, float]]) -> list[int]:
+        if evaluate is not None:
+            return [int(evaluate(k, b)) for k, b in points]
+        batch = [scenario.replace(seed=seed, **{"wall.k_e": k, "wall.b_e": b})
+                 for k, b in points for seed in seeds]  # fmt: skip
+        done = [bool(r.metrics()["stable"]) for r in runs(batch, threads)]
+        n = len(seeds)
+        return [sum(done[i * n : (i + 1) * n]) for i in range(len(points))]
+
+    grid = [(k, b) for k in ks for b in bs]
+    counts = dict(zip(grid, run(grid), strict=True))
+    if refine:
+        extra = _refine(ks, bs, {p: c == len(seeds) for p, c in counts.items()})
+        counts |= dict(zip(extra, run(extra), strict=True))
+    out = []
+    for (k, b), c in counts.items():
+        frac, lo, hi = clopper_pearson(c, len(seeds))
+        out.append({"k_e": k, "b_e": b, "stable": c, "seeds": len(seeds),
+                    "stable_fraction": frac, "lo": lo, "hi": hi})  # fmt: skip
+    return out
