@@ -10,10 +10,9 @@ use crate::control::baselines::tdpa::{TdpaMaster, TdpaSettings, TdpaSlave};
 use crate::control::baselines::wave::{WaveMaster, WaveSettings, WaveSlave};
 use crate::control::baselines::Common;
 use crate::control::limits::{HoldKind, Limits, Stop};
-use crate::control::link::{Controller, LinkEnd};
-use crate::control::master::{Master, MasterOutputs, MasterSettings};
-use crate::control::packet::{FeedbackPacket, ForwardPacket};
-use crate::control::slave::{Slave, SlaveOutputs, SlaveSettings};
+use crate::control::link::{Controller, LinkEnd, MasterSide, Side, SlaveSide};
+use crate::control::master::{Master, MasterSettings};
+use crate::control::slave::{Slave, SlaveSettings};
 use crate::Result;
 
 /// A comparison controller's settings (built once per run: the size of the largest,
@@ -82,16 +81,12 @@ impl<C> Limited<C> {
     }
 }
 
-impl<C: Controller> Controller for Limited<C> {
-    type Rx = C::Rx;
-    type Tx = C::Tx;
-    type Outputs = C::Outputs;
-
+impl<S: Side, C: Controller<S>> Controller<S> for Limited<C> {
     /// One tick of the controller (see [`Master::step`], [`Slave::step`]), behind the
     /// soft limits: once they stop the side (an [`crate::Error::Safety`]) or the
     /// controller fails, every later tick is an error too, and the device is to be held
     /// with [`Limited::hold`].
-    fn step(&mut self, y: f64, packet: Option<&C::Rx>) -> Result<(f64, C::Tx)> {
+    fn step(&mut self, y: f64, packet: Option<&S::Rx>) -> Result<(f64, S::Tx)> {
         self.limits.check(y)?;
         let r = self.ctl.step(y, packet);
         if r.is_err() {
@@ -100,7 +95,7 @@ impl<C: Controller> Controller for Limited<C> {
         r
     }
 
-    fn link(&self) -> &LinkEnd<C::Rx, C::Outputs> {
+    fn link(&self) -> &LinkEnd<S> {
         self.ctl.link()
     }
 }
@@ -110,7 +105,7 @@ impl<C: Controller> Controller for Limited<C> {
 /// [`Controller`] to the one it holds.
 macro_rules! side {
     (
-        $(#[$doc:meta])* $name:ident: $rx:ty => $tx:ty, $out:ty;
+        $(#[$doc:meta])* $name:ident: $side:ty;
         $(#[$a1doc:meta])* A1($a1:ty, $a1s:ty);
         $($(#[$vdoc:meta])* $v:ident($ty:ty);)*
     ) => {
@@ -135,19 +130,19 @@ macro_rules! side {
             }
         }
 
-        impl Controller for $name {
-            type Rx = $rx;
-            type Tx = $tx;
-            type Outputs = $out;
-
-            fn step(&mut self, y: f64, packet: Option<&$rx>) -> Result<(f64, $tx)> {
+        impl Controller<$side> for $name {
+            fn step(
+                &mut self,
+                y: f64,
+                packet: Option<&<$side as Side>::Rx>,
+            ) -> Result<(f64, <$side as Side>::Tx)> {
                 match self {
                     Self::A1(c) => c.step(y, packet),
                     $(Self::$v(c) => c.step(y, packet),)*
                 }
             }
 
-            fn link(&self) -> &LinkEnd<$rx, $out> {
+            fn link(&self) -> &LinkEnd<$side> {
                 match self {
                     Self::A1(c) => c.link(),
                     $(Self::$v(c) => c.link(),)*
@@ -169,7 +164,7 @@ macro_rules! side {
 
 side! {
     /// The master controller of [`AnyMaster`].
-    MasterController: FeedbackPacket => ForwardPacket, MasterOutputs;
+    MasterController: MasterSide;
     /// A1 or direct force reflection.
     A1(Master, MasterSettings);
     /// A2.
@@ -184,7 +179,7 @@ side! {
 
 side! {
     /// The slave controller of [`AnySlave`].
-    SlaveController: ForwardPacket => FeedbackPacket, SlaveOutputs;
+    SlaveController: SlaveSide;
     /// A1's slave (also direct force reflection's).
     A1(Slave, SlaveSettings);
     /// A2.

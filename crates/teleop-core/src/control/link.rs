@@ -1,15 +1,51 @@
-//! What every controller of one side shares: its end of the link ([`LinkEnd`]: the
-//! freshest packet held, what was dropped, the ticks done, the outputs of the last one) and
-//! the interface a loop drives it through ([`Controller`]).
+//! What every controller of one side shares: the side it is on ([`Side`]: the packets it
+//! takes and sends, what it logs), its end of the link ([`LinkEnd`]: the freshest packet
+//! held, what was dropped, the ticks done, the outputs of the last one) and the interface a
+//! loop drives it through ([`Controller`]).
 
+use crate::control::master::MasterOutputs;
 use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt, Sequenced, AUX};
+use crate::control::slave::SlaveOutputs;
 use crate::Result;
+
+/// One side of the link: the packets a controller there receives and sends, and what its
+/// tick computes.
+pub trait Side: 'static {
+    /// The packets it receives.
+    type Rx: Sequenced + core::fmt::Debug;
+    /// The packets it sends.
+    type Tx;
+    /// What a tick computed, for logging (NaN where the controller has no such value).
+    type Outputs: core::fmt::Debug + Clone;
+}
+
+/// The master's side: it receives [`FeedbackPacket`]s, sends [`ForwardPacket`]s and logs
+/// [`MasterOutputs`].
+#[derive(Debug, Clone, Copy)]
+pub enum MasterSide {}
+
+impl Side for MasterSide {
+    type Rx = FeedbackPacket;
+    type Tx = ForwardPacket;
+    type Outputs = MasterOutputs;
+}
+
+/// The slave's side: it receives [`ForwardPacket`]s, sends [`FeedbackPacket`]s and logs
+/// [`SlaveOutputs`].
+#[derive(Debug, Clone, Copy)]
+pub enum SlaveSide {}
+
+impl Side for SlaveSide {
+    type Rx = ForwardPacket;
+    type Tx = FeedbackPacket;
+    type Outputs = SlaveOutputs;
+}
 
 /// One side's end of the link (see the module documentation).
 #[derive(Debug, Clone)]
-pub struct LinkEnd<P, O> {
+pub struct LinkEnd<S: Side> {
     /// The freshest packet received (its sequence window, [`Held`]).
-    pub held: Held<P>,
+    pub held: Held<S::Rx>,
     /// Packets dropped: implausible, or foreign to the stream held.
     pub rejected: u64,
     /// Ticks done; the sequence number of the next packet sent.
@@ -17,12 +53,12 @@ pub struct LinkEnd<P, O> {
     /// The tick, s.
     pub dt: f64,
     /// What the last tick computed, for logging.
-    pub out: O,
+    pub out: S::Outputs,
 }
 
-impl<P: Sequenced, O> LinkEnd<P, O> {
+impl<S: Side> LinkEnd<S> {
     /// Nothing received, no tick done, `out` the outputs before the first.
-    pub fn new(dt: f64, out: O) -> Self {
+    pub fn new(dt: f64, out: S::Outputs) -> Self {
         Self {
             held: Held::new(),
             rejected: 0,
@@ -34,7 +70,7 @@ impl<P: Sequenced, O> LinkEnd<P, O> {
 
     /// Take `packet`, if any (with `aux`, its controller-specific values checked too);
     /// whether it is fresh (held now).
-    pub fn receive(&mut self, packet: Option<&P>, aux: bool) -> bool {
+    pub fn receive(&mut self, packet: Option<&S::Rx>, aux: bool) -> bool {
         packet.is_some_and(|p| self.held.receive(p, aux, &mut self.rejected) == Receipt::Fresh)
     }
 
@@ -49,7 +85,7 @@ impl<P: Sequenced, O> LinkEnd<P, O> {
     }
 }
 
-impl<O> LinkEnd<FeedbackPacket, O> {
+impl LinkEnd<MasterSide> {
     /// A master's packet of this tick, `(q, q̇)` and `aux`, numbered and stamped with the
     /// tick, which is then done.
     pub fn send_forward(&mut self, q: f64, qd: f64, aux: [f64; AUX]) -> ForwardPacket {
@@ -66,7 +102,7 @@ impl<O> LinkEnd<FeedbackPacket, O> {
     }
 }
 
-impl<O> LinkEnd<ForwardPacket, O> {
+impl LinkEnd<SlaveSide> {
     /// A slave's packet of this tick: `(q, q̇)`, `t_e`, the `torque` applied, `impulse`
     /// (`∫T_s dt` before this tick, which then takes `torque·dt` more), `aux`, and the
     /// echo of the master packet held; numbered and stamped with the tick, which is then
@@ -100,29 +136,23 @@ impl<O> LinkEnd<ForwardPacket, O> {
     }
 }
 
-/// A master or a slave: what a loop (the simulated system, or a real 1 kHz loop) calls.
-pub trait Controller {
-    /// The packets it receives.
-    type Rx: Sequenced;
-    /// The packets it sends.
-    type Tx;
-    /// What a tick computed (NaN where the controller has no such value).
-    type Outputs;
-
+/// A controller of side `S` (a master, [`MasterSide`], or a slave, [`SlaveSide`]): what a
+/// loop (the simulated system, or a real 1 kHz loop) calls.
+pub trait Controller<S: Side> {
     /// One tick: `y` the encoder reading, `packet` a packet that arrived this tick, if any.
     /// The torque to apply and the packet to send.
-    fn step(&mut self, y: f64, packet: Option<&Self::Rx>) -> Result<(f64, Self::Tx)>;
+    fn step(&mut self, y: f64, packet: Option<&S::Rx>) -> Result<(f64, S::Tx)>;
 
     /// Its end of the link.
-    fn link(&self) -> &LinkEnd<Self::Rx, Self::Outputs>;
+    fn link(&self) -> &LinkEnd<S>;
 
     /// This tick's outputs.
-    fn outputs(&self) -> &Self::Outputs {
+    fn outputs(&self) -> &S::Outputs {
         &self.link().out
     }
 
     /// The freshest packet held.
-    fn held(&self) -> Option<&Self::Rx> {
+    fn held(&self) -> Option<&S::Rx> {
         self.link().held.as_ref()
     }
 

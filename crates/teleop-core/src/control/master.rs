@@ -29,7 +29,7 @@
 use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, MasterSide};
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
@@ -207,7 +207,7 @@ impl MasterOutputs {
 /// The master side of A1 (or of direct force reflection, with the predictor off).
 #[derive(Debug, Clone)]
 pub struct Master {
-    link: LinkEnd<FeedbackPacket, MasterOutputs>,
+    link: LinkEnd<MasterSide>,
     gains: Gains,
     asp: bool,
     predictor: PredictorSettings,
@@ -305,11 +305,7 @@ impl Master {
     }
 }
 
-impl Controller for Master {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
+impl Controller<MasterSide> for Master {
     /// One tick: `y` the encoder reading (one the measurement guard refuses is not
     /// fused), `packet` a slave packet that arrived this tick, if any (one no fresher than
     /// the one held is ignored, an implausible one dropped and counted). Returns the
@@ -447,7 +443,7 @@ impl Controller for Master {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+    fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
 }

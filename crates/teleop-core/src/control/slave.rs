@@ -15,7 +15,7 @@
 
 use nalgebra::Vector1;
 
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, SlaveSide};
 use crate::control::master::propagate_recovering;
 use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
@@ -92,7 +92,7 @@ impl SlaveOutputs {
 /// The slave side of A1.
 #[derive(Debug, Clone)]
 pub struct Slave {
-    link: LinkEnd<ForwardPacket, SlaveOutputs>,
+    link: LinkEnd<SlaveSide>,
     gains: Gains,
     torque_limit: f64,
     ieaob: PhantomJoint1Ieaob,
@@ -138,11 +138,7 @@ impl Slave {
     }
 }
 
-impl Controller for Slave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
+impl Controller<SlaveSide> for Slave {
     /// One tick: `y` the encoder reading (one the measurement guard refuses is not
     /// fused), `packet` a packet that arrived this tick, if any (an older one than held
     /// is ignored, an implausible one dropped and counted). Returns the torque to apply
@@ -243,7 +239,7 @@ impl Controller for Slave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+    fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
 }

@@ -32,7 +32,7 @@
 //! filter is discretised by backward Euler. Nothing allocates per tick.
 
 use crate::control::baselines::{Common, SideModel};
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
@@ -414,7 +414,7 @@ fn scales(settings: &CdobSettings, common: &Common) -> Result<(f64, f64)> {
 /// `T̂_h = −τ̂_reac,m`. Sends `aux = [T̂_h, q̃_s, q̃̇_s, d̂_q]`.
 #[derive(Debug, Clone)]
 pub struct CdobMaster {
-    link: LinkEnd<FeedbackPacket, MasterOutputs>,
+    link: LinkEnd<MasterSide>,
     gains: Gains,
     j_f: f64,
     p_scale: f64,
@@ -449,11 +449,7 @@ impl CdobMaster {
     }
 }
 
-impl Controller for CdobMaster {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
+impl Controller<MasterSide> for CdobMaster {
     /// One tick: `y` the encoder reading (non-finite: missing, the last estimate is held),
     /// `packet` a slave packet that arrived this tick, if any (one no fresher than the one
     /// held is ignored; one holding a non-finite value is refused with no change of
@@ -503,7 +499,7 @@ impl Controller for CdobMaster {
         Ok((torque, self.link.send_forward(q, v, [t_h, q_s, v_s, d_q])))
     }
 
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+    fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
 }
@@ -514,7 +510,7 @@ impl Controller for CdobMaster {
 /// `T̂_e = τ̂_reac,s`. Sends `aux = [ẍ_s,ref, τ̂_dis,s, 0, 0]`.
 #[derive(Debug, Clone)]
 pub struct CdobSlave {
-    link: LinkEnd<ForwardPacket, SlaveOutputs>,
+    link: LinkEnd<SlaveSide>,
     gains: Gains,
     j_f: f64,
     p_scale: f64,
@@ -542,11 +538,7 @@ impl CdobSlave {
     }
 }
 
-impl Controller for CdobSlave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
+impl Controller<SlaveSide> for CdobSlave {
     /// One tick: `y` the encoder reading (non-finite: missing), `packet` a master packet
     /// that arrived this tick, if any (an older one than held is ignored; one holding a
     /// non-finite value is refused with no change of state). The torque and the packet.
@@ -589,7 +581,7 @@ impl Controller for CdobSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+    fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
 }

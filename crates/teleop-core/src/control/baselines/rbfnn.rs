@@ -42,7 +42,7 @@
 //! weight norm (after it). Nothing allocates per tick.
 
 use crate::control::baselines::Common;
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
@@ -410,7 +410,7 @@ impl LewisLaw {
 /// law (see the [module documentation](self)).
 #[derive(Debug, Clone)]
 pub struct RbfnnMaster {
-    link: LinkEnd<FeedbackPacket, MasterOutputs>,
+    link: LinkEnd<MasterSide>,
     k_f: f64,
     m_a: f64,
     b_a: f64,
@@ -479,11 +479,7 @@ impl RbfnnMaster {
     }
 }
 
-impl Controller for RbfnnMaster {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
+impl Controller<MasterSide> for RbfnnMaster {
     /// One tick: `y` the encoder reading (NaN: missing, the estimates are held),
     /// `packet` the slave packet that arrived this tick, if any (one no fresher than the
     /// one held is ignored). Returns the torque, within the limit, and the packet to send.
@@ -529,7 +525,7 @@ impl Controller for RbfnnMaster {
         Ok((torque, self.link.send_forward(self.q, self.qd, aux)))
     }
 
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+    fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
 }
@@ -537,7 +533,7 @@ impl Controller for RbfnnMaster {
 /// The slave side of A3: the law tracking the master position as received.
 #[derive(Debug, Clone)]
 pub struct RbfnnSlave {
-    link: LinkEnd<ForwardPacket, SlaveOutputs>,
+    link: LinkEnd<SlaveSide>,
     torque_limit: f64,
     law: LewisLaw,
     vel: DirtyDerivative,
@@ -597,11 +593,7 @@ impl RbfnnSlave {
     }
 }
 
-impl Controller for RbfnnSlave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
+impl Controller<SlaveSide> for RbfnnSlave {
     /// One tick: `y` the encoder reading (NaN: missing, the estimates are held),
     /// `packet` the master packet that arrived this tick, if any (one no fresher than the
     /// one held is ignored). Returns the torque, within the limit, and the packet to send.
@@ -663,7 +655,7 @@ impl Controller for RbfnnSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+    fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
 }

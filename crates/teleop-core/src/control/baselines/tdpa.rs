@@ -45,7 +45,7 @@ use crate::control::baselines::Common;
 use crate::control::filters::{
     drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
 };
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
@@ -162,7 +162,7 @@ pub fn admittance_pc(port: &mut PortEnergy, f: f64, v: f64, dt: f64, control: bo
 /// The master side.
 #[derive(Debug, Clone)]
 pub struct TdpaMaster {
-    link: LinkEnd<FeedbackPacket, MasterOutputs>,
+    link: LinkEnd<MasterSide>,
     control: bool,
     k_f: f64,
     joint: ObservedJoint,
@@ -206,11 +206,7 @@ fn joint(settings: &TdpaSettings, common: &Common, master: bool) -> Result<Obser
     ObservedJoint::new(&settings.observer, &side, common.dt, "tdpa.observer")
 }
 
-impl Controller for TdpaMaster {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
+impl Controller<MasterSide> for TdpaMaster {
     /// One tick: `y` the encoder reading (NaN: the observer's prediction stands),
     /// `packet` a slave packet that arrived this tick, if any (one no fresher than the
     /// one held is ignored). Returns the torque and the packet to send.
@@ -237,7 +233,7 @@ impl Controller for TdpaMaster {
         Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+    fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
 }
@@ -245,7 +241,7 @@ impl Controller for TdpaMaster {
 /// The slave side.
 #[derive(Debug, Clone)]
 pub struct TdpaSlave {
-    link: LinkEnd<ForwardPacket, SlaveOutputs>,
+    link: LinkEnd<SlaveSide>,
     control: bool,
     drift_gain: f64,
     gains: Gains,
@@ -291,11 +287,7 @@ impl TdpaSlave {
     }
 }
 
-impl Controller for TdpaSlave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
+impl Controller<SlaveSide> for TdpaSlave {
     /// One tick: `y` the encoder reading, `packet` a master packet that arrived this
     /// tick, if any. Returns the torque and the packet to send. Before the first master
     /// packet the PD holds where the slave started.
@@ -338,7 +330,7 @@ impl Controller for TdpaSlave {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+    fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
 }

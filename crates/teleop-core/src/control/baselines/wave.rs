@@ -31,7 +31,7 @@ use crate::control::baselines::{Common, SideModel};
 use crate::control::filters::{
     drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
 };
-use crate::control::link::{Controller, LinkEnd};
+use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
@@ -317,7 +317,7 @@ fn held_wave(sent: f64, aux: &[f64; 4]) -> HeldWave {
 /// The master end of the wave-variable baseline.
 #[derive(Debug, Clone)]
 pub struct WaveMaster {
-    link: LinkEnd<FeedbackPacket, MasterOutputs>,
+    link: LinkEnd<MasterSide>,
     b: f64,
     end: WaveEnd,
     q0: f64,
@@ -392,11 +392,7 @@ impl WaveMaster {
     }
 }
 
-impl Controller for WaveMaster {
-    type Rx = FeedbackPacket;
-    type Tx = ForwardPacket;
-    type Outputs = MasterOutputs;
-
+impl Controller<MasterSide> for WaveMaster {
     /// One tick: `y` the encoder reading (NaN: the observer's prediction stands),
     /// `packet` a slave packet that arrived this tick, if any (one no fresher than the
     /// one held is ignored). Returns the torque and the packet to send.
@@ -431,7 +427,7 @@ impl Controller for WaveMaster {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<FeedbackPacket, MasterOutputs> {
+    fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
 }
@@ -439,7 +435,7 @@ impl Controller for WaveMaster {
 /// The slave end of the wave-variable baseline.
 #[derive(Debug, Clone)]
 pub struct WaveSlave {
-    link: LinkEnd<ForwardPacket, SlaveOutputs>,
+    link: LinkEnd<SlaveSide>,
     b: f64,
     k_p: f64,
     k_v: f64,
@@ -470,11 +466,7 @@ impl WaveSlave {
     }
 }
 
-impl Controller for WaveSlave {
-    type Rx = ForwardPacket;
-    type Tx = FeedbackPacket;
-    type Outputs = SlaveOutputs;
-
+impl Controller<SlaveSide> for WaveSlave {
     /// One tick: `y` the encoder reading, `packet` a master packet that arrived this
     /// tick, if any. Returns the torque and the packet to send. Before the first master
     /// packet the wave is 0 and the servo holds where the slave started.
@@ -505,7 +497,7 @@ impl Controller for WaveSlave {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<ForwardPacket, SlaveOutputs> {
+    fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
 }
