@@ -182,3 +182,23 @@ def test_the_zwidth_of_a_short_run() -> None:
                   seeds=[0, 1])  # fmt: skip
     assert all(r["seeds"] == 2 and 0 <= r["stable"] <= 2 for r in rows)
     assert rows[0]["stable"] == 2  # A1 holds the paper's wall
+
+
+def test_a_varied_operator_is_drawn_per_seed_within_its_ranges() -> None:
+    from teleop_asp.analysis import OPERATOR_RANGES, varied_operator
+
+    base = scenarios.paper_tuned()
+    draws = [varied_operator(base, seed) for seed in range(40)]
+    assert varied_operator(base, 3) == draws[3] and draws[3].seed == 3  # reproducible
+    op0 = base.operator
+    grasp = [d.operator.k_h / op0.k_h for d in draws]
+    amp = [max(d.operator.intent.positions) / max(op0.intent.positions) for d in draws]
+    timing = [d.operator.intent.times[-1] / op0.intent.times[-1] for d in draws]
+    for name, xs in (("grasp", grasp), ("amplitude", amp), ("timing", timing)):
+        lo, hi = OPERATOR_RANGES[name]
+        assert lo <= min(xs) < max(xs) <= hi, name
+        assert max(xs) - min(xs) > 0.5 * (hi - lo), name  # the range is used, not a corner
+    for d, g in zip(draws, grasp, strict=True):  # one factor for the hand's k_h and b_h
+        assert d.operator.b_h / op0.b_h == pytest.approx(g, rel=1e-12)
+    with pytest.raises(InputError):
+        varied_operator(base.replace(**{"operator.intent.kind": "sine"}), 0)

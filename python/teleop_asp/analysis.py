@@ -26,8 +26,20 @@ from .scenario import Scenario
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["DAMPED_PLANT", "PASSIVITY_TOLERANCE", "PLANTS", "energy", "energy_audit",
-           "energy_table", "impedance", "multisine", "transparency", "zwidth"]  # fmt: skip
+__all__ = [
+    "DAMPED_PLANT",
+    "OPERATOR_RANGES",
+    "PASSIVITY_TOLERANCE",
+    "PLANTS",
+    "energy",
+    "energy_audit",
+    "energy_table",
+    "impedance",
+    "multisine",
+    "transparency",
+    "varied_operator",
+    "zwidth",
+]  # fmt: skip
 
 #: An energy this far below zero (J) still counts as passive: the integral's rounding and
 #: the trapezoidal rule's error on a damped motion are far below it, the energies of the
@@ -514,3 +526,55 @@ def zwidth(
         out.append({"k_e": k, "b_e": b, "stable": c, "seeds": len(seeds),
                     "stable_fraction": frac, "lo": lo, "hi": hi})  # fmt: skip
     return out
+
+
+# --- operators that differ ---------------------------------------------------------------
+
+#: The ranges a varied operator is drawn from, per seed: each waypoint position of the
+#: intent scaled by one factor (amplitude), its times by another (timing: a faster or
+#: slower operator), the grasp's stiffness and damping by a third, log-uniform (a light or a
+#: firm hand). The paper's operator is the centre of each range.
+OPERATOR_RANGES: dict[str, tuple[float, float]] = {
+    "amplitude": (0.8, 1.2),
+    "timing": (0.85, 1.15),
+    "grasp": (0.5, 2.0),
+}
+
+
+def varied_operator(scenario: Scenario, seed: int) -> Scenario:
+    """``scenario`` with its operator drawn for ``seed`` from :data:`OPERATOR_RANGES`
+    (amplitude and timing uniform, grasp log-uniform), the seed set too: a condition in
+    which every seed is also another operator.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its operator's intent must be waypoints (the Fig. 4 motion by default).
+    seed : int
+        Seeds the draw (NumPy's PCG64, independent of the channel's) and the run.
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    InputError
+        For an intent that is not waypoints.
+    """
+    import dataclasses
+
+    op = scenario.operator
+    if op.intent.kind != "waypoints":
+        raise InputError(f"a varied operator needs a waypoint intent, not {op.intent.kind!r}",
+                         field="operator.intent.kind")  # fmt: skip
+    rng = np.random.default_rng([0x0FE7A70, int(seed)])
+    amp = rng.uniform(*OPERATOR_RANGES["amplitude"])
+    timing = rng.uniform(*OPERATOR_RANGES["timing"])
+    lo, hi = OPERATOR_RANGES["grasp"]
+    grasp = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+    times = [float(t * timing) for t in op.intent.times]
+    positions = [float(q * amp) for q in op.intent.positions]
+    intent = dataclasses.replace(op.intent, times=times, positions=positions)
+    operator = dataclasses.replace(op, k_h=op.k_h * grasp, b_h=op.b_h * grasp, intent=intent)
+    return scenario.replace(seed=int(seed), operator=operator)
