@@ -170,3 +170,22 @@ def test_paired_comparisons_refuse_what_was_not_compared() -> None:
     rows[1]["score"] = math.inf
     r = Comparison(scenarios.paper_tuned(), rows).paired("score")[0]
     assert math.isnan(r["effect"]) and r["statistic"] == 1.0
+
+
+def test_a_comparison_as_a_parquet_table_with_its_provenance(tmp_path: Path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    import hashlib
+
+    import teleop_asp
+
+    c = compare(_short(), ["a1", "wave"], [3, 4], threads=2)
+    table = pq.read_table(c.to_parquet(tmp_path / "c.parquet")).to_pylist()
+    assert [(r["controller"], r["seed"]) for r in table] == [
+        (k, s) for k in ("a1", "wave") for s in (3, 4)]  # fmt: skip
+    assert {r["teleop_asp_version"] for r in table} == {teleop_asp.__version__}
+    want = hashlib.sha256(_short().replace(controller="wave", seed=0).to_toml().encode())
+    assert {r["scenario_sha256"] for r in table if r["controller"] == "wave"} == {
+        want.hexdigest()}  # fmt: skip
+    for r, row in zip(table, c.rows, strict=True):  # every score as computed
+        for k, v in row.items():
+            assert r[k] == v or (isinstance(v, float) and math.isnan(v) and math.isnan(r[k]))

@@ -9,6 +9,7 @@ finds, per controller, the stiffest wall it keeps stable on every seed.
 from __future__ import annotations
 
 import csv
+import hashlib
 import itertools
 import math
 from collections.abc import Callable, Iterable, Sequence
@@ -176,6 +177,53 @@ class Comparison:
             w = csv.DictWriter(f, fieldnames=keys)
             w.writeheader()
             w.writerows(self.rows)
+        return p
+
+    def provenance(self) -> list[dict[str, Any]]:
+        """The rows with where they came from: ``teleop_asp_version`` (the package that
+        ran them) and ``scenario_sha256`` (the SHA-256 of the scenario's TOML text with
+        the row's controller and seed 0: one value per controller, shared by its seeds).
+
+        Returns
+        -------
+        list of dict
+        """
+        from . import __version__
+
+        digest: dict[str, str] = {}
+        for c in self.controllers():
+            text = self.scenario.replace(controller=c, seed=0).to_toml()
+            digest[c] = hashlib.sha256(text.encode()).hexdigest()
+        return [{"teleop_asp_version": __version__, "scenario_sha256": digest[r["controller"]],
+                 **r} for r in self.rows]  # fmt: skip
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the rows with their provenance (:meth:`provenance`) as a Parquet table,
+        one row per controller and seed, one column per score.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        ImportError
+            If pyarrow is not installed (``pip install "teleop-asp[parquet]"``).
+        """
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError as exc:
+            raise ImportError('Parquet needs pyarrow: pip install "teleop-asp[parquet]"') from exc
+        rows = self.provenance()
+        keys = list(rows[0]) if rows else ["controller", "seed"]
+        table = pa.table({k: [r[k] for r in rows] for k in keys})
+        p = Path(path)
+        pq.write_table(table, p)
         return p
 
 

@@ -12,6 +12,7 @@ import argparse
 import difflib
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -395,6 +396,10 @@ def compare_command(args: argparse.Namespace) -> int:
     out, s = _inputs(args)
     c = compare(s, args.controllers, args.seeds, progress=True)
     c.to_csv(out / "compare.csv")
+    try:
+        c.to_parquet(out / "compare.parquet")
+    except ImportError as exc:
+        print(f"teleop-asp: compare.parquet not written: {exc}", file=sys.stderr)
     return _report(out / "compare.md", c.to_markdown(), "\n")
 
 
