@@ -67,3 +67,14 @@ def test_a_dask_cluster_gives_the_local_results(local: list[dict[str, Any]]) -> 
         got = monte_carlo(SHORT, SEEDS, executor=client, chunk=2)
     assert [m["seed"] for m in got] == SEEDS
     assert all(_same(a, b) for a, b in zip(got, local, strict=True))
+
+
+def test_compare_and_the_sweep_on_an_executor_are_the_local_ones() -> None:
+    from teleop_asp import compare, stiffness_sweep
+
+    here = compare(SHORT, ["a1", "wave"], [2, 0], threads=1)
+    with ThreadPoolExecutor(2) as ex:
+        there = compare(SHORT, ["a1", "wave"], [2, 0], executor=ex)
+        sweep = stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], executor=ex)
+    assert all(_same(a, b) for a, b in zip(there.rows, here.rows, strict=True))
+    assert sweep == stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], threads=1)

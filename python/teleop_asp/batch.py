@@ -144,6 +144,25 @@ def _task(
     return _monte_carlo(scenario, seeds, _plan(threads, None), lambda n: None, options)
 
 
+def _scores(
+    scenario: Scenario,
+    seeds: list[int],
+    plan: tuple[int, int],
+    done: Callable[[int], None],
+    options: dict[str, Any],
+    executor: Any = None,
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
+    """The metrics of ``scenario`` over ``seeds``: here by :func:`_monte_carlo`'s ``plan``,
+    or on ``executor`` (each task on ``threads`` threads, default 1), calling
+    ``done(n)`` as runs are scored."""
+    if executor is None:
+        return _monte_carlo(scenario, seeds, plan, done, options)
+    out = _distributed(scenario, seeds, executor, threads, None, False, options)
+    done(len(seeds))
+    return out
+
+
 def _distributed(
     scenario: Scenario,
     seeds: list[int],

@@ -19,7 +19,7 @@ from typing import Any
 
 from ._progress import Progress
 from ._stats import clopper_pearson, holm, mean_interval, wilcoxon_two_sided
-from .batch import _monte_carlo, _plan, _scenario
+from .batch import _plan, _scenario, _scores
 from .errors import InputError
 from .metrics import scalar_scores
 from .scenario import CONTROLLERS, Scenario
@@ -264,6 +264,7 @@ def compare(
     *,
     threads: int | None = None,
     progress: bool = False,
+    executor: Any = None,
 ) -> Comparison:
     """Run each controller on ``scenario`` over the same seeds.
 
@@ -280,6 +281,10 @@ def compare(
     progress : bool, optional
         Show ``done/total`` runs on standard error (a bar on a terminal, whole lines
         elsewhere).
+    executor : object or None, optional
+        Run the seeds on it (:func:`teleop_asp.monte_carlo`'s ``executor``: a
+        ``concurrent.futures`` executor or a ``dask.distributed.Client``); the results are
+        those of a local run.
 
     Returns
     -------
@@ -292,7 +297,8 @@ def compare(
     result = Comparison(scenario)
     with Progress(len(cs) * len(seed_list), "runs", enabled=progress) as bar:
         for c in cs:
-            ms = _monte_carlo(scenario.replace(controller=c), seed_list, plan, bar.update, {})
+            ms = _scores(scenario.replace(controller=c), seed_list, plan, bar.update, {},
+                         executor, threads)  # fmt: skip
             for m in ms:
                 row = {"controller": c, "seed": m["seed"]}
                 row.update(_scalar_scores(m))
@@ -308,6 +314,7 @@ def stiffness_sweep(
     *,
     threads: int | None = None,
     progress: bool = False,
+    executor: Any = None,
 ) -> dict[str, Any]:
     """Per controller, how many seeds stay stable at each wall stiffness, and the stiffest
     wall (of ``stiffnesses``) stable on every seed with every softer one stable too.
@@ -325,6 +332,10 @@ def stiffness_sweep(
     progress : bool, optional
         Show ``done/total`` sweep points on standard error (a bar on a terminal, whole
         lines elsewhere).
+    executor : object or None, optional
+        Run the seeds on it (:func:`teleop_asp.monte_carlo`'s ``executor``: a
+        ``concurrent.futures`` executor or a ``dask.distributed.Client``); the results are
+        those of a local run.
 
     Returns
     -------
@@ -338,7 +349,7 @@ def stiffness_sweep(
     plan = _plan(threads, None)
     seed_list = list(seeds)
     with Progress(len(cs) * len(ks), "sweep points", enabled=progress) as bar:
-        return _sweep(scenario, ks, cs, seed_list, plan, bar.update)
+        return _sweep(scenario, ks, cs, seed_list, plan, bar.update, executor, threads)
 
 
 def _stiffnesses(stiffnesses: Sequence[float]) -> list[float]:
@@ -358,6 +369,8 @@ def _sweep(
     seed_list: list[int],
     plan: tuple[int, int],
     done: Callable[[int], None],
+    executor: Any = None,
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """:func:`stiffness_sweep` of checked arguments, calling ``done(1)`` per point."""
     stable: dict[str, list[int]] = {}
@@ -366,7 +379,7 @@ def _sweep(
         counts = []
         for k in ks:
             s = scenario.replace(controller=c, **{"wall.k_e": k})
-            ms = _monte_carlo(s, seed_list, plan, lambda _n: None, {})
+            ms = _scores(s, seed_list, plan, lambda _n: None, {}, executor, threads)
             counts.append(sum(bool(m["stable"]) for m in ms))
             done(1)
         stable[c] = counts
@@ -388,6 +401,7 @@ def delay_sweep(
     *,
     threads: int | None = None,
     progress: bool = False,
+    executor: Any = None,
 ) -> list[dict[str, Any]]:
     """:func:`stiffness_sweep` for each range of i.i.d. per-packet delays ``U[low, high]``
     (both ways): how the stiffest stable wall of each controller falls as delays grow.
@@ -397,7 +411,7 @@ def delay_sweep(
     scenario : Scenario
     delays : sequence of (float, float)
         ``(low, high)`` in seconds, each ``0 <= low <= high``.
-    stiffnesses, controllers, seeds, threads, progress
+    stiffnesses, controllers, seeds, threads, progress, executor
         As :func:`stiffness_sweep`.
 
     Returns
@@ -429,7 +443,7 @@ def delay_sweep(
                     "feedback.delay.low": lo, "feedback.delay.high": hi,
                 }
             )  # fmt: skip
-            sw = _sweep(s, ks, cs, seed_list, plan, bar.update)
+            sw = _sweep(s, ks, cs, seed_list, plan, bar.update, executor, threads)
             sw["delay"] = [lo, hi]
             out.append(sw)
     return out
