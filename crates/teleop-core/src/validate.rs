@@ -11,6 +11,16 @@ use crate::error::{Error, Result};
 /// max |a_kl|`.
 pub const SYMMETRY_RTOL: f64 = 1e-12;
 
+/// `"{prefix}.{name}"`, or `name` alone when the prefix is empty: the name of a field
+/// of the table at `prefix`.
+pub fn join(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() {
+        name.to_string()
+    } else {
+        format!("{prefix}.{name}")
+    }
+}
+
 /// `v` is finite (not NaN, not ±∞).
 pub fn finite(field: &str, v: f64) -> Result<()> {
     if v.is_finite() {
@@ -36,6 +46,47 @@ pub fn nonnegative(field: &str, v: f64) -> Result<()> {
     } else {
         Err(Error::config(field, v, "must be finite and >= 0"))
     }
+}
+
+/// `v` is a torque limit: finite and `> 0`, or `+∞` for none.
+pub fn torque_limit(field: &str, v: f64) -> Result<()> {
+    if v == f64::INFINITY {
+        Ok(())
+    } else {
+        positive(field, v)
+    }
+}
+
+/// `p` is a probability: finite and in `[0, 1]`.
+pub fn probability(field: &str, p: f64) -> Result<()> {
+    if p.is_finite() && (0.0..=1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(Error::config(field, p, "must be a probability in [0, 1]"))
+    }
+}
+
+/// Every value of `xs` is finite; the error names the index (`"times[3]"`).
+pub fn finite_each(field: &str, xs: &[f64]) -> Result<()> {
+    for (i, &v) in xs.iter().enumerate() {
+        finite(&format!("{field}[{i}]"), v)?;
+    }
+    Ok(())
+}
+
+/// `ts` is strictly increasing; the error names the first value that is not
+/// (`"times[3]"`).
+pub fn increasing(field: &str, ts: &[f64]) -> Result<()> {
+    for i in 1..ts.len() {
+        if ts[i] <= ts[i - 1] {
+            return Err(Error::config(
+                format!("{field}[{i}]"),
+                ts[i],
+                format!("must be > {field}[{}] = {}", i - 1, ts[i - 1]),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// `lo ≤ n ≤ hi` (an order, a number of joints, ...).

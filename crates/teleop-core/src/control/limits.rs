@@ -160,9 +160,7 @@ impl Limits {
         validate::positive("inertia", inertia)?;
         validate::positive("dt", dt)?;
         validate::nonnegative("stiffness", stiffness)?;
-        if torque_limit != f64::INFINITY {
-            validate::positive("torque_limit", torque_limit)?;
-        }
+        validate::torque_limit("torque_limit", torque_limit)?;
         Ok(Self {
             name,
             kind,

@@ -230,9 +230,7 @@ impl Master {
     /// `"ieaob_m.q[5]"`, `"delay_observer.tau0"`, `"vim.forgetting"`, `"smc.k_s"`, ...).
     pub fn new(settings: MasterSettings) -> Result<Self> {
         settings.gains.validate("gains")?;
-        if settings.torque_limit != f64::INFINITY {
-            validate::positive("torque_limit", settings.torque_limit)?;
-        }
+        validate::torque_limit("torque_limit", settings.torque_limit)?;
         settings.safety.validate("safety")?;
         let dt = settings.ieaob.dt;
         if settings.delay.dt != dt || settings.ieaob_v.dt != dt {

@@ -107,9 +107,7 @@ impl Slave {
     /// `"ieaob_s.q[5]"`, `"torque_limit"`, ...).
     pub fn new(settings: SlaveSettings) -> Result<Self> {
         settings.gains.validate("gains")?;
-        if settings.torque_limit != f64::INFINITY {
-            validate::positive("torque_limit", settings.torque_limit)?;
-        }
+        validate::torque_limit("torque_limit", settings.torque_limit)?;
         settings.safety.validate("safety")?;
         let dt = settings.ieaob.dt;
         let model = PhantomJoint1::new(settings.m_min).map_err(|e| e.prefixed("ieaob_s"))?;

@@ -5,32 +5,14 @@
 
 use super::{Channel, Delay, DelayKind, Device, FaultKind, Intent, IntentKind, Loss};
 use crate::estimation::delay_observer::DelayObserverSettings;
-use crate::{validate, Error, Result};
-
-fn join(at: &str, name: &str) -> String {
-    format!("{at}.{name}")
-}
-
-fn finite_list(field: &str, xs: &[f64]) -> Result<()> {
-    for (i, &v) in xs.iter().enumerate() {
-        validate::finite(&format!("{field}[{i}]"), v)?;
-    }
-    Ok(())
-}
+use crate::validate::{self, join, probability};
+use crate::{Error, Result};
 
 fn nonnegative_list(field: &str, xs: &[f64]) -> Result<()> {
     for (i, &v) in xs.iter().enumerate() {
         validate::nonnegative(&format!("{field}[{i}]"), v)?;
     }
     Ok(())
-}
-
-fn probability(field: &str, v: f64) -> Result<()> {
-    if (0.0..=1.0).contains(&v) {
-        Ok(())
-    } else {
-        Err(Error::config(field, v, "must be a probability in [0, 1]"))
-    }
 }
 
 /// Non-empty, strictly increasing, and starting at `first` unless `None` (`ts` finite).
@@ -47,16 +29,7 @@ fn times(field: &str, ts: &[f64], first: Option<f64>) -> Result<()> {
             ));
         }
     }
-    for i in 1..ts.len() {
-        if ts[i] <= ts[i - 1] {
-            return Err(Error::config(
-                format!("{field}[{i}]"),
-                ts[i],
-                format!("must be > {field}[{}] = {}", i - 1, ts[i - 1]),
-            ));
-        }
-    }
-    Ok(())
+    validate::increasing(field, ts)
 }
 
 fn same_length(field: &str, n: usize, other: &str, m: usize) -> Result<()> {
@@ -110,8 +83,8 @@ impl Device {
 impl Intent {
     /// Every setting of every kind, and the structure of the kind in use.
     pub(super) fn check(&self, at: &str) -> Result<()> {
-        finite_list(&join(at, "times"), &self.times)?;
-        finite_list(&join(at, "positions"), &self.positions)?;
+        validate::finite_each(&join(at, "times"), &self.times)?;
+        validate::finite_each(&join(at, "positions"), &self.positions)?;
         validate::finite(&join(at, "amplitude"), self.amplitude)?;
         validate::positive(&join(at, "period"), self.period)?;
         validate::finite(&join(at, "phase"), self.phase)?;
@@ -150,7 +123,7 @@ impl Delay {
                 format!("must be <= high = {}", self.high),
             ));
         }
-        finite_list(&join(at, "times"), &self.times)?;
+        validate::finite_each(&join(at, "times"), &self.times)?;
         nonnegative_list(&join(at, "delays"), &self.delays)?;
         validate::nonnegative(&join(at, "sigma"), self.sigma)?;
         nonnegative_list(&join(at, "trace"), &self.trace)?;

@@ -30,7 +30,8 @@
 //! (they are stale). Nothing allocates per tick.
 
 use crate::sim::rng::Rng;
-use crate::{validate, Error, Result};
+use crate::validate::{self, join, probability};
+use crate::{Error, Result};
 
 pub use crate::control::packet::Sequenced;
 
@@ -126,24 +127,6 @@ pub struct ChannelSettings {
 
 /// Largest ring a channel may allocate (`⌈max_delay/dt⌉ + 2` slots).
 pub const MAX_RING_SLOTS: usize = 1 << 24;
-
-/// `"{prefix}.{name}"`, or `name` alone when the prefix is empty.
-pub(crate) fn join(prefix: &str, name: &str) -> String {
-    if prefix.is_empty() {
-        name.to_string()
-    } else {
-        format!("{prefix}.{name}")
-    }
-}
-
-/// `p` is a probability: finite and in `[0, 1]`.
-pub(crate) fn probability(field: &str, p: f64) -> Result<()> {
-    if p.is_finite() && (0.0..=1.0).contains(&p) {
-        Ok(())
-    } else {
-        Err(Error::config(field, p, "must be a probability in [0, 1]"))
-    }
-}
 
 /// `low ≤ high`, both already known finite; the error names `low`.
 fn ordered(prefix: &str, low: f64, high: f64) -> Result<()> {

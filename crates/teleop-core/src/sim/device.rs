@@ -11,9 +11,9 @@
 //! re-evaluated at the start of every substep, so a stiff wall or an operator impedance
 //! is integrated at the fine step. Nothing allocates.
 
-use crate::sim::channel::join;
 use crate::sim::rng::Rng;
-use crate::{validate, Error, Result};
+use crate::validate::{self, join};
+use crate::{Error, Result};
 
 /// Physical and sensing settings of one simulated joint.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -5,8 +5,8 @@
 //! towards an intended motion ([`Intent`]); the wall is a unilateral spring–damper that
 //! pushes the slave back when it goes past `position` and never pulls it.
 
-use crate::sim::channel::join;
-use crate::{validate, Error, Result};
+use crate::validate::{self, join};
+use crate::{Error, Result};
 
 /// The motion the operator intends, rad, as a function of time.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,10 +47,7 @@ fn finite_list(field: &str, values: &[f64]) -> Result<()> {
     if values.is_empty() {
         return Err(Error::config(field, "0 values", "must not be empty"));
     }
-    for (i, &v) in values.iter().enumerate() {
-        validate::finite(&format!("{field}[{i}]"), v)?;
-    }
-    Ok(())
+    validate::finite_each(field, values)
 }
 
 impl Intent {
@@ -148,15 +145,7 @@ impl Intent {
                         format!("must have as many values as {tf} ({})", times.len()),
                     ));
                 }
-                for i in 1..times.len() {
-                    if times[i] <= times[i - 1] {
-                        return Err(Error::config(
-                            format!("{tf}[{i}]"),
-                            times[i],
-                            format!("must be > {tf}[{}] = {}", i - 1, times[i - 1]),
-                        ));
-                    }
-                }
+                validate::increasing(&tf, times)?;
                 finite_list(&join(prefix, "positions"), positions)
             }
             Intent::Trace { dt, positions } => {

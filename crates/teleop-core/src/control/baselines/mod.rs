@@ -116,9 +116,7 @@ impl Common {
             ("master_torque_limit", self.master_torque_limit),
             ("slave_torque_limit", self.slave_torque_limit),
         ] {
-            if v != f64::INFINITY {
-                validate::positive(&format!("{prefix}.{name}"), v)?;
-            }
+            validate::torque_limit(&format!("{prefix}.{name}"), v)?;
         }
         Ok(())
     }
