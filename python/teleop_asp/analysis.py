@@ -144,16 +144,11 @@ def energy_audit(
 
     Parameters
     ----------
-    controllers : sequence of str or None, optional
-        Default: those of :data:`teleop_asp.tuning.SPACES`.
-    seeds : iterable of int or None, optional
-        Default: the held-out seeds (:data:`teleop_asp.benchmark.HELD_OUT`).
-    base : Scenario or None, optional
-        The plant, world and network (default ``scenarios.paper_tuned()``).
+    controllers, seeds, base, threads
+        As :func:`teleop_asp.pareto.pareto` (by default every controller, the held-out
+        seeds, ``paper_tuned``'s plant, world and network).
     plants : sequence of str, optional
         Keys of :data:`PLANTS`.
-    threads : int or None, optional
-        Worker threads of the core.
 
     Returns
     -------

@@ -208,6 +208,7 @@ class Comparison:
         Returns
         -------
         Path
+            ``path``, written.
 
         Raises
         ------
@@ -333,9 +334,7 @@ def stiffness_sweep(
         Show ``done/total`` sweep points on standard error (a bar on a terminal, whole
         lines elsewhere).
     executor : object or None, optional
-        Run the seeds on it (:func:`teleop_asp.monte_carlo`'s ``executor``: a
-        ``concurrent.futures`` executor or a ``dask.distributed.Client``); the results are
-        those of a local run.
+        As :func:`compare`'s.
 
     Returns
     -------

@@ -86,6 +86,7 @@ def load_scenario(name_or_path: str, seed: int | None = None) -> Scenario:
     Returns
     -------
     Scenario
+        Validated, with ``seed`` when given.
 
     Raises
     ------

@@ -1039,6 +1039,7 @@ class Scenario:
         Returns
         -------
         Scenario
+            Validated; every setting ``d`` leaves out at its default.
 
         Raises
         ------
@@ -1079,6 +1080,7 @@ class Scenario:
         Returns
         -------
         Scenario
+            Validated; the text's settings, every other at its default.
 
         Raises
         ------
@@ -1119,6 +1121,7 @@ class Scenario:
         Returns
         -------
         Scenario
+            Validated, as :meth:`from_toml` reads the file's text.
 
         Raises
         ------

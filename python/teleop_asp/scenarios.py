@@ -84,6 +84,7 @@ def paper(seed: int = 0) -> Scenario:
     Returns
     -------
     Scenario
+        A new object on every call, named ``"paper"``.
     """
     return _preset("paper", seed)
 
@@ -97,11 +98,12 @@ def paper_tuned(seed: int = 0) -> Scenario:
     Parameters
     ----------
     seed : int, optional
-        Seed of the channels and the noise.
+        As :func:`paper`'s.
 
     Returns
     -------
     Scenario
+        A new object on every call, named ``"paper_tuned"``; the default of ``Scenario()``.
     """
     return _preset("paper_tuned", seed)
 
@@ -122,6 +124,7 @@ def tuned(controller: str, seed: int = 0) -> Scenario:
     Returns
     -------
     Scenario
+        A new object on every call, named ``"tuned_<controller>"``.
 
     Raises
     ------
@@ -176,6 +179,7 @@ def get(name: str, seed: int = 0) -> Scenario:
     Returns
     -------
     Scenario
+        A new object on every call (the registry's factory called with ``seed``).
 
     Raises
     ------

@@ -70,11 +70,12 @@ def default_scenario(seed: int = 0) -> Scenario:
     Parameters
     ----------
     seed : int, optional
-        Seed of the channels and the noise.
+        As :func:`teleop_asp.scenarios.paper_tuned`'s.
 
     Returns
     -------
     Scenario
+        A new object on every call.
     """
     return scenarios.paper_tuned(seed).replace(
         name="paper_tuned_soak", **{"operator.intent": dataclasses.replace(SOAK_INTENT)}
