@@ -393,19 +393,47 @@ impl NetworkDisturbanceObserver {
     }
 }
 
-/// `(J_f, p_scale)`: the law's inertia and the factor on `K_p e + K_v ė`, after
-/// validating `settings` (prefix `"cdob"`) and `common` (prefix `"common"`).
-fn scales(settings: &CdobSettings, common: &Common) -> Result<(f64, f64)> {
-    settings.validate("cdob")?;
-    common.validate("common")?;
-    // [inferred] One inertia for both sides' force channel: the same acceleration asked of
-    // both for the same torque (each side's own J_n would make the 20 %-low slave drift).
-    let j_f = settings.j_f.unwrap_or(common.master_inertia);
-    let p_scale = match settings.gain_dimension {
-        GainDimension::Acceleration => 1.0,
-        GainDimension::Torque => 1.0 / j_f,
-    };
-    Ok((j_f, p_scale))
+/// The four-channel law's two modes as both halves compute them: the position channel
+/// `C_p` and the force channel, each an acceleration.
+#[derive(Debug, Clone, Copy)]
+struct FourChannel {
+    gains: Gains,
+    /// The force channel's inertia `J_f`.
+    j_f: f64,
+    /// The factor on `K_p e + K_v ė` ([`GainDimension`]).
+    p_scale: f64,
+}
+
+impl FourChannel {
+    /// The law of `settings` with `common`'s gains, after validating `settings` (prefix
+    /// `"cdob"`) and `common` (prefix `"common"`).
+    fn new(settings: &CdobSettings, common: &Common) -> Result<Self> {
+        settings.validate("cdob")?;
+        common.validate("common")?;
+        // [inferred] One inertia for both sides' force channel: the same acceleration asked
+        // of both for the same torque (each side's own J_n would make the 20 %-low slave
+        // drift).
+        let j_f = settings.j_f.unwrap_or(common.master_inertia);
+        let p_scale = match settings.gain_dimension {
+            GainDimension::Acceleration => 1.0,
+            GainDimension::Torque => 1.0 / j_f,
+        };
+        Ok(Self {
+            gains: common.gains,
+            j_f,
+            p_scale,
+        })
+    }
+
+    /// The position channel on the error `e` and its rate `ė`: `p_scale (K_p e + K_v ė)`.
+    fn position(&self, e: f64, e_dot: f64) -> f64 {
+        self.p_scale * (self.gains.k_p * e + self.gains.k_v * e_dot)
+    }
+
+    /// The force channel on the sum of the reaction torques `t`: `K_f t / J_f`.
+    fn force(&self, t: f64) -> f64 {
+        self.gains.k_f * t / self.j_f
+    }
 }
 
 /// The master of A2: the master half of the four-channel law, with the CDOB.
@@ -415,9 +443,7 @@ fn scales(settings: &CdobSettings, common: &Common) -> Result<(f64, f64)> {
 #[derive(Debug, Clone)]
 pub struct CdobMaster {
     link: LinkEnd<MasterSide>,
-    gains: Gains,
-    j_f: f64,
-    p_scale: f64,
+    law: FourChannel,
     cdob_on: bool,
     joint: AccelerationJoint,
     cdob: NetworkDisturbanceObserver,
@@ -426,11 +452,8 @@ pub struct CdobMaster {
 impl CdobMaster {
     /// Build a master; errors name `"cdob.g_d"`, ..., `"common.dt"`, ....
     pub fn new(settings: &CdobSettings, common: &Common) -> Result<Self> {
-        let (j_f, p_scale) = scales(settings, common)?;
         Ok(Self {
-            gains: common.gains,
-            j_f,
-            p_scale,
+            law: FourChannel::new(settings, common)?,
             cdob_on: settings.cdob,
             link: LinkEnd::new(common.dt, MasterOutputs::nan()),
             joint: AccelerationJoint::new(settings, &common.master(), common.dt)?,
@@ -456,7 +479,6 @@ impl Controller<MasterSide> for CdobMaster {
     /// state). The torque to apply, within the limit, and the packet to send.
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, false);
-        let g = self.gains;
         let (q, v, dis, reac) = self.joint.observe(y);
         // The master's reaction torque is −T_h (M q̈ = T_m + T_h − T_f = τ − τ_reac − T_f).
         let t_h = -reac;
@@ -474,15 +496,15 @@ impl Controller<MasterSide> for CdobMaster {
         };
         // Differential mode, C_p on the compensated slave state (p_scale: [inferred] gain
         // dimension).
-        let acc_p = self.p_scale * (g.k_p * (q - q_s) + g.k_v * (v - v_s));
+        let acc_p = self.law.position(q - q_s, v - v_s);
         // Common mode: the sum of the reaction torques, −T̂_h + T̂_e, driven to zero.
-        let acc_f = g.k_f * (t_h - t_e_rx) / self.j_f;
+        let acc_f = self.law.force(t_h - t_e_rx);
         // Quarry matrix ½[1 1; 1 −1] [inferred split]: the master takes half of each mode,
         // the differential one negated.
         let acc_ref = 0.5 * (acc_f - acc_p);
         // [inferred] The virtual slave runs the slave's half on its own state with the
         // master's current one: the undelayed model response (no environment model).
-        let acc_p_v = self.p_scale * (g.k_p * (q - q_v) + g.k_v * (v - v_v));
+        let acc_p_v = self.law.position(q - q_v, v - v_v);
         self.cdob.drive(0.5 * (acc_f + acc_p_v));
         let torque = self.joint.command(acc_ref, dis)?;
         self.link.out = MasterOutputs {
@@ -492,7 +514,7 @@ impl Controller<MasterSide> for CdobMaster {
             t_e_recv: t_e_rx,
             // ẍ_m,ref = ½ K_f/J_f (T̂_h − T_fb): the torque the operator is held against,
             // comparable with A1's.
-            t_fb: t_e_rx + self.j_f * acc_p / g.k_f,
+            t_fb: t_e_rx + self.law.j_f * acc_p / self.law.gains.k_f,
             torque,
             ..MasterOutputs::nan()
         };
@@ -511,9 +533,7 @@ impl Controller<MasterSide> for CdobMaster {
 #[derive(Debug, Clone)]
 pub struct CdobSlave {
     link: LinkEnd<SlaveSide>,
-    gains: Gains,
-    j_f: f64,
-    p_scale: f64,
+    law: FourChannel,
     joint: AccelerationJoint,
     impulse: f64,
 }
@@ -521,11 +541,8 @@ pub struct CdobSlave {
 impl CdobSlave {
     /// Build a slave; errors name `"cdob.g_d"`, ..., `"common.dt"`, ....
     pub fn new(settings: &CdobSettings, common: &Common) -> Result<Self> {
-        let (j_f, p_scale) = scales(settings, common)?;
         Ok(Self {
-            gains: common.gains,
-            j_f,
-            p_scale,
+            law: FourChannel::new(settings, common)?,
             link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             joint: AccelerationJoint::new(settings, &common.slave(), common.dt)?,
             impulse: 0.0,
@@ -552,7 +569,6 @@ impl Controller<SlaveSide> for CdobSlave {
             ok
         });
         self.link.receive(packet, false);
-        let g = self.gains;
         let (q, v, dis, t_e) = self.joint.observe(y);
         // [inferred] Before the first master sample: hold the position, no operator torque.
         let (q_ref, v_ref, t_h_rx) = self
@@ -561,8 +577,8 @@ impl Controller<SlaveSide> for CdobSlave {
             .map_or((q, 0.0, 0.0), |p| (p.q, p.qd, p.aux[0]));
         // The slave's half of both modes: +½ C_p on the delayed master state, +½ of the
         // force channel with its own T̂_e.
-        let acc_p = self.p_scale * (g.k_p * (q_ref - q) + g.k_v * (v_ref - v));
-        let acc_f = g.k_f * (t_h_rx - t_e) / self.j_f;
+        let acc_p = self.law.position(q_ref - q, v_ref - v);
+        let acc_f = self.law.force(t_h_rx - t_e);
         let acc_ref = 0.5 * (acc_f + acc_p);
         let torque = self.joint.command(acc_ref, dis)?;
         self.link.out = SlaveOutputs {
