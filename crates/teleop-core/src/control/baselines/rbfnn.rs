@@ -41,12 +41,13 @@
 //! position, filtered error, network output (weights before this tick's update) and
 //! weight norm (after it). Nothing allocates per tick.
 
-use crate::control::baselines::Common;
+use crate::control::baselines::{Common, SideModel};
 use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
 use crate::control::{clamp_torque, friction};
+use crate::estimation::ieaob::Side;
 use crate::{validate, Error, Result};
 
 /// Inputs of the network: `z = [e, ė, q_d, q̇_d, q̈_d]`.
@@ -406,6 +407,89 @@ impl LewisLaw {
     }
 }
 
+/// One side's joint under A3's law: the velocity filter, the external-torque observer on
+/// the side's model, the law under the side's torque limit, and what they last gave.
+#[derive(Debug, Clone)]
+struct LewisJoint {
+    side: Side,
+    torque_limit: f64,
+    law: LewisLaw,
+    vel: DirtyDerivative,
+    dob: ExternalTorqueObserver,
+    primed: bool,
+    /// `q̂`, held while readings are missing.
+    q: f64,
+    /// `q̂̇`, held likewise.
+    qd: f64,
+    /// The external torque: `T̂_h` at the master, `T̂_e` at the slave (the observer's `d̂`
+    /// with the side's sign, DESIGN §2), held likewise.
+    t_ext: f64,
+    /// The torque of the last tick.
+    torque: f64,
+    terms: LawTerms,
+}
+
+impl LewisJoint {
+    /// The joint of `side`, its model `model`, at the tick `dt`, nothing read yet. Assumes
+    /// `settings` valid.
+    fn new(settings: &RbfnnSettings, side: Side, model: &SideModel, dt: f64) -> Self {
+        Self {
+            side,
+            torque_limit: model.torque_limit,
+            law: LewisLaw::new(settings, dt),
+            vel: DirtyDerivative::new(settings.velocity_cutoff, dt),
+            dob: ExternalTorqueObserver::new(
+                settings.observer_cutoff,
+                model.inertia,
+                model.vv,
+                model.vc,
+                settings.friction_eps,
+                dt,
+            ),
+            primed: false,
+            q: 0.0,
+            qd: 0.0,
+            t_ext: 0.0,
+            torque: 0.0,
+            terms: LawTerms::nan(),
+        }
+    }
+
+    /// Take the reading `y` (a missing one holds the estimates); whether it is the first
+    /// one taken.
+    fn read(&mut self, y: f64) -> bool {
+        if !crate::control::filters::plausible_reading(y) {
+            return false;
+        }
+        let first = !self.primed;
+        if first {
+            self.vel.reset(y);
+            self.primed = true;
+        }
+        self.q = y;
+        self.qd = self.vel.update(y);
+        // The torque of the previous tick produced this tick's velocity.
+        let d = self.dob.update(self.qd, self.torque);
+        self.t_ext = match self.side {
+            Side::Master => d,
+            Side::Slave => -d,
+        };
+        first
+    }
+
+    /// The law's torque towards `(q_d, q̇_d, q̈_d)`, within the limit; `what` is the error
+    /// when it is not finite.
+    fn apply(&mut self, q_d: f64, qd_d: f64, qdd_d: f64, what: &'static str) -> Result<f64> {
+        let terms = self.law.step(self.q, self.qd, q_d, qd_d, qdd_d);
+        if !terms.raw.is_finite() {
+            return Err(Error::numerical(what));
+        }
+        self.torque = clamp_torque(terms.raw, self.torque_limit);
+        self.terms = terms;
+        Ok(self.torque)
+    }
+}
+
 /// The master side of A3: force reflection through an admittance reference tracked by the
 /// law (see the [module documentation](self)).
 #[derive(Debug, Clone)]
@@ -414,18 +498,9 @@ pub struct RbfnnMaster {
     k_f: f64,
     m_a: f64,
     b_a: f64,
-    torque_limit: f64,
-    law: LewisLaw,
-    vel: DirtyDerivative,
-    dob: ExternalTorqueObserver,
-    primed: bool,
-    q: f64,
-    qd: f64,
-    t_h: f64,
+    joint: LewisJoint,
     q_d: f64,
     qd_d: f64,
-    torque: f64,
-    terms: LawTerms,
 }
 
 impl RbfnnMaster {
@@ -435,37 +510,20 @@ impl RbfnnMaster {
     pub fn new(settings: &RbfnnSettings, common: &Common) -> Result<Self> {
         settings.validate("rbfnn")?;
         common.validate("common")?;
-        let dt = common.dt;
         Ok(Self {
-            link: LinkEnd::new(dt, MasterOutputs::nan()),
+            link: LinkEnd::new(common.dt, MasterOutputs::nan()),
             k_f: common.gains.k_f,
             m_a: common.master_inertia,
             b_a: settings.admittance_damping,
-            torque_limit: common.master_torque_limit,
-            law: LewisLaw::new(settings, dt),
-            vel: DirtyDerivative::new(settings.velocity_cutoff, dt),
-            dob: ExternalTorqueObserver::new(
-                settings.observer_cutoff,
-                common.master_inertia,
-                common.master_vv,
-                common.master_vc,
-                settings.friction_eps,
-                dt,
-            ),
-            primed: false,
-            q: 0.0,
-            qd: 0.0,
-            t_h: 0.0,
+            joint: LewisJoint::new(settings, Side::Master, &common.master(), common.dt),
             q_d: 0.0,
             qd_d: 0.0,
-            torque: 0.0,
-            terms: LawTerms::nan(),
         })
     }
 
     /// This tick's law terms (NaN before the first tick).
     pub fn terms(&self) -> &LawTerms {
-        &self.terms
+        &self.joint.terms
     }
 
     /// The admittance reference `(q_d, q̇_d)` after this tick.
@@ -475,7 +533,7 @@ impl RbfnnMaster {
 
     /// The law and its weights.
     pub fn law(&self) -> &LewisLaw {
-        &self.law
+        &self.joint.law
     }
 }
 
@@ -486,43 +544,41 @@ impl Controller<MasterSide> for RbfnnMaster {
     /// A packet holding a non-finite value is refused before anything changes.
     fn step(&mut self, y: f64, packet: Option<&FeedbackPacket>) -> Result<(f64, ForwardPacket)> {
         self.link.receive(packet, false);
-        if crate::control::filters::plausible_reading(y) {
-            if !self.primed {
-                // The admittance starts where the master is.
-                self.vel.reset(y);
-                self.q_d = y;
-                self.qd_d = 0.0;
-                self.primed = true;
-            }
-            self.q = y;
-            self.qd = self.vel.update(y);
-            // The torque of the previous tick produced this tick's velocity.
-            self.t_h = self.dob.update(self.qd, self.torque);
+        if self.joint.read(y) {
+            // The admittance starts where the master is.
+            self.q_d = y;
+            self.qd_d = 0.0;
         }
+        let (q, qd, t_h) = (self.joint.q, self.joint.qd, self.joint.t_ext);
         let t_e_recv = self.link.held.map_or(0.0, |p| p.t_e);
         // The admittance M q̈_d = T̂_h − K_f T̂_e,recv − B_a q̇_d [inferred], semi-implicit
         // Euler; its q̈_d is exact, not differenced.
-        let qdd_d = (self.t_h - self.k_f * t_e_recv - self.b_a * self.qd_d) / self.m_a;
+        let qdd_d = (t_h - self.k_f * t_e_recv - self.b_a * self.qd_d) / self.m_a;
         self.qd_d += self.link.dt * qdd_d;
         self.q_d += self.link.dt * self.qd_d;
-        let terms = self.law.step(self.q, self.qd, self.q_d, self.qd_d, qdd_d);
-        if !terms.raw.is_finite() {
-            return Err(Error::numerical("rbfnn master torque is not finite"));
-        }
-        let torque = clamp_torque(terms.raw, self.torque_limit);
-        self.torque = torque;
-        self.terms = terms;
+        let torque = self.joint.apply(
+            self.q_d,
+            self.qd_d,
+            qdd_d,
+            "rbfnn master torque is not finite",
+        )?;
         self.link.out = MasterOutputs {
-            q_hat: self.q,
-            qd_hat: self.qd,
-            t_h_hat: self.t_h,
+            q_hat: q,
+            qd_hat: qd,
+            t_h_hat: t_h,
             t_e_recv,
             t_fb: t_e_recv,
             torque,
             ..MasterOutputs::nan()
         };
-        let aux = [self.q_d, terms.r, terms.network, self.law.weight_norm()];
-        Ok((torque, self.link.send_forward(self.q, self.qd, aux)))
+        let terms = &self.joint.terms;
+        let aux = [
+            self.q_d,
+            terms.r,
+            terms.network,
+            self.joint.law.weight_norm(),
+        ];
+        Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
     fn link(&self) -> &LinkEnd<MasterSide> {
@@ -534,19 +590,10 @@ impl Controller<MasterSide> for RbfnnMaster {
 #[derive(Debug, Clone)]
 pub struct RbfnnSlave {
     link: LinkEnd<SlaveSide>,
-    torque_limit: f64,
-    law: LewisLaw,
-    vel: DirtyDerivative,
+    joint: LewisJoint,
     ref_v: DirtyDerivative,
     ref_a: DirtyDerivative,
-    dob: ExternalTorqueObserver,
-    primed: bool,
-    q: f64,
-    qd: f64,
-    t_e: f64,
-    torque: f64,
     impulse: f64,
-    terms: LawTerms,
 }
 
 impl RbfnnSlave {
@@ -559,37 +606,21 @@ impl RbfnnSlave {
         let dt = common.dt;
         Ok(Self {
             link: LinkEnd::new(dt, SlaveOutputs::nan()),
-            torque_limit: common.slave_torque_limit,
-            law: LewisLaw::new(settings, dt),
-            vel: DirtyDerivative::new(settings.velocity_cutoff, dt),
+            joint: LewisJoint::new(settings, Side::Slave, &common.slave(), dt),
             ref_v: DirtyDerivative::new(settings.reference_cutoff, dt),
             ref_a: DirtyDerivative::new(settings.reference_cutoff, dt),
-            dob: ExternalTorqueObserver::new(
-                settings.observer_cutoff,
-                common.slave_inertia,
-                common.slave_vv,
-                common.slave_vc,
-                settings.friction_eps,
-                dt,
-            ),
-            primed: false,
-            q: 0.0,
-            qd: 0.0,
-            t_e: 0.0,
-            torque: 0.0,
             impulse: 0.0,
-            terms: LawTerms::nan(),
         })
     }
 
     /// This tick's law terms (NaN before the first tick).
     pub fn terms(&self) -> &LawTerms {
-        &self.terms
+        &self.joint.terms
     }
 
     /// The law and its weights.
     pub fn law(&self) -> &LewisLaw {
-        &self.law
+        &self.joint.law
     }
 }
 
@@ -610,18 +641,10 @@ impl Controller<SlaveSide> for RbfnnSlave {
                 self.ref_a.reset(0.0);
             }
         }
-        if crate::control::filters::plausible_reading(y) {
-            if !self.primed {
-                self.vel.reset(y);
-                self.primed = true;
-            }
-            self.q = y;
-            self.qd = self.vel.update(y);
-            // d = −T_e on the slave (DESIGN §2).
-            self.t_e = -self.dob.update(self.qd, self.torque);
-        }
+        self.joint.read(y);
+        let (q, qd, t_e) = (self.joint.q, self.joint.qd, self.joint.t_ext);
         let (q_d, qd_d, qdd_d) = match *self.link.held {
-            None => (self.q, 0.0, 0.0),
+            None => (q, 0.0, 0.0),
             Some(p) => {
                 // q_d = q̂_m(t − t1), held between packets; its derivatives by filtered
                 // differences [inferred].
@@ -630,28 +653,24 @@ impl Controller<SlaveSide> for RbfnnSlave {
                 (p.q, qd_d, qdd_d)
             }
         };
-        let terms = self.law.step(self.q, self.qd, q_d, qd_d, qdd_d);
-        if !terms.raw.is_finite() {
-            return Err(Error::numerical("rbfnn slave torque is not finite"));
-        }
-        let torque = clamp_torque(terms.raw, self.torque_limit);
-        self.torque = torque;
-        self.terms = terms;
+        let torque = self
+            .joint
+            .apply(q_d, qd_d, qdd_d, "rbfnn slave torque is not finite")?;
         let reference = self.link.held.map(|_| (q_d, qd_d));
         self.link.out = SlaveOutputs {
-            q_hat: self.q,
-            qd_hat: self.qd,
-            t_e_hat: self.t_e,
+            q_hat: q,
+            qd_hat: qd,
+            t_e_hat: t_e,
             q_ref: reference.map_or(f64::NAN, |r| r.0),
             qd_ref: reference.map_or(f64::NAN, |r| r.1),
             torque,
             ..SlaveOutputs::nan()
         };
-        let aux = [q_d, terms.r, terms.network, self.law.weight_norm()];
-        let state = (self.q, self.qd, self.t_e);
+        let terms = &self.joint.terms;
+        let aux = [q_d, terms.r, terms.network, self.joint.law.weight_norm()];
         let out = self
             .link
-            .send_feedback(state, torque, &mut self.impulse, aux);
+            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
         Ok((torque, out))
     }
 
