@@ -87,7 +87,7 @@ impl<S: Side> LinkEnd<S> {
 
 impl LinkEnd<MasterSide> {
     /// A master's packet of this tick, `(q, q̇)` and `aux`, numbered and stamped with the
-    /// tick, which is then done.
+    /// tick, which is then done; the link up (A1 sets its watchdog's).
     pub fn send_forward(&mut self, q: f64, qd: f64, aux: [f64; AUX]) -> ForwardPacket {
         let p = ForwardPacket {
             seq: self.tick,
@@ -106,7 +106,7 @@ impl LinkEnd<SlaveSide> {
     /// A slave's packet of this tick: `(q, q̇)`, `t_e`, the `torque` applied, `impulse`
     /// (`∫T_s dt` before this tick, which then takes `torque·dt` more), `aux`, and the
     /// echo of the master packet held; numbered and stamped with the tick, which is then
-    /// done.
+    /// done; the link up (A1 sets its watchdog's).
     pub fn send_feedback(
         &mut self,
         (q, qd, t_e): (f64, f64, f64),

@@ -429,16 +429,9 @@ impl Controller<MasterSide> for Master {
             safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
             vim: *self.vim.outputs(),
         };
-        let out = ForwardPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            aux: [0.0; AUX],
-            link_up: self.sup.watchdog.link_up(),
-        };
-        self.link.tick += 1;
-        Ok((torque, out))
+        let out = self.link.send_forward(q, qd, [0.0; AUX]);
+        let link_up = self.sup.watchdog.link_up();
+        Ok((torque, ForwardPacket { link_up, ..out }))
     }
 
     fn link(&self) -> &LinkEnd<MasterSide> {

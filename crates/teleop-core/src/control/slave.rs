@@ -17,7 +17,7 @@ use nalgebra::Vector1;
 
 use crate::control::link::{Controller, LinkEnd, SlaveSide};
 use crate::control::master::propagate_recovering;
-use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, AUX};
+use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::{clamp_torque, friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
@@ -216,25 +216,11 @@ impl Controller<SlaveSide> for Slave {
             torque,
             safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
         };
-        let out = FeedbackPacket {
-            seq: self.link.tick,
-            sent: self.link.sent(),
-            q,
-            qd,
-            t_e,
-            torque,
-            impulse: self.impulse,
-            echo: self.link.held.map(|p| Echo {
-                seq: p.seq,
-                sent: p.sent,
-                q: p.q,
-            }),
-            aux: [0.0; AUX],
-            link_up: self.sup.watchdog.link_up(),
-        };
-        self.impulse += torque * self.link.dt;
-        self.link.tick += 1;
-        Ok((torque, out))
+        let out = self
+            .link
+            .send_feedback((q, qd, t_e), torque, &mut self.impulse, [0.0; AUX]);
+        let link_up = self.sup.watchdog.link_up();
+        Ok((torque, FeedbackPacket { link_up, ..out }))
     }
 
     fn link(&self) -> &LinkEnd<SlaveSide> {
