@@ -447,11 +447,7 @@ pub fn soak_with(
     }
 
     let fault = sys.fault().cloned();
-    let mut counters = sys.counters();
-    counters.push((
-        "fault_tick",
-        fault.as_ref().map_or(-1.0, |(k, _)| *k as f64),
-    ));
+    let counters = sys.counters();
     Ok(SoakReport {
         ticks,
         every,

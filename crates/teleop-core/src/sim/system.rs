@@ -601,7 +601,8 @@ impl System {
         &self.master
     }
 
-    /// The counters so far (the observers' for A1 only).
+    /// The counters so far (the observers' for A1 only), last `fault_tick`: the tick of
+    /// the [`System::fault`], `-1` for none.
     pub fn counters(&self) -> Vec<(&'static str, f64)> {
         let mut out = vec![("ticks", self.k as f64)];
         if let (Some(m), Some(sl)) = (self.master.a1(), self.slave.a1()) {
@@ -690,6 +691,10 @@ impl System {
             ("feedback_stale", self.feedback.stale() as f64),
             ("feedback_outage_lost", self.feedback.outage_lost() as f64),
             ("feedback_corrupted", self.feedback.corrupted() as f64),
+            (
+                "fault_tick",
+                self.fault.as_ref().map_or(-1.0, |(k, _)| *k as f64),
+            ),
         ]);
         out
     }
@@ -891,17 +896,11 @@ pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) 
             c.push(values[i]);
         }
     }
-    let fault = sys.fault().cloned();
-    let mut counters = sys.counters();
-    counters.push((
-        "fault_tick",
-        fault.as_ref().map_or(-1.0, |(k, _)| *k as f64),
-    ));
     Ok(RunLog {
         names,
         columns,
-        counters,
-        fault,
+        counters: sys.counters(),
+        fault: sys.fault().cloned(),
         events,
     })
 }
