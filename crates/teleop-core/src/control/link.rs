@@ -54,6 +54,9 @@ pub struct LinkEnd<S: Side> {
     pub dt: f64,
     /// What the last tick computed, for logging.
     pub out: S::Outputs,
+    /// The torque impulse `Σ T·dt` of the ticks sent so far, which a slave's packets carry
+    /// ([`LinkEnd::send_feedback`]; 0 at a master).
+    pub impulse: f64,
 }
 
 impl<S: Side> LinkEnd<S> {
@@ -65,6 +68,7 @@ impl<S: Side> LinkEnd<S> {
             tick: 0,
             dt,
             out,
+            impulse: 0.0,
         }
     }
 
@@ -103,7 +107,7 @@ impl LinkEnd<MasterSide> {
 }
 
 impl LinkEnd<SlaveSide> {
-    /// A slave's packet of this tick: `(q, q̇)`, `t_e`, the `torque` applied, `impulse`
+    /// A slave's packet of this tick: `(q, q̇)`, `t_e`, the `torque` applied, the impulse
     /// (`∫T_s dt` before this tick, which then takes `torque·dt` more), `aux`, and the
     /// echo of the master packet held; numbered and stamped with the tick, which is then
     /// done; the link up (A1 sets its watchdog's).
@@ -111,7 +115,6 @@ impl LinkEnd<SlaveSide> {
         &mut self,
         (q, qd, t_e): (f64, f64, f64),
         torque: f64,
-        impulse: &mut f64,
         aux: [f64; AUX],
     ) -> FeedbackPacket {
         let p = FeedbackPacket {
@@ -121,7 +124,7 @@ impl LinkEnd<SlaveSide> {
             qd,
             t_e,
             torque,
-            impulse: *impulse,
+            impulse: self.impulse,
             echo: self.held.map(|h| Echo {
                 seq: h.seq,
                 sent: h.sent,
@@ -130,7 +133,7 @@ impl LinkEnd<SlaveSide> {
             aux,
             link_up: true,
         };
-        *impulse += torque * self.dt;
+        self.impulse += torque * self.dt;
         self.tick += 1;
         p
     }

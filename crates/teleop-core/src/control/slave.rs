@@ -96,7 +96,6 @@ pub struct Slave {
     gains: Gains,
     torque_limit: f64,
     ieaob: PhantomJoint1Ieaob,
-    impulse: f64,
     sup: Supervisor,
     hold: Option<f64>,
     entries_seen: u64,
@@ -118,7 +117,6 @@ impl Slave {
             torque_limit: settings.torque_limit,
             link: LinkEnd::new(dt, SlaveOutputs::default()),
             ieaob,
-            impulse: 0.0,
             sup: Supervisor::new(&settings.safety, dt),
             hold: None,
             entries_seen: 0,
@@ -216,9 +214,7 @@ impl Controller<SlaveSide> for Slave {
             torque,
             safe: self.sup.watchdog.state().map_or(0.0, |r| r.code()),
         };
-        let out = self
-            .link
-            .send_feedback((q, qd, t_e), torque, &mut self.impulse, [0.0; AUX]);
+        let out = self.link.send_feedback((q, qd, t_e), torque, [0.0; AUX]);
         let link_up = self.sup.watchdog.link_up();
         Ok((torque, FeedbackPacket { link_up, ..out }))
     }

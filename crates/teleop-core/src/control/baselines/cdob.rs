@@ -535,7 +535,6 @@ pub struct CdobSlave {
     link: LinkEnd<SlaveSide>,
     law: FourChannel,
     joint: AccelerationJoint,
-    impulse: f64,
 }
 
 impl CdobSlave {
@@ -545,7 +544,6 @@ impl CdobSlave {
             law: FourChannel::new(settings, common)?,
             link: LinkEnd::new(common.dt, SlaveOutputs::nan()),
             joint: AccelerationJoint::new(settings, &common.slave(), common.dt)?,
-            impulse: 0.0,
         })
     }
 
@@ -591,9 +589,7 @@ impl Controller<SlaveSide> for CdobSlave {
             ..SlaveOutputs::nan()
         };
         let aux = [acc_ref, dis, 0.0, 0.0];
-        let out = self
-            .link
-            .send_feedback((q, v, t_e), torque, &mut self.impulse, aux);
+        let out = self.link.send_feedback((q, v, t_e), torque, aux);
         Ok((torque, out))
     }
 

@@ -593,7 +593,6 @@ pub struct RbfnnSlave {
     joint: LewisJoint,
     ref_v: DirtyDerivative,
     ref_a: DirtyDerivative,
-    impulse: f64,
 }
 
 impl RbfnnSlave {
@@ -609,7 +608,6 @@ impl RbfnnSlave {
             joint: LewisJoint::new(settings, Side::Slave, &common.slave(), dt),
             ref_v: DirtyDerivative::new(settings.reference_cutoff, dt),
             ref_a: DirtyDerivative::new(settings.reference_cutoff, dt),
-            impulse: 0.0,
         })
     }
 
@@ -668,9 +666,7 @@ impl Controller<SlaveSide> for RbfnnSlave {
         };
         let terms = &self.joint.terms;
         let aux = [q_d, terms.r, terms.network, self.joint.law.weight_norm()];
-        let out = self
-            .link
-            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
+        let out = self.link.send_feedback((q, qd, t_e), torque, aux);
         Ok((torque, out))
     }
 

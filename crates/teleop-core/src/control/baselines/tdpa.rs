@@ -250,7 +250,6 @@ pub struct TdpaSlave {
     hold_q: f64,
     delta: f64,
     f_prev: f64,
-    impulse: f64,
 }
 
 impl TdpaSlave {
@@ -267,7 +266,6 @@ impl TdpaSlave {
             hold_q: f64::NAN,
             delta: 0.0,
             f_prev: 0.0,
-            impulse: 0.0,
         })
     }
 
@@ -323,9 +321,7 @@ impl Controller<SlaveSide> for TdpaSlave {
             ..SlaveOutputs::nan()
         };
         let aux = [self.port.e_in, self.port.e_out, self.port.e_pc, beta];
-        let pkt = self
-            .link
-            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
+        let pkt = self.link.send_feedback((q, qd, t_e), torque, aux);
         self.f_prev = t_e;
         Ok((torque, pkt))
     }

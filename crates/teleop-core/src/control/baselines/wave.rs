@@ -441,7 +441,6 @@ pub struct WaveSlave {
     k_v: f64,
     end: WaveEnd,
     q_sd: f64,
-    impulse: f64,
 }
 
 impl WaveSlave {
@@ -456,7 +455,6 @@ impl WaveSlave {
             k_v: common.gains.k_v,
             end,
             q_sd: f64::NAN,
-            impulse: 0.0,
         })
     }
 
@@ -490,9 +488,7 @@ impl Controller<SlaveSide> for WaveSlave {
             ..SlaveOutputs::nan()
         };
         let aux = [a[0], a[1], a[2], tau];
-        let pkt = self
-            .link
-            .send_feedback((q, qd, t_e), torque, &mut self.impulse, aux);
+        let pkt = self.link.send_feedback((q, qd, t_e), torque, aux);
         self.q_sd += self.link.dt * qd_sd;
         Ok((torque, pkt))
     }
