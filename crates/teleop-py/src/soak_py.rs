@@ -3,7 +3,7 @@
 
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
-use pyo3::types::{PyBool, PyDict, PyList};
+use pyo3::types::{IntoPyDict, PyBool, PyDict, PyList};
 use teleop_core::sim::soak::{soak_with, SoakReport, NAN_BY_DESIGN, OBSERVERS, PARAMS};
 
 use crate::errors::input_err;
@@ -119,11 +119,7 @@ fn report_to_py(py: Python<'_>, r: SoakReport) -> PyResult<Bound<'_, PyDict>> {
         samples.set_item(*name, col.into_pyarray(py))?;
     }
     d.set_item("samples", samples)?;
-    let counters = PyDict::new(py);
-    for (name, v) in r.counters {
-        counters.set_item(name, v)?;
-    }
-    d.set_item("counters", counters)?;
+    d.set_item("counters", r.counters.into_py_dict(py)?)?;
     d.set_item("fault", r.fault.map(|(_, e)| e.to_string()))?;
     Ok(d)
 }

@@ -3,7 +3,7 @@
 
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{IntoPyDict, PyDict};
 use teleop_core::control::any::{AnyMaster as CoreMaster, AnySlave as CoreSlave};
 use teleop_core::control::link::Controller;
 use teleop_core::control::master::MasterOutputs;
@@ -161,10 +161,7 @@ fn log_parts_to_py<'py>(
     for (name, col) in names.iter().zip(columns) {
         arrays.set_item(*name, col.into_pyarray(py))?;
     }
-    let c = PyDict::new(py);
-    for (name, v) in counters {
-        c.set_item(name, v)?;
-    }
+    let c = counters.into_py_dict(py)?;
     let ev: Vec<(u64, &'static str, &'static str)> =
         events.iter().map(|e| (e.tick, e.side, e.what)).collect();
     Ok((arrays, c, fault.map(|(_, e)| e.to_string()), ev))
@@ -511,9 +508,8 @@ impl FeedbackPacket {
 }
 
 fn master_outputs<'py>(py: Python<'py>, o: &MasterOutputs) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
     let v = &o.vim;
-    for (k, x) in [
+    [
         ("q_hat", o.q_hat),
         ("qd_hat", o.qd_hat),
         ("t_h_hat", o.t_h_hat),
@@ -540,15 +536,12 @@ fn master_outputs<'py>(py: Python<'py>, o: &MasterOutputs) -> PyResult<Bound<'py
         ("ke_hat", v.ke_hat),
         ("xc_hat", v.xc_hat),
         ("be_hat", v.be_hat),
-    ] {
-        d.set_item(k, x)?;
-    }
-    Ok(d)
+    ]
+    .into_py_dict(py)
 }
 
 fn slave_outputs<'py>(py: Python<'py>, o: &SlaveOutputs) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    for (k, x) in [
+    [
         ("q_hat", o.q_hat),
         ("qd_hat", o.qd_hat),
         ("t_e_hat", o.t_e_hat),
@@ -560,10 +553,8 @@ fn slave_outputs<'py>(py: Python<'py>, o: &SlaveOutputs) -> PyResult<Bound<'py, 
         ("qd_ref", o.qd_ref),
         ("torque", o.torque),
         ("safe", o.safe),
-    ] {
-        d.set_item(k, x)?;
-    }
-    Ok(d)
+    ]
+    .into_py_dict(py)
 }
 
 fn fill_safety(d: &Bound<'_, PyDict>, sup: &Supervisor) -> PyResult<()> {
