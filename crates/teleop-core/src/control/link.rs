@@ -1,7 +1,7 @@
 //! What every controller of one side shares: the side it is on ([`Side`]: the packets it
 //! takes and sends, what it logs), its end of the link ([`LinkEnd`]: the freshest packet
-//! held, what was dropped, the ticks done, the outputs of the last one) and the interface a
-//! loop drives it through ([`Controller`]).
+//! held, what was dropped, the ticks done, the outputs of the last one, the torque impulse
+//! a slave reports) and the interface a loop drives it through ([`Controller`]).
 
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Held, Receipt, Sequenced, AUX};
@@ -9,7 +9,8 @@ use crate::control::slave::SlaveOutputs;
 use crate::Result;
 
 /// One side of the link: the packets a controller there receives and sends, and what its
-/// tick computes.
+/// tick computes ([`MasterSide`], [`SlaveSide`]: types with no values, that only name
+/// these).
 pub trait Side: 'static {
     /// The packets it receives.
     type Rx: Sequenced + core::fmt::Debug;
