@@ -90,3 +90,25 @@ def test_the_readme_shows_the_ablation_of_the_tuned_a1() -> None:
         c = dict(committed[(r["variant"], r["seed"])])
         del c["condition"]
         assert _same(r, c), (r["variant"], r["seed"])
+
+
+def test_the_readme_shows_the_committed_pareto_search() -> None:
+    from teleop_asp import pareto
+
+    summary = benchmark.read_csv(RESULTS / "pareto.csv")
+    assert pareto.pareto_table(summary) in README
+    # and one setting's walls are what the code computes: the tuned wave's first wall and
+    # the stiffest one it held, over the 20 held-out seeds
+    walls = [w for w in benchmark.read_csv(RESULTS / "pareto_walls.csv")
+             if (w["controller"], w["settings"]) == ("wave", "tuned")]  # fmt: skip
+    row = next(r for r in summary if (r["controller"], r["settings"]) == ("wave", "tuned"))
+    s = scenarios.tuned("wave")
+    from teleop_asp import runs as simulate
+
+    for k_e in sorted({1.0, row["stable_k_e"]} - {0.0}):
+        w = next(w for w in walls if w["k_e"] == k_e)
+        batch = [s.replace(seed=seed, **{"wall.k_e": k_e}) for seed in benchmark.HELD_OUT]
+        assert sum(bool(r.metrics()["stable"]) for r in simulate(batch)) == w["stable"], k_e
+    if row["stable_k_e"] > 0:  # the wall the table names held on every seed
+        w = next(w for w in walls if w["k_e"] == row["stable_k_e"])
+        assert w["stable"] == len(benchmark.HELD_OUT)

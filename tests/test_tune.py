@@ -99,20 +99,26 @@ def test_a_study_that_still_improves_late_says_so() -> None:
 
 
 def test_the_shipped_settings_are_the_studies_best() -> None:
-    import csv
-
     root = Path(__file__).resolve().parent.parent / "docs" / "results" / "tuning"
     for c in tn.SPACES:
         s = scenarios.tuned(c, seed=7)
         assert (s.controller, s.seed, s.name) == (c, 7, f"tuned_{c}")
-        text = (root / f"{c}_trials.csv").read_text().splitlines()
-        values = [float(r["objective"]) for r in csv.DictReader(text)]
-        assert len(values) == 400, c  # the doubled budget (docs/tuning.md)
-        if c in ("a1", "a2"):  # the objective of the shipped settings is the best trial's
-            assert tn.objective(s, range(5))[0] == min(values), c
+        study = tn.read_result(root, c)
+        assert study.trials == 800, c  # the budget the doubling rule ended at (docs/tuning.md)
+        # the shipped settings are the best trial's, to the bit
+        assert {t.path: tn._get(s, t.path) for t in tn.SPACES[c]} == study.best_values, c
+        assert s.replace(seed=0, name=study.scenario.name) == study.scenario, c
+    # and the best trial's objective is what the code computes, for A1 and A2
+    for c in ("a1", "a2"):
+        assert tn.objective(scenarios.tuned(c), range(5))[0] == tn.read_result(root, c).best_value
     with pytest.raises(ConfigError):
         scenarios.tuned("a9")
 
+
+def test_the_tuning_doc_shows_the_shipped_studies() -> None:
+    root = Path(__file__).resolve().parent.parent
+    studies = {c: tn.read_result(root / "docs" / "results" / "tuning", c) for c in tn.SPACES}
+    assert tn.studies_table(studies) in (root / "docs" / "tuning.md").read_text()
 
 def test_a_longer_study_begins_with_the_shorter_one_and_tune_all_runs_it_on() -> None:
     long = tn.tune(SHORT, "a2", trials=8, seeds=[0], sampler_seed=3)

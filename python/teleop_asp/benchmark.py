@@ -28,6 +28,7 @@ __all__ = [
     "SCORES",
     "TEXT_COLUMNS",
     "benchmark",
+    "paired_table",
     "read_csv",
     "report",
     "summary_table",
@@ -264,6 +265,63 @@ def wilcoxon_lines(tests: Sequence[dict[str, Any]]) -> list[str]:
     return out
 
 
+#: The scores :func:`paired_table` tests: (key, label, scale to the unit shown).
+PAIRED_SCORES: tuple[tuple[str, str, float], ...] = (
+    ("benchmark_score", "benchmark score", 1.0),
+    ("pos_rmse_free", "free-motion position RMSE (mrad)", 1e3),
+    ("force_rmse_contact", "contact force RMSE (mN·m)", 1e3),
+    ("drag_free", "free-motion drag (mN·m)", 1e3),
+    ("saturation", "ticks at a limit (%)", 100.0),
+)
+
+
+def paired_table(
+    rows: Sequence[dict[str, Any]], baseline: str = "a1", settings: str = "tuned"
+) -> str:
+    """Every other controller against ``baseline``, both at ``settings``, seed by seed: for
+    each score of :data:`PAIRED_SCORES`, the seeds on which the baseline scores lower, the
+    mean paired difference (other − baseline) with its 95 % interval, and the two-sided
+    Wilcoxon signed-rank p-value with Holm's adjustment over the controllers compared on
+    that score (:meth:`teleop_asp.Comparison.paired`).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`benchmark`.
+    baseline : str, optional
+    settings : str, optional
+
+    Returns
+    -------
+    str
+        A Markdown table, one row per score and controller.
+    """
+    from . import scenarios
+    from .compare import Comparison
+
+    mine = [r for r in rows if r["settings"] == settings]
+    cmp = Comparison(scenarios.paper_tuned(), [dict(r) for r in mine])
+    by = {(r["controller"], r["seed"]): r for r in mine}
+    lines = [
+        f"| score | {baseline} against | seeds where {baseline} is lower | difference, "
+        f"other − {baseline} [95 % interval] | p (Holm) |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for key, label, scale in PAIRED_SCORES:
+        for t in cmp.paired(key, baseline):
+            seeds = [s for (c, s) in by if c == t["controller"] and (baseline, s) in by]
+            lower = sum(by[(baseline, s)][key] < by[(t["controller"], s)][key] for s in seeds)
+            if math.isnan(t["effect"]):
+                diff = "n/a (an inadmissible run)"
+            else:
+                lo, hi = t["ci"]
+                diff = f"{scale * t['effect']:+.3g} [{scale * lo:+.3g}, {scale * hi:+.3g}]"
+            p = "n/a" if math.isnan(t["p"]) else f"{t['p_holm']:.2g}"
+            lines.append(f"| {label} | {t['controller']} | {lower}/{t['pairs']} | {diff} | "
+                         f"{p} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 def report(rows: Sequence[dict[str, Any]]) -> str:
     """The benchmark's Markdown: the main table (printed and tuned), the start points, and
     the Wilcoxon tests.
@@ -298,5 +356,12 @@ def report(rows: Sequence[dict[str, Any]]) -> str:
         "|---|---|---:|---:|---|",
     ]
     lines += wilcoxon_lines(tests)
+    lines += [
+        "",
+        "## Tuned A1 against each tuned controller (paired by seed; two-sided Wilcoxon, Holm "
+        "over the controllers on each score)",
+        "",
+        paired_table(rows),
+    ]
     return "\n".join(lines) + "\n"
 
