@@ -6,7 +6,12 @@ Every error the Rust core reports reaches Python as one of these; all derive fro
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "NumericalError", "SafetyError", "TeleopError"]
+from collections.abc import Mapping
+from typing import TypeVar
+
+__all__ = ["ConfigError", "InputError", "NumericalError", "SafetyError", "TeleopError", "known"]
+
+T = TypeVar("T")
 
 
 class TeleopError(Exception):
@@ -40,6 +45,33 @@ class ConfigError(TeleopError, ValueError):
         super().__init__(message)
         self.field = field
         self.value = value
+
+
+def known(table: Mapping[str, T], key: object, what: str, field: str) -> T:
+    """``table[key]``, or a :class:`ConfigError` naming the unknown ``key`` and every known
+    one (``.field`` is ``field``).
+
+    Parameters
+    ----------
+    table : mapping
+        The known names.
+    key : object
+        The name asked for.
+    what : str
+        What a name names, for the message (``"scenario"``, ``"controller"``).
+    field : str
+        The setting that holds the name.
+
+    Returns
+    -------
+    object
+        The entry.
+    """
+    try:
+        return table[key]  # type: ignore[index]
+    except (KeyError, TypeError):
+        raise ConfigError(f"unknown {what} {key!r}; known: {', '.join(table)}", field=field,
+                          value=str(key)) from None  # fmt: skip
 
 
 class InputError(TeleopError, ValueError):

@@ -14,7 +14,7 @@ import copy
 import functools
 from collections.abc import Callable
 
-from .errors import ConfigError
+from .errors import known
 from .scenario import (
     TUNED_DELAY_R,
     TUNED_LEARN_GATE,
@@ -140,12 +140,7 @@ def _read_tuned(controller: str) -> Scenario:
 
     from .tuning import SPACES
 
-    if controller not in SPACES:
-        raise ConfigError(
-            f"no tuned settings for {controller!r}; tuned: {', '.join(SPACES)}",
-            field="controller",
-            value=str(controller),
-        )
+    known(SPACES, controller, "controller with tuned settings", "controller")
     text = (files("teleop_asp") / "tuned" / f"{controller}.toml").read_text()
     return Scenario.from_toml(text)
 
@@ -186,12 +181,4 @@ def get(name: str, seed: int = 0) -> Scenario:
     ConfigError
         For an unknown name (``.field == "name"``), listing the known ones.
     """
-    try:
-        make = _REGISTRY[name]
-    except (KeyError, TypeError):
-        raise ConfigError(
-            f"unknown scenario {name!r}; known: {', '.join(_REGISTRY)}",
-            field="name",
-            value=str(name),
-        ) from None
-    return make(seed)
+    return known(_REGISTRY, name, "scenario", "name")(seed)

@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from .batch import runs
-from .errors import ConfigError, InputError
-from .scenario import CONTROLLERS, Scenario
+from .errors import ConfigError, InputError, known
+from .scenario import Scenario
 
 __all__ = [
     "LATE_FRACTION",
@@ -183,14 +183,7 @@ def apply(base: Scenario, controller: str, values: Mapping[str, float]) -> Scena
 
 
 def _space(controller: str) -> tuple[Tunable, ...]:
-    try:
-        return SPACES[controller]
-    except (KeyError, TypeError):
-        raise ConfigError(
-            f"unknown controller {controller!r}; known: {', '.join(CONTROLLERS)}",
-            field="controller",
-            value=str(controller),
-        ) from None
+    return known(SPACES, controller, "controller", "controller")
 
 
 def _walls(base: Scenario) -> tuple[float, float]:
