@@ -95,7 +95,6 @@ def _observers(names: Iterable[str]) -> tuple[Tunable, ...]:
     return tuple(out)
 
 
-
 #: Each controller's tunable settings. A1: its gains, sliding term and its three
 #: observers' process variances; direct force reflection (no predictor, no sliding term,
 #: no VIM): its gains and two observers; each baseline: the gains it reads and its own
@@ -219,10 +218,17 @@ def objective(
     scores : list of float
         Each run's ``benchmark_score``, walls outer, seeds inner (with ``stop_early``,
         those run).
+
+    Raises
+    ------
+    InputError
+        With no seed.
     """
     import os
 
     seeds = list(seeds)
+    if not seeds:
+        raise InputError("the objective needs at least one seed", field="seeds")
     batch = [scenario.replace(seed=s, **{"wall.k_e": k}) for k in _walls(scenario) for s in seeds]
     step = max(1, threads or os.cpu_count() or 1) if stop_early else len(batch)
     scores: list[float] = []
