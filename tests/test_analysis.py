@@ -86,10 +86,17 @@ def test_the_analyse_command_writes_the_audit(tmp_path: Path) -> None:
     from teleop_asp.cli import main
 
     short = scenarios.paper_tuned().replace(duration=0.5).save(tmp_path / "short.toml")
-    assert main(["analyse", str(short), "--seeds", "1", "--out", str(tmp_path / "o")]) == 0
-    rows = read_csv(tmp_path / "o" / "energy.csv")
+    out = tmp_path / "o"
+    assert main(["analyse", str(short), "--seeds", "1", "--transparency-seeds", "1",
+                 "--out", str(out)]) == 0  # fmt: skip
+    rows = read_csv(out / "energy.csv")
     assert len(rows) == 14 * 2  # 14 settings (as the Pareto search's), two plants, one seed
-    assert (tmp_path / "o" / "energy.md").read_text().count("\n") == 2 + 2 + 28
+    assert (out / "energy.md").read_text().count("\n") == 2 + 2 + 28
+    z = read_csv(out / "transparency.csv")
+    keys = {(r["controller"], r["settings"], r["condition"]) for r in z}
+    assert len(keys) == 14 * 2 and all(np.isfinite(r["ratio_db"]) for r in z)
+    assert (out / "transparency.md").read_text().count("\n") == 2 + 2 + 28
+    assert (out / "transparency.png").stat().st_size > 10_000
 
 
 def test_the_multisine_lines_sit_on_the_grid_with_a_low_crest_factor() -> None:

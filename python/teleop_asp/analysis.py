@@ -37,6 +37,8 @@ __all__ = [
     "impedance",
     "multisine",
     "transparency",
+    "transparency_audit",
+    "transparency_table",
     "varied_operator",
     "zwidth",
 ]  # fmt: skip
@@ -573,3 +575,83 @@ def varied_operator(scenario: Scenario, seed: int) -> Scenario:
     intent = dataclasses.replace(op.intent, times=times, positions=positions)
     operator = dataclasses.replace(op, k_h=op.k_h * grasp, b_h=op.b_h * grasp, intent=intent)
     return scenario.replace(seed=int(seed), operator=operator)
+
+
+def transparency_audit(
+    controllers: Sequence[str] | None = None,
+    seeds: Iterable[int] = range(5),
+    *,
+    base: Scenario | None = None,
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`transparency` of every controller, printed and tuned (the settings of
+    :func:`teleop_asp.pareto.settings_of`), against the wall and in free space.
+
+    Parameters
+    ----------
+    controllers, base, threads
+        As :func:`energy_audit`.
+    seeds : iterable of int, optional
+        The seeds whose spectra are averaged (default 0–4).
+
+    Returns
+    -------
+    list of dict
+        One per setting, condition (``"wall"``, ``"free"``) and line: ``controller``,
+        ``settings``, ``condition``, ``freq`` (Hz), ``z_t_abs``, ``z_t_phase`` (deg),
+        ``ratio_db`` (``20 log10 |Z_t/Z_e|``), ``ratio_phase`` (deg), ``coherence``,
+        ``band_low``, ``band_high`` (the ±3 dB band of :func:`transparency`, Hz; 0 when
+        there is none) and ``stable`` (seeds stable).
+    """
+    from . import scenarios, tuning
+    from .pareto import settings_of
+
+    base = base or scenarios.paper_tuned()
+    seeds = [int(s) for s in seeds]
+    out: list[dict[str, Any]] = []
+    for c, which, s in settings_of(base, list(controllers or tuning.SPACES)):
+        for cond, contact in (("wall", True), ("free", False)):
+            r = transparency(s, seeds, contact=contact, threads=threads)
+            lo, hi = r["band_3db"] or (0.0, 0.0)
+            ratio = np.abs(r["z_t"] / r["z_e"])
+            for i, f in enumerate(r["freq"]):
+                out.append({"controller": c, "settings": which, "condition": cond,
+                            "freq": float(f), "z_t_abs": float(abs(r["z_t"][i])),
+                            "z_t_phase": float(np.degrees(np.angle(r["z_t"][i]))),
+                            "ratio_db": float(20.0 * np.log10(max(ratio[i], 1e-300))),
+                            "ratio_phase": float(np.degrees(np.angle(r["z_t"][i] / r["z_e"][i]))),
+                            "coherence": float(r["coherence"][i]), "band_low": lo,
+                            "band_high": hi, "stable": float(r["stable"])})  # fmt: skip
+    return out
+
+
+def transparency_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The transparency audit's Markdown table: per setting and condition, the ±3 dB band,
+    ``|Z_t/Z_e|`` at 1 Hz and at 10 Hz (dB), the median coherence and the seeds stable.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`transparency_audit`.
+
+    Returns
+    -------
+    str
+    """
+    keys = list(dict.fromkeys((r["controller"], r["settings"], r["condition"]) for r in rows))
+    lines = [
+        "| controller | settings | condition | ±3 dB band (Hz) | Z_t/Z_e at 1 Hz (dB) | "
+        "at 10 Hz (dB) | median coherence | stable |",
+        "|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for key in keys:
+        mine = [r for r in rows if (r["controller"], r["settings"], r["condition"]) == key]
+        freq = np.array([r["freq"] for r in mine])
+        db = np.array([r["ratio_db"] for r in mine])
+        lo, hi = mine[0]["band_low"], mine[0]["band_high"]
+        band = "none" if hi == 0 else f"{lo:.3g}–{hi:.3g}"
+        at1 = db[int(np.argmin(np.abs(freq - 1.0)))]
+        coh = float(np.median([r["coherence"] for r in mine]))
+        lines.append(f"| {' | '.join(key)} | {band} | {at1:+.1f} | {db[-1]:+.1f} | "
+                     f"{coh:.2f} | {int(mine[0]['stable'])} |")  # fmt: skip
+    return "\n".join(lines)

@@ -757,13 +757,17 @@ def add_analyse_parser(sub: Any) -> None:
     sub : argparse._SubParsersAction
     """
     about = (
-        "the analyses beyond two RMSEs (so far: the energy audit), printed and tuned",
+        "the analyses beyond two RMSEs (so far: energy, transparency), printed and tuned",
         "Run every controller, printed and tuned, on the paper's active plant and on a "
         "damped one, and audit the energy the operator and the wall deliver to the "
-        "teleoperator; write OUT/energy.md and OUT/energy.csv (docs/analysis.md).",
+        "teleoperator (OUT/energy.md, OUT/energy.csv); drive each with a multisine intent "
+        "against the wall and in free space and estimate the impedance the operator feels "
+        "(OUT/transparency.md, .csv, .png; --transparency-seeds); docs/analysis.md.",
     )
-    _command(sub, "analyse", about, seeds=("100:120", " (default 100:120)"),
-             out="results/analysis")  # fmt: skip
+    p = _command(sub, "analyse", about, seeds=("100:120", " (default 100:120)"),
+                 out="results/analysis", plots="skip the transparency figure")  # fmt: skip
+    _seeds_option(p, "100:105", " whose spectra are averaged (default 100:105)",
+                  flag="--transparency-seeds")  # fmt: skip
 
 
 def analyse_command(args: argparse.Namespace) -> int:
@@ -778,7 +782,7 @@ def analyse_command(args: argparse.Namespace) -> int:
     -------
     int
     """
-    from .analysis import energy_audit, energy_table
+    from .analysis import energy_audit, energy_table, transparency_audit, transparency_table
     from .benchmark import write_csv
 
     out, base = _inputs(args)
@@ -787,4 +791,14 @@ def analyse_command(args: argparse.Namespace) -> int:
     write_csv(rows, out / "energy.csv")
     head = (f"# Energy audit on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the energy the "
             "operator and the wall deliver to the teleoperator\n\n")  # fmt: skip
-    return _report(out / "energy.md", head + energy_table(rows), "\n")
+    _report(out / "energy.md", head + energy_table(rows), "\n")
+    ts = list(args.transparency_seeds)
+    zrows = transparency_audit(seeds=ts, base=base)
+    write_csv(zrows, out / "transparency.csv")
+    if not args.no_plots:
+        from .plots import plot_transparency
+
+        plot_transparency(zrows, out / "transparency.png")
+    head = (f"# Transparency on {base.name}, seeds {ts[0]}–{ts[-1]} averaged: the impedance "
+            "the operator feels against the environment's\n\n")  # fmt: skip
+    return _report(out / "transparency.md", head + transparency_table(zrows), "\n")

@@ -402,3 +402,59 @@ def plot_pareto(
     axes[0].set_title(f"errors at the paper's wall, {n} held-out seeds (mean, 95 % interval)")
     axes[1].legend(loc="best", fontsize="x-small", ncol=2)
     return _save(fig, FigureCanvasAgg, path, dpi)
+
+
+def plot_transparency(
+    rows: Sequence[Mapping[str, Any]], path: str | Path, *, dpi: int = 120
+) -> Path:
+    """The transparency audit (:func:`teleop_asp.analysis.transparency_audit`):
+    ``|Z_t/Z_e|`` (dB) and its phase against frequency, against the wall and in free
+    space, one colour per controller, tuned solid and printed dashed; lines of coherence
+    below 0.9 are drawn faint.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Of :func:`teleop_asp.analysis.transparency_audit`.
+    path : str or Path
+        The PNG file.
+    dpi : int, optional
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    """
+    Figure, FigureCanvasAgg = _matplotlib()
+    fig = Figure(figsize=(11.0, 7.0), layout="constrained")
+    axes = fig.subplots(2, 2, sharex=True)
+    controllers = list(dict.fromkeys(str(r["controller"]) for r in rows))
+    for col, cond in enumerate(("wall", "free")):
+        for i, c in enumerate(controllers):
+            for which, style in (("tuned", "-"), ("printed", "--")):
+                mine = [r for r in rows if (r["controller"], r["settings"], r["condition"])
+                        == (c, which, cond)]  # fmt: skip
+                if not mine:
+                    continue
+                f = np.array([r["freq"] for r in mine])
+                good = np.array([r["coherence"] >= 0.9 for r in mine])
+                for ax, key in ((axes[0, col], "ratio_db"), (axes[1, col], "ratio_phase")):
+                    y = np.array([r[key] for r in mine])
+                    ax.plot(f, y, style, color=f"C{i}", alpha=0.35, linewidth=0.8)
+                    ax.plot(f, np.where(good, y, np.nan), style, color=f"C{i}",
+                            label=f"{c} {which}" if key == "ratio_db" else None)  # fmt: skip
+        ref = "the wall's b_e + K_e/jω" if cond == "wall" else "the bare master's jωM + v_v"
+        axes[0, col].set_title(f"{cond}: Z_t against {ref}")
+        axes[0, col].axhspan(-3.0, 3.0, color="0.9", zorder=0)
+        axes[0, col].set_ylabel("|Z_t/Z_e| [dB]")
+        axes[1, col].set_ylabel("phase of Z_t/Z_e [deg]")
+        axes[1, col].set_xlabel("frequency [Hz]")
+        for ax in axes[:, col]:
+            ax.set_xscale("log")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[0, 1].legend(loc="best", fontsize="x-small", ncol=2)
+    return _save(fig, FigureCanvasAgg, path, dpi)
