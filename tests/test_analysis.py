@@ -209,3 +209,34 @@ def test_a_varied_operator_is_drawn_per_seed_within_its_ranges() -> None:
         assert d.operator.b_h / op0.b_h == pytest.approx(g, rel=1e-12)
     with pytest.raises(InputError):
         varied_operator(base.replace(**{"operator.intent.kind": "sine"}), 0)
+
+
+def test_the_zwidth_table_reads_the_boundary_as_the_pareto_search_does() -> None:
+    from teleop_asp.analysis import zwidth_table
+
+    def row(k: float, b: float, stable: int) -> dict[str, object]:
+        return {"controller": "a1", "settings": "tuned", "grasp": "firm", "k_e": k, "b_e": b,
+                "stable": stable, "seeds": 20}  # fmt: skip
+
+    rows = [row(1, 0.0, 20), row(4, 0.0, 20), row(16, 0.0, 3), row(64, 0.0, 20),  # not monotone
+            row(8, 0.0, 20), row(1, 0.05, 20), row(4, 0.05, 20), row(16, 0.05, 20),
+            row(64, 0.05, 20)]  # fmt: skip
+    text = zwidth_table(rows)
+    assert "| a1 | tuned | firm | 8 (fails at 16) | ≥ 64 |" in text  # 64 held, but past a failure
+    rows = [row(1, 0.0, 19), row(1, 0.05, 20)]
+    assert "| none (fails at 1) | ≥ 1 |" in zwidth_table(rows)
+
+
+def test_the_zwidth_audit_of_a_short_run() -> None:
+    from teleop_asp.analysis import zwidth_audit
+
+    base = scenarios.paper_tuned().replace(duration=1.0)
+    rows = zwidth_audit(["wave"], seeds=[0], base=base, settings=("tuned",), grasps=("light",))
+    assert {(r["controller"], r["settings"], r["grasp"]) for r in rows} == {
+        ("wave", "tuned", "light")}  # fmt: skip
+    assert len(rows) >= 10 and all(r["seeds"] == 1 for r in rows)
+    from teleop_asp import ConfigError
+
+    with pytest.raises(ConfigError) as e:
+        zwidth_audit(["wave"], seeds=[0], base=base, grasps=("iron",))
+    assert e.value.field == "grasps"

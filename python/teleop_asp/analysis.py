@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._stats import clopper_pearson
-from .errors import InputError
+from .errors import InputError, known
 from .scenario import Scenario
 
 FloatArray = NDArray[np.float64]
@@ -41,6 +41,8 @@ __all__ = [
     "transparency_table",
     "varied_operator",
     "zwidth",
+    "zwidth_audit",
+    "zwidth_table",
 ]  # fmt: skip
 
 #: An energy this far below zero (J) still counts as passive: the integral's rounding and
@@ -654,4 +656,104 @@ def transparency_table(rows: Sequence[dict[str, Any]]) -> str:
         coh = float(np.median([r["coherence"] for r in mine]))
         lines.append(f"| {' | '.join(key)} | {band} | {at1:+.1f} | {db[-1]:+.1f} | "
                      f"{coh:.2f} | {int(mine[0]['stable'])} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+#: The grasps of the Z-width audit: the operator's ``K_h`` and ``B_h`` times these factors
+#: (the paper's hand is 1).
+GRASPS: dict[str, float] = {"light": 0.5, "firm": 2.0}
+#: The walls of the Z-width audit: ``K_e`` (N·m/rad) and ``b_e`` (N·m·s/rad).
+ZWIDTH_K_E: tuple[float, ...] = (1.0, 4.0, 16.0, 64.0, 256.0)
+ZWIDTH_B_E: tuple[float, ...] = (0.0, 0.05)
+
+
+def zwidth_audit(
+    controllers: Sequence[str] | None = None,
+    seeds: Iterable[int] | None = None,
+    *,
+    base: Scenario | None = None,
+    settings: Sequence[str] = ("printed", "tuned"),
+    grasps: Sequence[str] = tuple(GRASPS),
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
+    """:func:`zwidth` of every controller at ``settings``, for each grasp of
+    :data:`GRASPS`, on the grid :data:`ZWIDTH_K_E` × :data:`ZWIDTH_B_E`, refined.
+
+    Parameters
+    ----------
+    controllers, seeds, base, threads
+        As :func:`energy_audit`.
+    settings : sequence of str, optional
+        Which of :func:`teleop_asp.pareto.settings_of`'s settings.
+    grasps : sequence of str, optional
+        Keys of :data:`GRASPS`.
+
+    Returns
+    -------
+    list of dict
+        :func:`zwidth`'s rows, each with ``controller``, ``settings`` and ``grasp``.
+    """
+    import dataclasses
+
+    from . import scenarios, tuning
+    from .benchmark import HELD_OUT
+    from .pareto import settings_of
+
+    base = base or scenarios.paper_tuned()
+    seeds = [int(s) for s in (HELD_OUT if seeds is None else seeds)]
+    out: list[dict[str, Any]] = []
+    for c, which, s in settings_of(base, list(controllers or tuning.SPACES)):
+        if which not in settings:
+            continue
+        for g in grasps:
+            f = known(GRASPS, g, "grasp", "grasps")
+            op = dataclasses.replace(s.operator, k_h=s.operator.k_h * f, b_h=s.operator.b_h * f)
+            for r in zwidth(s.replace(operator=op), ZWIDTH_K_E, ZWIDTH_B_E, seeds,
+                            threads=threads):  # fmt: skip
+                out.append({"controller": c, "settings": which, "grasp": g, **r})
+    return out
+
+
+def zwidth_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The Z-width audit's Markdown table: per controller, settings and grasp, at each wall
+    damping of the grid, the stiffest wall that, with every softer wall run (the grid's and
+    the refined points), was stable on every seed, and the softest that was not.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`zwidth_audit`.
+
+    Returns
+    -------
+    str
+    """
+    keys = list(dict.fromkeys((r["controller"], r["settings"], r["grasp"]) for r in rows))
+    bs = sorted({float(r["b_e"]) for r in rows if r["b_e"] in ZWIDTH_B_E})
+    lines = [
+        "| controller | settings | grasp | "
+        + " | ".join(f"stiffest K_e stable at b_e = {b:g}" for b in bs) + " |",
+        "|---|---|---|" + "---:|" * len(bs),
+    ]
+    for key in keys:
+        mine = [r for r in rows if (r["controller"], r["settings"], r["grasp"]) == key]
+        cells = []
+        for b in bs:
+            # the stiffest wall such that it and every softer one run held (as the Pareto
+            # search reads it); the walls run include the refined points
+            pts = sorted((float(r["k_e"]), r["stable"] == r["seeds"]) for r in mine
+                         if r["b_e"] == b)  # fmt: skip
+            top, fail = 0.0, math.inf
+            for k, ok in pts:
+                if not ok:
+                    fail = k
+                    break
+                top = k
+            if top == 0.0:
+                cells.append(f"none (fails at {fail:.3g})")
+            elif math.isinf(fail):
+                cells.append(f"≥ {top:g}")
+            else:
+                cells.append(f"{top:.3g} (fails at {fail:.3g})")
+        lines.append(f"| {' | '.join(key)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -123,7 +123,7 @@ def write_csv(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
 
 
 #: Columns of a results file that hold text, not numbers (:func:`read_csv`).
-TEXT_COLUMNS = ("controller", "settings", "condition", "variant", "plant")
+TEXT_COLUMNS = ("controller", "settings", "condition", "variant", "plant", "grasp")
 
 
 def read_csv(path: str | Path) -> list[dict[str, Any]]:

@@ -768,6 +768,10 @@ def add_analyse_parser(sub: Any) -> None:
                  out="results/analysis", plots="skip the transparency figure")  # fmt: skip
     _seeds_option(p, "100:105", " whose spectra are averaged (default 100:105)",
                   flag="--transparency-seeds")  # fmt: skip
+    p.add_argument("--zwidth", action="store_true",
+                   help="also the Z-width of every controller, printed and tuned, for a light "
+                   "and a firm grasp over --seeds (about 10 min on two cores): "
+                   "OUT/zwidth.md, OUT/zwidth.csv")  # fmt: skip
 
 
 def analyse_command(args: argparse.Namespace) -> int:
@@ -792,6 +796,14 @@ def analyse_command(args: argparse.Namespace) -> int:
     head = (f"# Energy audit on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the energy the "
             "operator and the wall deliver to the teleoperator\n\n")  # fmt: skip
     _report(out / "energy.md", head + energy_table(rows), "\n")
+    if args.zwidth:
+        from .analysis import zwidth_audit, zwidth_table
+
+        wrows = zwidth_audit(seeds=seeds, base=base)
+        write_csv(wrows, out / "zwidth.csv")
+        head = (f"# Z-width on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the walls rendered "
+                "stably on every seed\n\n")  # fmt: skip
+        _report(out / "zwidth.md", head + zwidth_table(wrows), "\n")
     ts = list(args.transparency_seeds)
     zrows = transparency_audit(seeds=ts, base=base)
     write_csv(zrows, out / "transparency.csv")
