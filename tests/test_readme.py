@@ -112,3 +112,12 @@ def test_the_readme_shows_the_committed_pareto_search() -> None:
     if row["stable_k_e"] > 0:  # the wall the table names held on every seed
         w = next(w for w in walls if w["k_e"] == row["stable_k_e"])
         assert w["stable"] == len(benchmark.HELD_OUT)
+
+
+def test_the_readme_shows_the_committed_analyses() -> None:
+    from teleop_asp.analysis import energy_table, transparency_table
+
+    energy = benchmark.read_csv(RESULTS / "energy.csv")
+    assert energy_table(energy) in (RESULTS / "energy.md").read_text()
+    z = benchmark.read_csv(RESULTS / "transparency.csv")
+    assert transparency_table(z) in README
