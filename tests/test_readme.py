@@ -121,3 +121,7 @@ def test_the_readme_shows_the_committed_analyses() -> None:
     assert energy_table(energy) in (RESULTS / "energy.md").read_text()
     z = benchmark.read_csv(RESULTS / "transparency.csv")
     assert transparency_table(z) in README
+    from teleop_asp.analysis import zwidth_table
+
+    w = benchmark.read_csv(RESULTS / "zwidth.csv")
+    assert zwidth_table(w) in README
