@@ -1,6 +1,8 @@
 """The analyses a reviewer of a teleoperation benchmark asks for beyond two RMSEs
-(docs/analysis.md): so far the energy audit of a run and of every controller on the
-paper's active plant and on a damped one.
+(docs/analysis.md): the energy audit of a run and of every controller on the paper's active
+plant and on a damped one; transparency in frequency (the impedance the operator feels
+against the environment's); the Z-width (the walls rendered stably, for a light and a firm
+grasp); operators that differ per seed. ``teleop-asp analyse`` runs them.
 
 The energy audit (:func:`energy`) integrates the power the operator and the environment put
 into the teleoperator, ``T_h q̇_m − T_e q̇_s`` (DESIGN §2: ``T_e ≥ 0`` when the wall pushes
@@ -28,9 +30,14 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "DAMPED_PLANT",
+    "GRASPS",
     "OPERATOR_RANGES",
     "PASSIVITY_TOLERANCE",
     "PLANTS",
+    "SEGMENT",
+    "SETTLE",
+    "ZWIDTH_B_E",
+    "ZWIDTH_K_E",
     "energy",
     "energy_audit",
     "energy_table",
@@ -119,7 +126,6 @@ def _work(torque: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.flo
     if q.size > 1:
         out[1:] = np.cumsum(0.5 * (torque[1:] + torque[:-1]) * np.diff(q))
     return out
-
 
 
 #: The damped plant of the audit: both joints with the printed viscous friction's size and
