@@ -240,3 +240,17 @@ def test_the_zwidth_audit_of_a_short_run() -> None:
     with pytest.raises(ConfigError) as e:
         zwidth_audit(["wave"], seeds=[0], base=base, grasps=("iron",))
     assert e.value.field == "grasps"
+
+
+def test_hands_off_the_operator_lets_go_and_the_setting_round_trips() -> None:
+    from teleop_asp import ConfigError, Scenario
+
+    s = scenarios.paper_tuned().replace(duration=3.0, **{"operator.release_at": 2.0})
+    r = Teleop(s).run()
+    t, t_h = np.asarray(r["t"]), np.asarray(r["t_h"])
+    assert np.all(t_h[t >= 2.0] == 0.0) and np.abs(t_h[(t > 1.5) & (t < 2.0)]).max() > 1e-3
+    assert Scenario.from_toml(s.to_toml()).operator.release_at == 2.0
+    assert "release_at" not in scenarios.paper_tuned().to_toml()  # the default is left out
+    with pytest.raises(ConfigError) as e:
+        scenarios.paper_tuned().replace(**{"operator.release_at": -1.0})
+    assert e.value.field == "operator.release_at"

@@ -665,9 +665,14 @@ def transparency_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-#: The grasps of the Z-width audit: the operator's ``K_h`` and ``B_h`` times these factors
-#: (the paper's hand is 1).
-GRASPS: dict[str, float] = {"light": 0.5, "firm": 2.0}
+#: The grasps of the Z-width audit: the operator's ``K_h`` and ``B_h`` times a factor (the
+#: paper's hand is 1), and when the hand lets go (``None``: never). ``"hands-off"`` is the
+#: paper's hand released at 3 s, in the middle of the first contact (1.5–4.2 s).
+GRASPS: dict[str, tuple[float, float | None]] = {
+    "light": (0.5, None),
+    "firm": (2.0, None),
+    "hands-off": (1.0, 3.0),
+}
 #: The walls of the Z-width audit: ``K_e`` (N·m/rad) and ``b_e`` (N·m·s/rad).
 ZWIDTH_K_E: tuple[float, ...] = (1.0, 4.0, 16.0, 64.0, 256.0)
 ZWIDTH_B_E: tuple[float, ...] = (0.0, 0.05)
@@ -683,7 +688,8 @@ def zwidth_audit(
     threads: int | None = None,
 ) -> list[dict[str, Any]]:
     """:func:`zwidth` of every controller at ``settings``, for each grasp of
-    :data:`GRASPS`, on the grid :data:`ZWIDTH_K_E` × :data:`ZWIDTH_B_E`, refined.
+    :data:`GRASPS` (a light and a firm hand, and hands off), on the grid
+    :data:`ZWIDTH_K_E` × :data:`ZWIDTH_B_E`, refined.
 
     Parameters
     ----------
@@ -712,8 +718,9 @@ def zwidth_audit(
         if which not in settings:
             continue
         for g in grasps:
-            f = known(GRASPS, g, "grasp", "grasps")
-            op = dataclasses.replace(s.operator, k_h=s.operator.k_h * f, b_h=s.operator.b_h * f)
+            f, release = known(GRASPS, g, "grasp", "grasps")
+            op = dataclasses.replace(s.operator, k_h=s.operator.k_h * f, b_h=s.operator.b_h * f,
+                                     release_at=release)  # fmt: skip
             for r in zwidth(s.replace(operator=op), ZWIDTH_K_E, ZWIDTH_B_E, seeds,
                             threads=threads):  # fmt: skip
                 out.append({"controller": c, "settings": which, "grasp": g, **r})

@@ -179,7 +179,7 @@ class Intent:
 class Operator:
     """The operator: an impedance tracking the intended motion.
 
-    ``T_h = k_h (q_intent − q_m) + b_h (q̇_intent − q̇_m)``.
+    ``T_h = k_h (q_intent − q_m) + b_h (q̇_intent − q̇_m)``, until the hand lets go.
 
     Parameters
     ----------
@@ -189,11 +189,15 @@ class Operator:
         Damping (N·m·s/rad, >= 0).
     intent : Intent
         The intended motion.
+    release_at : float or None
+        When the hand lets go of the master (s, >= 0): ``T_h = 0`` from then on (hands
+        off); ``None`` (``false`` in TOML): never.
     """
 
     k_h: float = 0.5
     b_h: float = 0.02
     intent: Intent = field(default_factory=Intent)
+    release_at: float | None = None
 
 
 @dataclass

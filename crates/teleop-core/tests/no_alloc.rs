@@ -332,6 +332,7 @@ fn per_tick_calls_do_not_allocate() {
             k_h: 0.5,
             b_h: 0.02,
             intent: Intent::fig4(),
+            release_at: None,
         };
         let wall = Wall {
             position: 0.25,

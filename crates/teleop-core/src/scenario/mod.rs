@@ -337,15 +337,20 @@ pub struct Operator {
     pub b_h: f64,
     /// The intended motion.
     pub intent: Intent,
+    /// When the hand lets go of the master, s (`≥ 0`): hands off from then on; `None`
+    /// (`false` in a file): never.
+    #[cfg_attr(feature = "serde", serde(default, with = "none_as_false"))]
+    pub release_at: Option<f64>,
 }
 
 impl Default for Operator {
-    /// `K_h = 0.5`, `B_h = 0.02` (DESIGN §5), the motion of Fig. 4.
+    /// `K_h = 0.5`, `B_h = 0.02` (DESIGN §5), the motion of Fig. 4, never released.
     fn default() -> Self {
         Self {
             k_h: 0.5,
             b_h: 0.02,
             intent: Intent::default(),
+            release_at: None,
         }
     }
 }
@@ -896,6 +901,7 @@ impl Scenario {
                 k_h: self.operator.k_h,
                 b_h: self.operator.b_h,
                 intent: self.operator.intent.settings(),
+                release_at: self.operator.release_at,
             },
             wall: self.wall,
             forward: self.forward.settings(),

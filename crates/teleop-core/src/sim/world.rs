@@ -232,7 +232,8 @@ fn trace_segment(dt: f64, n: usize, t: f64) -> TraceAt {
 }
 
 /// The operator: an impedance pulling the master towards the intended motion,
-/// `T_h = k_h (q_i(t) − q) + b_h (q̇_i(t) − q̇)`.
+/// `T_h = k_h (q_i(t) − q) + b_h (q̇_i(t) − q̇)`, until the hand lets go at `release_at`
+/// (then `T_h = 0`: hands off).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Operator {
     /// Stiffness of the hand, N·m/rad (finite, `≥ 0`).
@@ -241,20 +242,29 @@ pub struct Operator {
     pub b_h: f64,
     /// The intended motion.
     pub intent: Intent,
+    /// When the hand lets go of the master, s (finite, `≥ 0`); `None`: never.
+    pub release_at: Option<f64>,
 }
 
 impl Operator {
-    /// The torque the hand applies to the master at time `t` and state `(q, q̇)`, N·m.
+    /// The torque the hand applies to the master at time `t` and state `(q, q̇)`, N·m:
+    /// zero from `release_at` on.
     pub fn torque(&self, t: f64, q: f64, qd: f64) -> f64 {
+        if self.release_at.is_some_and(|r| t >= r) {
+            return 0.0;
+        }
         let (q_i, qd_i) = self.intent.state(t);
         self.k_h * (q_i - q) + self.b_h * (qd_i - qd)
     }
 
-    /// Checks the settings; errors name `"{prefix}.k_h"`, `"{prefix}.b_h"` or
-    /// `"{prefix}.intent.…"`.
+    /// Checks the settings; errors name `"{prefix}.k_h"`, `"{prefix}.b_h"`,
+    /// `"{prefix}.release_at"` or `"{prefix}.intent.…"`.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         validate::nonnegative(&join(prefix, "k_h"), self.k_h)?;
         validate::nonnegative(&join(prefix, "b_h"), self.b_h)?;
+        if let Some(r) = self.release_at {
+            validate::nonnegative(&join(prefix, "release_at"), r)?;
+        }
         self.intent.validate(&join(prefix, "intent"))
     }
 }
@@ -434,14 +444,23 @@ mod tests {
             k_h: 0.5,
             b_h: -0.02,
             intent: sine(1.0),
+            release_at: None,
         };
         assert_eq!(field_of(op.validate("operator")), "operator.b_h");
         let op = Operator {
             k_h: 0.5,
             b_h: 0.02,
             intent: sine(-1.0),
+            release_at: None,
         };
         assert_eq!(field_of(op.validate("operator")), "operator.intent.period");
+        let op = Operator {
+            k_h: 0.5,
+            b_h: 0.02,
+            intent: sine(1.0),
+            release_at: Some(-1.0),
+        };
+        assert_eq!(field_of(op.validate("operator")), "operator.release_at");
         let wall = Wall {
             position: 0.25,
             k_e: -1.0,
@@ -488,11 +507,24 @@ mod tests {
                 phase: 0.0,
                 offset: 0.0,
             },
+            release_at: None,
         };
         let t = 0.7;
         let want = 0.5 * (op.intent.position(t) - 0.1) + 0.02 * (op.intent.velocity(t) - 0.3);
         assert_eq!(op.torque(t, 0.1, 0.3), want);
         assert!(op.validate("operator").is_ok());
+        // hands off: the same hand up to its release, nothing from it on
+        let released = Operator {
+            release_at: Some(t),
+            ..op.clone()
+        };
+        assert_eq!(
+            released.torque(t - 1e-3, 0.1, 0.3),
+            op.torque(t - 1e-3, 0.1, 0.3)
+        );
+        assert_eq!(released.torque(t, 0.1, 0.3), 0.0);
+        assert_eq!(released.torque(t + 5.0, 0.1, 0.3), 0.0);
+        assert!(released.validate("operator").is_ok());
     }
 
     #[test]
