@@ -666,12 +666,15 @@ def transparency_table(rows: Sequence[dict[str, Any]]) -> str:
 
 
 #: The grasps of the Z-width audit: the operator's ``K_h`` and ``B_h`` times a factor (the
-#: paper's hand is 1), and when the hand lets go (``None``: never). ``"hands-off"`` is the
-#: paper's hand released at 3 s, in the middle of the first contact (1.5–4.2 s).
-GRASPS: dict[str, tuple[float, float | None]] = {
-    "light": (0.5, None),
-    "firm": (2.0, None),
-    "hands-off": (1.0, 3.0),
+#: paper's hand is 1), when the hand lets go (``None``: never) and the plant (a key of
+#: :data:`PLANTS`). ``"hands-off"`` is the paper's hand released at 3 s, in the middle of
+#: the first contact (1.5–4.2 s); on the paper's active plant a released master runs away
+#: whatever the controller, so it is also run on the damped plant.
+GRASPS: dict[str, tuple[float, float | None, str]] = {
+    "light": (0.5, None, "printed"),
+    "firm": (2.0, None, "printed"),
+    "hands-off": (1.0, 3.0, "printed"),
+    "hands-off, damped plant": (1.0, 3.0, "damped"),
 }
 #: The walls of the Z-width audit: ``K_e`` (N·m/rad) and ``b_e`` (N·m·s/rad).
 ZWIDTH_K_E: tuple[float, ...] = (1.0, 4.0, 16.0, 64.0, 256.0)
@@ -718,11 +721,11 @@ def zwidth_audit(
         if which not in settings:
             continue
         for g in grasps:
-            f, release = known(GRASPS, g, "grasp", "grasps")
+            f, release, plant = known(GRASPS, g, "grasp", "grasps")
             op = dataclasses.replace(s.operator, k_h=s.operator.k_h * f, b_h=s.operator.b_h * f,
                                      release_at=release)  # fmt: skip
-            for r in zwidth(s.replace(operator=op), ZWIDTH_K_E, ZWIDTH_B_E, seeds,
-                            threads=threads):  # fmt: skip
+            held = s.replace(operator=op, **PLANTS[plant])
+            for r in zwidth(held, ZWIDTH_K_E, ZWIDTH_B_E, seeds, threads=threads):
                 out.append({"controller": c, "settings": which, "grasp": g, **r})
     return out
 
