@@ -78,3 +78,25 @@ def test_compare_and_the_sweep_on_an_executor_are_the_local_ones() -> None:
         sweep = stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], executor=ex)
     assert all(_same(a, b) for a, b in zip(there.rows, here.rows, strict=True))
     assert sweep == stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], threads=1)
+
+
+def test_a_failed_task_cancels_the_others() -> None:
+    from concurrent.futures import Future
+
+    class Failing:
+        """An executor whose first task fails and whose others never start."""
+
+        def __init__(self) -> None:
+            self.futures: list[Future[object]] = []
+
+        def submit(self, fn: object, *args: object) -> Future[object]:
+            f: Future[object] = Future()
+            if not self.futures:
+                f.set_exception(RuntimeError("worker lost"))
+            self.futures.append(f)
+            return f
+
+    ex = Failing()
+    with pytest.raises(RuntimeError, match="worker lost"):
+        monte_carlo(SHORT, range(6), executor=ex, chunk=2)
+    assert len(ex.futures) == 3 and all(f.cancelled() for f in ex.futures[1:])

@@ -184,11 +184,15 @@ def _distributed(
     parts = [seeds[i : i + size] for i in range(0, len(seeds), size)]
     futures = [executor.submit(_task, text, part, n_threads, options) for part in parts]
     out: list[dict[str, Any]] = []
-    with Progress(len(seeds), "runs", enabled=progress) as bar:
-        for part, fut in zip(parts, futures, strict=True):
-            got = fut.result()
-            out += got
-            bar.update(len(part))
+    try:
+        with Progress(len(seeds), "runs", enabled=progress) as bar:
+            for part, fut in zip(parts, futures, strict=True):
+                out += fut.result()
+                bar.update(len(part))
+    except BaseException:  # Ctrl-C or a failed task: do not leave the others queued
+        for fut in futures:
+            fut.cancel()
+        raise
     return out
 
 
