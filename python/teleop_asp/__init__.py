@@ -9,8 +9,9 @@ A Rust core (``teleop_asp._core``) with NumPy twins of its numerics in
 from __future__ import annotations
 
 from importlib.metadata import version as _version
+from typing import Any
 
-from . import analysis, identifiability, reference, scenarios
+from . import reference, scenarios
 from ._core import (
     DelayObserver,
     FeedbackPacket,
@@ -92,3 +93,16 @@ __all__ = [
     "tune",
     "tune_all",
 ]
+
+
+#: Submodules loaded when first used (``teleop_asp.analysis``), not at import: they are
+#: offline studies, and importing them cost every user of the package.
+_LAZY = ("analysis", "identifiability")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
