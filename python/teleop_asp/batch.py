@@ -175,10 +175,8 @@ def _distributed(
     if not callable(getattr(executor, "submit", None)):
         kind = type(executor).__name__
         raise InputError(f"the executor must have a submit method, got {kind}", field="executor")
-    size = TASK_SEEDS if chunk is None else chunk
-    if isinstance(size, bool) or not isinstance(size, int) or size < 1:
-        raise InputError(f"chunk must be an integer >= 1, got {chunk!r}", field="chunk")
-    n_threads = 1 if threads is None else _threads(threads)
+    n_threads, size = _plan(1 if threads is None else threads,
+                            TASK_SEEDS if chunk is None else chunk)  # fmt: skip
     seeds = [_seed(s) for s in seeds]  # refused here, not on a worker
     text = scenario.to_toml()
     parts = [seeds[i : i + size] for i in range(0, len(seeds), size)]

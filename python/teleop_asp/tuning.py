@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .batch import runs
+from .batch import _threads, runs
 from .errors import ConfigError, InputError, known
 from .scenario import Scenario
 
@@ -224,13 +224,11 @@ def objective(
     InputError
         With no seed.
     """
-    import os
-
     seeds = list(seeds)
     if not seeds:
         raise InputError("the objective needs at least one seed", field="seeds")
     batch = [scenario.replace(seed=s, **{"wall.k_e": k}) for k in _walls(scenario) for s in seeds]
-    step = max(1, threads or os.cpu_count() or 1) if stop_early else len(batch)
+    step = _threads(threads) if stop_early else len(batch)
     scores: list[float] = []
     for i in range(0, len(batch), step):
         done = runs(batch[i : i + step], threads)
@@ -434,18 +432,30 @@ class _Study:
                 bar.update(1)
 
     def result(self, trials: int) -> TuneResult:
-        whole = TuneResult(
-            controller=self.controller,
-            best_value=math.inf,
-            best_values={},
-            scenario=self.scenario.replace(controller=self.controller, seed=0),
-            values=self.values,
-            params=self.params,
-            start_points=dict(zip(self.starts, self.values[: len(self.starts)], strict=True)),
-            trials=len(self.values),
-            seeds=list(self.seeds),
-        )
-        return whole.prefix(trials)
+        return _study(self.scenario, self.controller, self.values, self.params, self.starts,
+                      self.seeds).prefix(trials)  # fmt: skip
+
+
+def _study(
+    base: Scenario,
+    controller: str,
+    values: list[float],
+    params: list[dict[str, float]],
+    starts: Mapping[str, object],
+    seeds: Sequence[int] = (),
+) -> TuneResult:
+    """A whole study as a :class:`TuneResult` (its best still to read: :meth:`prefix`)."""
+    return TuneResult(
+        controller=controller,
+        best_value=math.inf,
+        best_values={},
+        scenario=base.replace(controller=controller, seed=0),
+        values=values,
+        params=params,
+        start_points=dict(zip(starts, values[: len(starts)], strict=True)),
+        trials=len(values),
+        seeds=list(seeds),
+    )
 
 
 def _optuna() -> None:
@@ -644,17 +654,7 @@ def read_result(
     values = [float(r["objective"]) for r in rows]
     params = [{t.path: float(r[t.path]) for t in space} for r in rows]
     starts = _start_points(base, controller, scenarios.paper())
-    whole = TuneResult(
-        controller=controller,
-        best_value=math.inf,
-        best_values={},
-        scenario=base.replace(controller=controller, seed=0),
-        values=values,
-        params=params,
-        start_points=dict(zip(starts, values[: len(starts)], strict=True)),
-        trials=len(values),
-    )
-    return whole.prefix(len(values))
+    return _study(base, controller, values, params, starts).prefix(len(values))
 
 
 def _late_gain(values: Sequence[float]) -> str:
