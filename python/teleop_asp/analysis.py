@@ -23,10 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._stats import clopper_pearson
+from .compare import held_through
 from .errors import InputError, known
+from .metrics import FloatArray
 from .scenario import Scenario
-
-FloatArray = NDArray[np.float64]
 
 __all__ = [
     "DAMPED_PLANT",
@@ -60,7 +60,7 @@ PASSIVITY_TOLERANCE = 1e-6
 _COLUMNS = ("t_h", "q_m", "t_e", "q_s")
 
 
-def _column(run: Any, name: str) -> NDArray[np.float64]:
+def _column(run: Any, name: str) -> FloatArray:
     try:
         a = np.asarray(run[name], dtype=np.float64)
     except (KeyError, IndexError, TypeError) as exc:
@@ -120,7 +120,7 @@ def energy(run: Any) -> dict[str, Any]:
     }
 
 
-def _work(torque: NDArray[np.float64], q: NDArray[np.float64]) -> NDArray[np.float64]:
+def _work(torque: FloatArray, q: FloatArray) -> FloatArray:
     """``∫ torque dq`` at each tick, by the trapezoidal rule, starting at 0."""
     out = np.zeros_like(q)
     if q.size > 1:
@@ -195,6 +195,14 @@ def energy_audit(
     return out
 
 
+def _groups(rows: Sequence[dict[str, Any]], third: str) -> dict[tuple[str, ...], list[Any]]:
+    """The rows by controller, settings and ``third``, in the order they first appear."""
+    out: dict[tuple[str, ...], list[Any]] = {}
+    for r in rows:
+        out.setdefault((r["controller"], r["settings"], r[third]), []).append(r)
+    return out
+
+
 def energy_table(rows: Sequence[dict[str, Any]]) -> str:
     """The audit's Markdown table: per controller, settings and plant, the seeds on which
     the teleoperator stayed passive (with the Clopper–Pearson 95 % interval of that
@@ -210,14 +218,12 @@ def energy_table(rows: Sequence[dict[str, Any]]) -> str:
     -------
     str
     """
-    keys = list(dict.fromkeys((r["controller"], r["settings"], r["plant"]) for r in rows))
     lines = [
         "| controller | settings | plant | passive [95 % interval] | energy given back, "
         "median (worst) (mJ) | stable |",
         "|---|---|---|---:|---:|---:|",
     ]
-    for key in keys:
-        mine = [r for r in rows if (r["controller"], r["settings"], r["plant"]) == key]
+    for key, mine in _groups(rows, "plant").items():
         k, n = sum(int(r["passive"]) for r in mine), len(mine)
         _, lo, hi = clopper_pearson(k, n)
         back = np.maximum(-np.array([float(r["min"]) for r in mine]), 0.0) * 1e3
@@ -646,14 +652,12 @@ def transparency_table(rows: Sequence[dict[str, Any]]) -> str:
     -------
     str
     """
-    keys = list(dict.fromkeys((r["controller"], r["settings"], r["condition"]) for r in rows))
     lines = [
         "| controller | settings | condition | ±3 dB band (Hz) | Z_t/Z_e at 1 Hz (dB) | "
         "at 10 Hz (dB) | median coherence | stable |",
         "|---|---|---|---:|---:|---:|---:|---:|",
     ]
-    for key in keys:
-        mine = [r for r in rows if (r["controller"], r["settings"], r["condition"]) == key]
+    for key, mine in _groups(rows, "condition").items():
         freq = np.array([r["freq"] for r in mine])
         db = np.array([r["ratio_db"] for r in mine])
         lo, hi = mine[0]["band_low"], mine[0]["band_high"]
@@ -744,27 +748,22 @@ def zwidth_table(rows: Sequence[dict[str, Any]]) -> str:
     -------
     str
     """
-    keys = list(dict.fromkeys((r["controller"], r["settings"], r["grasp"]) for r in rows))
     bs = sorted({float(r["b_e"]) for r in rows if r["b_e"] in ZWIDTH_B_E})
     lines = [
         "| controller | settings | grasp | "
         + " | ".join(f"stiffest K_e stable at b_e = {b:g}" for b in bs) + " |",
         "|---|---|---|" + "---:|" * len(bs),
     ]
-    for key in keys:
-        mine = [r for r in rows if (r["controller"], r["settings"], r["grasp"]) == key]
+    for key, mine in _groups(rows, "grasp").items():
         cells = []
         for b in bs:
             # the stiffest wall such that it and every softer one run held (as the Pareto
             # search reads it); the walls run include the refined points
             pts = sorted((float(r["k_e"]), r["stable"] == r["seeds"]) for r in mine
                          if r["b_e"] == b)  # fmt: skip
-            top, fail = 0.0, math.inf
-            for k, ok in pts:
-                if not ok:
-                    fail = k
-                    break
-                top = k
+            held, failed = held_through(pts)
+            top = 0.0 if held is None else held
+            fail = math.inf if failed is None else failed
             if top == 0.0:
                 cells.append(f"none (fails at {fail:.3g})")
             elif math.isinf(fail):

@@ -24,7 +24,14 @@ from .errors import InputError
 from .metrics import scalar_scores
 from .scenario import CONTROLLERS, Scenario
 
-__all__ = ["SUMMARY_METRICS", "Comparison", "compare", "delay_sweep", "stiffness_sweep"]
+__all__ = [
+    "SUMMARY_METRICS",
+    "Comparison",
+    "compare",
+    "delay_sweep",
+    "held_through",
+    "stiffness_sweep",
+]
 
 #: The scores a comparison summarises: (key, label).
 SUMMARY_METRICS: tuple[tuple[str, str], ...] = (
@@ -361,6 +368,29 @@ def _stiffnesses(stiffnesses: Sequence[float]) -> list[float]:
     return ks
 
 
+def held_through(walls: Iterable[tuple[float, bool]]) -> tuple[float | None, float | None]:
+    """The reading of every stiffest-wall search here: over walls softest first, the
+    stiffest that held with every softer one, and the first that did not. It stops at that
+    one, so ``walls`` may evaluate lazily (the walls above it are never run).
+
+    Parameters
+    ----------
+    walls : iterable of (float, bool)
+        ``(K_e, held)``, ascending in ``K_e``.
+
+    Returns
+    -------
+    tuple
+        ``(stiffest, failed)``; ``None`` for none.
+    """
+    top: float | None = None
+    for k, ok in walls:
+        if not ok:
+            return top, k
+        top = k
+    return top, None
+
+
 def _sweep(
     scenario: Scenario,
     ks: list[float],
@@ -382,12 +412,8 @@ def _sweep(
             counts.append(sum(bool(m["stable"]) for m in ms))
             done(1)
         stable[c] = counts
-        best: float | None = None
-        for k, n in zip(ks, counts, strict=True):
-            if n < len(seed_list):
-                break
-            best = k
-        stiffest[c] = best
+        walls = zip(ks, (n == len(seed_list) for n in counts), strict=True)
+        stiffest[c], _ = held_through(walls)
     return {"stiffnesses": ks, "seeds": len(seed_list), "stable": stable, "stiffest": stiffest}
 
 

@@ -48,6 +48,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .errors import InputError
+from .metrics import BoolArray, FloatArray
 from .reference import ieaob as _ref
 from .run import Run, Teleop
 from .scenario import Observer, Scenario
@@ -65,9 +66,6 @@ __all__ = [
     "tick_transitions",
     "write_table",
 ]
-
-FloatArray = npt.NDArray[np.float64]
-BoolArray = npt.NDArray[np.bool_]
 
 #: The parameters bounded, in the order of the state (3): ``X[2:5]``.
 PARAMETERS: tuple[str, ...] = ("M", "v_v", "v_c")

@@ -24,6 +24,7 @@ from typing import Any
 
 from ._stats import mean_interval
 from .batch import runs
+from .compare import held_through
 from .errors import InputError
 from .metrics import scalar_scores
 from .scenario import Scenario
@@ -79,13 +80,9 @@ def stiffest_wall(
 
     out: dict[str, float] = {}
     for c in _CRITERIA:
-        ok, bad = 0.0, math.inf
-        for f in factors:
-            if held(f, c):
-                ok = f
-            else:
-                bad = f
-                break
+        top, failed = held_through((f, held(f, c)) for f in factors)
+        ok = 0.0 if top is None else top
+        bad = math.inf if failed is None else failed
         if ok > 0 and math.isfinite(bad):
             for _ in range(refine):
                 mid = math.sqrt(ok * bad)
