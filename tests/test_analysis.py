@@ -97,6 +97,9 @@ def test_the_analyse_command_writes_the_audit(tmp_path: Path) -> None:
     assert len(keys) == 14 * 2 and all(np.isfinite(r["ratio_db"]) for r in z)
     assert (out / "transparency.md").read_text().count("\n") == 2 + 2 + 28
     assert (out / "transparency.png").stat().st_size > 10_000
+    c = read_csv(out / "conditions.csv")
+    assert len(c) == 14 * 5  # 14 settings, five conditions, one seed
+    assert (out / "conditions.md").read_text().count("\n| a1 |") == 3
 
 
 def test_the_multisine_lines_sit_on_the_grid_with_a_low_crest_factor() -> None:
@@ -254,3 +257,67 @@ def test_hands_off_the_operator_lets_go_and_the_setting_round_trips() -> None:
     with pytest.raises(ConfigError) as e:
         scenarios.paper_tuned().replace(**{"operator.release_at": -1.0})
     assert e.value.field == "operator.release_at"
+
+
+def _held_age_mean(survive: np.ndarray) -> float:
+    """Mean age (ticks) of the freshest packet held, one packet per tick with i.i.d.
+    delays: the held packet is older than ``a`` ticks only while every packet of the last
+    ``a + 1`` ticks is still in flight, so ``E[age] = Σ_a Π_{j ≤ a} P(d > j·dt)``, with
+    ``survive[j] = P(d > j·dt)``."""
+    return float(np.sum(np.cumprod(survive)))
+
+
+@pytest.mark.parametrize("law", ["uniform", "pareto"])
+def test_the_age_of_the_packet_held_under_an_iid_law_has_its_closed_form(law: str) -> None:
+    # Known answer: the held packet's mean age from the law's survival function alone (the
+    # paper's uniform law gives 55.5 ms, far below its 120 ms mean delay; the heavy tail
+    # barely matters, since a later packet overtakes a slow one).
+    from teleop_asp.analysis import DELAY_LAWS, with_delay
+
+    d = DELAY_LAWS[law]
+    j = np.arange(0, 1001) * 1e-3
+    if law == "uniform":
+        survive = np.clip((d["high"] - j) / (d["high"] - d["low"]), 0.0, 1.0)
+    else:
+        lo, hi, a = d["low"], d["high"], d["alpha"]
+        x = np.clip(j, lo, hi)
+        survive = ((lo / x) ** a - (lo / hi) ** a) / (1.0 - (lo / hi) ** a)
+    want = _held_age_mean(survive) * 1e-3
+    ages = []
+    for seed in range(3):
+        s = with_delay(scenarios.paper_tuned(), law).replace(seed=seed, duration=6.0)
+        r = Teleop(s).run()
+        assert r.scenario.forward.delay.kind == law == r.scenario.feedback.delay.kind
+        ages.append(np.nanmean(r["t1_eff"][1000:]))
+    assert np.mean(ages) == pytest.approx(want, rel=0.01), (np.mean(ages), want)
+    assert want < 0.06  # both well below the 0.12 s mean packet delay
+
+
+def test_the_conditions_audit_and_its_delays() -> None:
+    from teleop_asp import ConfigError
+    from teleop_asp.analysis import (
+        CONDITIONS,
+        conditions_audit,
+        conditions_paired,
+        conditions_table,
+    )
+
+    base = scenarios.paper_tuned().replace(duration=4.0)
+    rows = conditions_audit(["a1", "wave"], seeds=[0, 1], base=base)
+    assert len(rows) == (3 + 2) * len(CONDITIONS) * 2  # a1: printed, paper_tuned, tuned
+    by = {c: [r for r in rows if r["condition"] == c] for c in CONDITIONS}
+    held = {c: np.mean([r["delay_held"] for r in mine]) for c, mine in by.items()}
+    packet = {c: np.mean([r["delay_packet"] for r in mine]) for c, mine in by.items()}
+    # A transport delay keeps the order: what is held is as old as the delay itself (to a
+    # tick of rounding); under i.i.d. laws it is far younger.
+    assert held["transport"] == pytest.approx(packet["transport"], abs=1.5e-3)
+    assert held["uniform"] < 0.6 * packet["uniform"]
+    assert held["varied_operator"] == held["uniform"]  # the paper's delays, another hand
+    rtt = np.mean([r["rtt_eff"] for r in by["transport"]])
+    assert rtt == pytest.approx(2 * held["transport"], rel=0.05)
+    text = conditions_table(rows)
+    assert text.count("\n| a1 |") == 3 and "| transport |" in text
+    assert conditions_paired(rows).count("| wave |") == len(CONDITIONS)
+    with pytest.raises(ConfigError) as e:
+        conditions_audit(["a1"], seeds=[0], base=base, conditions=("netem",))
+    assert e.value.field == "conditions"

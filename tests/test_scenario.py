@@ -232,6 +232,12 @@ BAD: list[tuple[dict[str, Any], str]] = [
     ({"forward.delay.sigma": -0.01}, "forward.delay.sigma"),
     ({"forward.delay.kind": "trace"}, "forward.delay.trace"),  # empty
     ({"forward.delay.trace": [0.1, -0.1]}, "forward.delay.trace[1]"),
+    ({"forward.delay.alpha": 0.0}, "forward.delay.alpha"),
+    ({"forward.delay.kind": "pareto", "forward.delay.low": 0.0}, "forward.delay.low"),
+    ({"forward.delay.smoothing": -1.0}, "forward.delay.smoothing"),
+    ({"forward.delay.kind": "transport", "forward.delay.value": 0.01}, "forward.delay.value"),
+    ({"forward.delay.kind": "transport", "forward.delay.smoothing": 0.1},
+     "forward.delay.smoothing"),  # below high − low: packets could overtake
     ({"forward.loss.p": 1.5}, "forward.loss.p"),
     ({"forward.loss.p_bad_to_good": -0.1}, "forward.loss.p_bad_to_good"),
     ({"feedback.loss.loss_bad": NAN}, "feedback.loss.loss_bad"),

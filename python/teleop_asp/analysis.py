@@ -29,7 +29,9 @@ from .metrics import FloatArray
 from .scenario import Scenario
 
 __all__ = [
+    "CONDITIONS",
     "DAMPED_PLANT",
+    "DELAY_LAWS",
     "GRASPS",
     "OPERATOR_RANGES",
     "PASSIVITY_TOLERANCE",
@@ -38,6 +40,9 @@ __all__ = [
     "SETTLE",
     "ZWIDTH_B_E",
     "ZWIDTH_K_E",
+    "conditions_audit",
+    "conditions_paired",
+    "conditions_table",
     "energy",
     "energy_audit",
     "energy_table",
@@ -47,8 +52,10 @@ __all__ = [
     "transparency_audit",
     "transparency_table",
     "varied_operator",
+    "with_delay",
     "zwidth",
     "zwidth_audit",
+    "zwidth_boundaries",
     "zwidth_table",
 ]  # fmt: skip
 
@@ -591,6 +598,192 @@ def varied_operator(scenario: Scenario, seed: int) -> Scenario:
     return scenario.replace(seed=int(seed), operator=operator)
 
 
+# --- delays and operators that look like the field ------------------------------------
+
+#: The delay laws of the conditions audit (each way, the other settings of
+#: ``scenario.Delay`` at their defaults), all with a mean packet delay near the paper's
+#: 0.12 s: ``"uniform"`` the paper's i.i.d. ``U[0.04, 0.2] s``; ``"random_walk"`` correlated
+#: (a reflected walk on the same band, crossing it in about 2.6 s); ``"pareto"``
+#: heavy-tailed, i.i.d. Pareto from 0.04 s with tail index 1.15, truncated at 1 s (mean
+#: 0.121 s, 14 % of packets slower than the paper's 0.2 s bound); ``"transport"`` the
+#: variable transport delay ``y(t) = u(t − τ(t))``, the walk smoothed with a 0.5 s lag, so
+#: that no packet overtakes another.
+DELAY_LAWS: dict[str, dict[str, Any]] = {
+    "uniform": {"kind": "uniform", "low": 0.04, "high": 0.2},
+    "random_walk": {"kind": "random_walk", "value": 0.12, "sigma": 0.1, "low": 0.04,
+                    "high": 0.2},
+    "pareto": {"kind": "pareto", "low": 0.04, "high": 1.0, "alpha": 1.15},
+    "transport": {"kind": "transport", "value": 0.12, "sigma": 0.1, "low": 0.04,
+                  "high": 0.2, "smoothing": 0.5},
+}  # fmt: skip
+
+#: The conditions of :func:`conditions_audit`: each delay law of :data:`DELAY_LAWS` with the
+#: paper's operator, and ``"varied_operator"`` (the paper's uniform delays, an operator
+#: drawn per seed by :func:`varied_operator`).
+CONDITIONS: tuple[str, ...] = (*DELAY_LAWS, "varied_operator")
+
+
+def with_delay(scenario: Scenario, law: str) -> Scenario:
+    """``scenario`` with both directions' delays following ``law``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    law : str
+        A key of :data:`DELAY_LAWS`.
+
+    Returns
+    -------
+    Scenario
+    """
+    settings = known(DELAY_LAWS, law, "delay law", field="law")
+    changes = {f"{way}.delay.{k}": v for way in ("forward", "feedback")
+               for k, v in settings.items()}  # fmt: skip
+    return scenario.replace(**changes)
+
+
+def _in_condition(s: Scenario, condition: str, seed: int) -> Scenario:
+    if condition == "varied_operator":
+        return varied_operator(s, seed)
+    return with_delay(s, condition).replace(seed=seed)
+
+
+def conditions_audit(
+    controllers: Sequence[str] | None = None,
+    seeds: Iterable[int] | None = None,
+    *,
+    base: Scenario | None = None,
+    conditions: Sequence[str] = CONDITIONS,
+    threads: int | None = None,
+) -> list[dict[str, Any]]:
+    """Every controller, printed and tuned, under each condition of :data:`CONDITIONS`.
+
+    The settings tuned on the paper's uniform delays and operator are run as they are:
+    the audit asks how far a result carries to links and hands it was not tuned on.
+
+    Parameters
+    ----------
+    controllers, seeds, base, threads
+        As :func:`energy_audit`.
+    conditions : sequence of str, optional
+        Keys of :data:`CONDITIONS`.
+
+    Returns
+    -------
+    list of dict
+        One per controller, settings, condition and seed: ``controller``, ``settings``,
+        ``condition``, ``seed``, the scalar scores of :meth:`teleop_asp.Run.metrics`, and
+        the mean over the run's second half of the packets' own forward delay
+        (``delay_packet``, s), of the age of the forward packet held (``delay_held``, s)
+        and of the effective round trip (``rtt_eff``, s).
+    """
+    from . import scenarios, tuning
+    from .batch import runs
+    from .benchmark import HELD_OUT
+    from .metrics import scalar_scores
+    from .pareto import settings_of
+
+    base = base or scenarios.paper_tuned()
+    seeds = [int(s) for s in (HELD_OUT if seeds is None else seeds)]
+    if not seeds:
+        raise InputError("the conditions audit needs at least one seed", field="seeds")
+    for c in conditions:
+        known(dict.fromkeys(CONDITIONS), c, "condition", field="conditions")
+    plan = [(c, which, cond, s) for c, which, s in settings_of(base, list(controllers or
+            tuning.SPACES)) for cond in conditions]  # fmt: skip
+    batch = [_in_condition(s, cond, seed) for _, _, cond, s in plan for seed in seeds]
+    keys = [(c, which, cond, seed) for c, which, cond, _ in plan for seed in seeds]
+    out: list[dict[str, Any]] = []
+    for (c, which, cond, seed), r in zip(keys, runs(batch, threads), strict=True):
+        half = len(r["t"]) // 2
+        means = {name: float(np.nanmean(np.asarray(r[col])[half:]))
+                 for name, col in (("delay_packet", "t1_true"), ("delay_held", "t1_eff"),
+                                   ("rtt_eff", "rtt_eff"))}  # fmt: skip
+        out.append({"controller": c, "settings": which, "condition": cond, "seed": seed,
+                    **scalar_scores(r.metrics()), **means})  # fmt: skip
+    return out
+
+
+def conditions_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The conditions audit's Markdown tables: the mean benchmark score of the admissible
+    runs of each setting under each condition, with the runs admissible; then, per
+    condition, the delays (the packets' own mean, the held packet's age, the effective
+    round trip, over every run).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`conditions_audit`.
+
+    Returns
+    -------
+    str
+    """
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    lines = [
+        "| controller | settings | " + " | ".join(conds) + " |",
+        "|---|---|" + "---:|" * len(conds),
+    ]
+    settings = dict.fromkeys((r["controller"], r["settings"]) for r in rows)
+    for c, which in settings:
+        cells = []
+        for cond in conds:
+            here = [r for r in rows if (r["controller"], r["settings"], r["condition"])
+                    == (c, which, cond)]  # fmt: skip
+            ok = [float(r["benchmark_score"]) for r in here if int(r["admissible"])]
+            mean = f"{np.mean(ok):.3g}" if ok else "n/a"
+            cells.append(f"{mean} ({len(ok)}/{len(here)})")
+        lines.append(f"| {c} | {which} | " + " | ".join(cells) + " |")
+    lines += ["", "| condition | packet delay, mean (ms) | age of the packet held, mean (ms) "
+              "| effective round trip, mean (ms) |", "|---|---:|---:|---:|"]  # fmt: skip
+    for cond in conds:
+        here = [r for r in rows if r["condition"] == cond]
+        cells = [f"{1e3 * np.mean([r[k] for r in here]):.1f}"
+                 for k in ("delay_packet", "delay_held", "rtt_eff")]  # fmt: skip
+        lines.append(f"| {cond} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def conditions_paired(rows: Sequence[dict[str, Any]], baseline: str = "a1") -> str:
+    """Under each condition, the tuned ``baseline`` against every other tuned controller on
+    the benchmark score, seed by seed (:meth:`teleop_asp.Comparison.paired`: two-sided
+    Wilcoxon, Holm over the controllers of one condition).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`conditions_audit`.
+    baseline : str, optional
+
+    Returns
+    -------
+    str
+        A Markdown table, one row per condition and controller.
+    """
+    from . import scenarios
+    from .compare import Comparison
+
+    lines = [
+        f"| condition | {baseline} against | seeds where {baseline} scores lower | "
+        f"difference, other − {baseline} [95 % interval] | p (Holm) |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for cond in dict.fromkeys(r["condition"] for r in rows):
+        mine = [dict(r) for r in rows if r["condition"] == cond and r["settings"] == "tuned"]
+        score = {(r["controller"], r["seed"]): r["benchmark_score"] for r in mine}
+        for t in Comparison(scenarios.paper_tuned(), mine).paired("benchmark_score", baseline):
+            seeds = [s for (c, s) in score if c == t["controller"] and (baseline, s) in score]
+            lower = sum(score[(baseline, s)] < score[(t["controller"], s)] for s in seeds)
+            if math.isnan(t["effect"]):
+                diff = "n/a (an inadmissible run)"
+            else:
+                diff = f"{t['effect']:+.3g} [{t['ci'][0]:+.3g}, {t['ci'][1]:+.3g}]"
+            p = "n/a" if math.isnan(t["p"]) else f"{t['p_holm']:.2g}"
+            lines.append(f"| {cond} | {t['controller']} | {lower}/{len(seeds)} | {diff} | "
+                         f"{p} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 def transparency_audit(
     controllers: Sequence[str] | None = None,
     seeds: Iterable[int] = range(5),
@@ -734,10 +927,41 @@ def zwidth_audit(
     return out
 
 
+def zwidth_boundaries(
+    rows: Sequence[dict[str, Any]],
+) -> dict[tuple[str, ...], list[tuple[float, float, float]]]:
+    """Per controller, settings and grasp, at each wall damping of :data:`ZWIDTH_B_E`, the
+    stiffest wall that, with every softer wall run (the grid's and the refined points), was
+    stable on every seed (0 when none was), and the softest that was not (``inf`` when
+    none failed): the Pareto search's reading (:func:`teleop_asp.compare.held_through`).
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        Of :func:`zwidth_audit`.
+
+    Returns
+    -------
+    dict
+        ``(controller, settings, grasp)`` → ``[(b_e, held, fails), ...]``, ``b_e``
+        ascending.
+    """
+    bs = sorted({float(r["b_e"]) for r in rows if r["b_e"] in ZWIDTH_B_E})
+    out: dict[tuple[str, ...], list[tuple[float, float, float]]] = {}
+    for key, mine in _groups(rows, "grasp").items():
+        out[key] = []
+        for b in bs:
+            pts = sorted((float(r["k_e"]), r["stable"] == r["seeds"]) for r in mine
+                         if r["b_e"] == b)  # fmt: skip
+            held, failed = held_through(pts)
+            out[key].append((b, 0.0 if held is None else held,
+                             math.inf if failed is None else failed))  # fmt: skip
+    return out
+
+
 def zwidth_table(rows: Sequence[dict[str, Any]]) -> str:
     """The Z-width audit's Markdown table: per controller, settings and grasp, at each wall
-    damping of the grid, the stiffest wall that, with every softer wall run (the grid's and
-    the refined points), was stable on every seed, and the softest that was not.
+    damping of the grid, the walls of :func:`zwidth_boundaries`.
 
     Parameters
     ----------
@@ -748,22 +972,16 @@ def zwidth_table(rows: Sequence[dict[str, Any]]) -> str:
     -------
     str
     """
-    bs = sorted({float(r["b_e"]) for r in rows if r["b_e"] in ZWIDTH_B_E})
+    bounds = zwidth_boundaries(rows)
+    bs = [b for b, _, _ in next(iter(bounds.values()))] if bounds else []
     lines = [
         "| controller | settings | grasp | "
         + " | ".join(f"stiffest K_e stable at b_e = {b:g}" for b in bs) + " |",
         "|---|---|---|" + "---:|" * len(bs),
     ]
-    for key, mine in _groups(rows, "grasp").items():
+    for key, found in bounds.items():
         cells = []
-        for b in bs:
-            # the stiffest wall such that it and every softer one run held (as the Pareto
-            # search reads it); the walls run include the refined points
-            pts = sorted((float(r["k_e"]), r["stable"] == r["seeds"]) for r in mine
-                         if r["b_e"] == b)  # fmt: skip
-            held, failed = held_through(pts)
-            top = 0.0 if held is None else held
-            fail = math.inf if failed is None else failed
+        for _, top, fail in found:
             if top == 0.0:
                 cells.append(f"none (fails at {fail:.3g})")
             elif math.isinf(fail):

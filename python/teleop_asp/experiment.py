@@ -757,21 +757,24 @@ def add_analyse_parser(sub: Any) -> None:
     sub : argparse._SubParsersAction
     """
     about = (
-        "the analyses beyond two RMSEs (so far: energy, transparency), printed and tuned",
+        "the analyses beyond two RMSEs (energy, delays and operators, transparency, "
+        "Z-width), printed and tuned",
         "Run every controller, printed and tuned, on the paper's active plant and on a "
         "damped one, and audit the energy the operator and the wall deliver to the "
-        "teleoperator (OUT/energy.md, OUT/energy.csv); drive each with a multisine intent "
-        "against the wall and in free space and estimate the impedance the operator feels "
-        "(OUT/transparency.md, .csv, .png; --transparency-seeds); docs/analysis.md.",
+        "teleoperator (OUT/energy.md, OUT/energy.csv); run each under other delay laws "
+        "(correlated, heavy-tailed, a transport delay) and with an operator drawn per seed "
+        "(OUT/conditions.md, .csv); drive each with a multisine intent against the wall and "
+        "in free space and estimate the impedance the operator feels (OUT/transparency.md, "
+        ".csv, .png; --transparency-seeds); docs/analysis.md.",
     )
     p = _command(sub, "analyse", about, seeds=("100:120", " (default 100:120)"),
-                 out="results/analysis", plots="skip the transparency figure")  # fmt: skip
+                 out="results/analysis", plots="skip the figures")  # fmt: skip
     _seeds_option(p, "100:105", " whose spectra are averaged (default 100:105)",
                   flag="--transparency-seeds")  # fmt: skip
     p.add_argument("--zwidth", action="store_true",
                    help="also the Z-width of every controller, printed and tuned, for a light "
-                   "and a firm grasp over --seeds (about 10 min on two cores): "
-                   "OUT/zwidth.md, OUT/zwidth.csv")  # fmt: skip
+                   "and a firm grasp and hands off over --seeds (about 7 min on two cores): "
+                   "OUT/zwidth.md, .csv, .png")  # fmt: skip
 
 
 def analyse_command(args: argparse.Namespace) -> int:
@@ -786,7 +789,15 @@ def analyse_command(args: argparse.Namespace) -> int:
     -------
     int
     """
-    from .analysis import energy_audit, energy_table, transparency_audit, transparency_table
+    from .analysis import (
+        conditions_audit,
+        conditions_paired,
+        conditions_table,
+        energy_audit,
+        energy_table,
+        transparency_audit,
+        transparency_table,
+    )
     from .benchmark import write_csv
 
     out, base = _inputs(args)
@@ -796,11 +807,22 @@ def analyse_command(args: argparse.Namespace) -> int:
     head = (f"# Energy audit on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the energy the "
             "operator and the wall deliver to the teleoperator\n\n")  # fmt: skip
     _report(out / "energy.md", head + energy_table(rows), "\n")
+    crows = conditions_audit(seeds=seeds, base=base)
+    write_csv(crows, out / "conditions.csv")
+    head = (f"# Delays and operators on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the mean "
+            "benchmark score of the admissible runs (admissible runs)\n\n")  # fmt: skip
+    body = (conditions_table(crows) + "\n\n## Tuned A1 against each tuned controller, per "
+            "condition (benchmark score)\n\n" + conditions_paired(crows))  # fmt: skip
+    _report(out / "conditions.md", head + body, "\n")
     if args.zwidth:
         from .analysis import zwidth_audit, zwidth_table
 
         wrows = zwidth_audit(seeds=seeds, base=base)
         write_csv(wrows, out / "zwidth.csv")
+        if not args.no_plots:
+            from .plots import plot_zwidth
+
+            plot_zwidth(wrows, out / "zwidth.png")
         head = (f"# Z-width on {base.name}, seeds {seeds[0]}–{seeds[-1]}: the walls rendered "
                 "stably on every seed\n\n")  # fmt: skip
         _report(out / "zwidth.md", head + zwidth_table(wrows), "\n")

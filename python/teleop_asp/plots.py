@@ -8,6 +8,7 @@ left open in a registry.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -457,4 +458,65 @@ def plot_transparency(
             ax.set_xscale("log")
             ax.grid(True, which="both", alpha=0.3)
     axes[0, 1].legend(loc="best", fontsize="x-small", ncol=2)
+    return _save(fig, FigureCanvasAgg, path, dpi)
+
+
+def plot_zwidth(rows: Sequence[Mapping[str, Any]], path: str | Path, *, dpi: int = 120) -> Path:
+    """The Z-width audit (:func:`teleop_asp.analysis.zwidth_audit`): one panel per grasp,
+    the boundary of the walls ``(b_e, K_e)`` each setting rendered stably on every seed
+    (:func:`teleop_asp.analysis.zwidth_boundaries`; its region is below), one colour per
+    controller, tuned solid and printed dashed, each shifted a little along ``b_e`` so that
+    equal boundaries stay apart. A setting that held no wall is drawn at the bottom edge
+    (``x``), one that held every wall run at the top (``^``).
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Of :func:`teleop_asp.analysis.zwidth_audit`.
+    path : str or Path
+        The PNG file.
+    dpi : int, optional
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ImportError
+        If matplotlib is not installed.
+    """
+    from .analysis import zwidth_boundaries
+
+    Figure, FigureCanvasAgg = _matplotlib()
+    bounds = zwidth_boundaries([dict(r) for r in rows])
+    grasps = list(dict.fromkeys(k[2] for k in bounds))
+    controllers = list(dict.fromkeys(k[0] for k in bounds))
+    ks = [float(r["k_e"]) for r in rows]
+    floor, ceil = min(ks) / 2.0, max(ks) * 2.0
+    b_all = [float(r["b_e"]) for r in rows]
+    shift = (max(b_all) - min(b_all) or 1.0) * 0.012
+    fig = Figure(figsize=(3.6 * max(len(grasps), 1), 4.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, max(len(grasps), 1), sharey=True))
+    for ax, grasp in zip(axes, grasps, strict=False):
+        for i, c in enumerate(controllers):
+            for which, style in (("tuned", "-"), ("printed", "--")):
+                found = bounds.get((c, which, grasp))
+                if not found:
+                    continue
+                b = np.array([x for x, _, _ in found]) + shift * (i - len(controllers) / 2)
+                top = np.array([ceil if math.isinf(f) else min(max(h, floor), ceil)
+                                for _, h, f in found])  # fmt: skip
+                ax.plot(b, top, style, color=f"C{i}", label=f"{c} {which}")
+                for x, y, (_, h, f) in zip(b, top, found, strict=True):
+                    mark = "^" if math.isinf(f) else ("x" if h == 0.0 else "o")
+                    ax.plot([x], [y], mark, color=f"C{i}",
+                            fillstyle="full" if which == "tuned" else "none")  # fmt: skip
+        ax.set_title(grasp)
+        ax.set_yscale("log")
+        ax.set_ylim(floor / 1.6, ceil * 1.6)
+        ax.set_xlabel("wall damping b_e [N·m·s/rad]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].set_ylabel("stiffest wall stable on every seed, K_e [N·m/rad]")
+    axes[-1].legend(loc="best", fontsize="x-small")
     return _save(fig, FigureCanvasAgg, path, dpi)

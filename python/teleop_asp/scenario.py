@@ -228,14 +228,18 @@ class Delay:
 
     Parameters
     ----------
-    kind : {"uniform", "constant", "piecewise", "random_walk", "trace"}
+    kind : {"uniform", "constant", "piecewise", "random_walk", "trace", "pareto", "transport"}
         ``"uniform"``: i.i.d. on ``[low, high]``; ``"constant"``: ``value``;
         ``"piecewise"``: ``delays[i]`` from ``times[i]`` on; ``"random_walk"``: from
         ``value``, steps of standard deviation ``sigma·√dt``, reflected into
         ``[low, high]``; ``"trace"``: ``trace[k]`` for the packet sent at tick ``k``, the
-        last value held past the end.
+        last value held past the end; ``"pareto"``: i.i.d. Pareto of tail index ``alpha``
+        truncated to ``[low, high]`` (heavy-tailed, bounded; ``low > 0``);
+        ``"transport"``: a variable transport delay ``y(t) = u(t − τ(t))``, the random walk
+        smoothed by a first-order lag of time constant ``smoothing``, so that ``τ``
+        changes smoothly and packets never overtake one another (docs/simulation.md).
     value : float
-        Constant delay, or start of the random walk (s, >= 0).
+        Constant delay, or start of the random walk or of the transport delay (s, >= 0).
     low, high : float
         Bounds (s, ``0 <= low <= high``).
     times : list of float, shape (n,)
@@ -246,6 +250,11 @@ class Delay:
         Intensity of the random walk (s/√s, >= 0).
     trace : list of float, shape (n,)
         One delay per send tick (s, >= 0; at least one).
+    alpha : float
+        Tail index of the Pareto delay (> 0; smaller is heavier).
+    smoothing : float
+        Time constant of the transport delay's lag (s, > 0, and >= ``high − low`` so that
+        ``τ`` falls slower than time passes).
     """
 
     kind: str = "uniform"
@@ -256,6 +265,8 @@ class Delay:
     delays: list[float] = field(default_factory=lambda: [0.1])
     sigma: float = 0.01
     trace: list[float] = field(default_factory=list)
+    alpha: float = 1.5
+    smoothing: float = 0.5
 
 
 @dataclass

@@ -5,6 +5,7 @@
 
 use super::{Channel, Delay, DelayKind, Device, FaultKind, Intent, IntentKind, Loss};
 use crate::estimation::delay_observer::DelayObserverSettings;
+use crate::sim::channel::order_preserved;
 use crate::validate::{self, join, probability};
 use crate::{Error, Result};
 
@@ -127,6 +128,8 @@ impl Delay {
         nonnegative_list(&join(at, "delays"), &self.delays)?;
         validate::nonnegative(&join(at, "sigma"), self.sigma)?;
         nonnegative_list(&join(at, "trace"), &self.trace)?;
+        validate::positive(&join(at, "alpha"), self.alpha)?;
+        validate::positive(&join(at, "smoothing"), self.smoothing)?;
         match self.kind {
             DelayKind::Piecewise => {
                 times(&join(at, "times"), &self.times, Some(0.0))?;
@@ -137,13 +140,21 @@ impl Delay {
                     self.times.len(),
                 )
             }
-            DelayKind::RandomWalk if !(self.low..=self.high).contains(&self.value) => {
+            DelayKind::RandomWalk | DelayKind::Transport
+                if !(self.low..=self.high).contains(&self.value) =>
+            {
                 Err(Error::config(
                     join(at, "value"),
                     self.value,
                     format!("must lie in [low, high] = [{}, {}]", self.low, self.high),
                 ))
             }
+            DelayKind::Transport => order_preserved(at, self.low, self.high, self.smoothing),
+            DelayKind::Pareto if self.low <= 0.0 => Err(Error::config(
+                join(at, "low"),
+                self.low,
+                "must be > 0 for a Pareto delay",
+            )),
             DelayKind::Trace if self.trace.is_empty() => {
                 Err(Error::config(join(at, "trace"), "[]", "must not be empty"))
             }

@@ -374,6 +374,11 @@ pub enum DelayKind {
     RandomWalk,
     /// `trace[k]` for the packet sent at tick `k`.
     Trace,
+    /// i.i.d. Pareto of tail index `alpha`, truncated to `[low, high]`.
+    Pareto,
+    /// A transport delay: the random walk from `value` smoothed with time constant
+    /// `smoothing`; packets keep their order.
+    Transport,
 }
 
 /// The delay of each packet of one direction (the settings of every kind; `kind` picks).
@@ -400,6 +405,10 @@ pub struct Delay {
     pub sigma: f64,
     /// One delay per send tick, s.
     pub trace: Vec<f64>,
+    /// Tail index of the Pareto delay.
+    pub alpha: f64,
+    /// Time constant of the transport delay's lag, s.
+    pub smoothing: f64,
 }
 
 impl Default for Delay {
@@ -414,6 +423,8 @@ impl Default for Delay {
             delays: vec![0.1],
             sigma: 0.01,
             trace: Vec::new(),
+            alpha: 1.5,
+            smoothing: 0.5,
         }
     }
 }
@@ -512,6 +523,18 @@ impl Channel {
             },
             DelayKind::Trace => DelayProcess::Trace {
                 delays: d.trace.clone(),
+            },
+            DelayKind::Pareto => DelayProcess::Pareto {
+                low: d.low,
+                high: d.high,
+                alpha: d.alpha,
+            },
+            DelayKind::Transport => DelayProcess::Transport {
+                initial: d.value,
+                sigma: d.sigma,
+                low: d.low,
+                high: d.high,
+                smoothing: d.smoothing,
             },
         };
         let l = &self.loss;

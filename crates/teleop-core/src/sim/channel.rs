@@ -71,6 +71,36 @@ pub enum DelayProcess {
         /// Upper reflecting bound, s (finite, `≥ low`).
         high: f64,
     },
+    /// Independent delays from a Pareto law truncated to `[low, high]` (a heavy tail with
+    /// a bound, Assumption 1): `P(d > x) ∝ (low/x)^alpha − (low/high)^alpha`, drawn by
+    /// inverting its distribution, `d = low·(1 − u·(1 − (low/high)^alpha))^(−1/alpha)` for
+    /// `u` uniform on `[0, 1)`. A smaller `alpha` is a heavier tail.
+    Pareto {
+        /// Smallest delay, s (finite, `> 0`: the propagation floor).
+        low: f64,
+        /// Largest delay, s (finite, `≥ low`).
+        high: f64,
+        /// Tail index (finite, `> 0`).
+        alpha: f64,
+    },
+    /// A variable transport delay `y(t) = u(t − τ(t))`: a reflected random walk `w` on
+    /// `[low, high]` (as [`DelayProcess::RandomWalk`], from `initial`) smoothed by a
+    /// first-order lag of time constant `smoothing`, `τ ← τ + (1 − e^(−dt/smoothing))·(w − τ)`,
+    /// stepped once per sent packet; every packet (and its copy) takes `τ`. Since
+    /// `|Δτ| < dt·(high − low)/smoothing ≤ dt` per tick, send time plus delay increases
+    /// strictly from packet to packet: packets never overtake one another.
+    Transport {
+        /// Starting value of the walk and of `τ`, s (in `[low, high]`).
+        initial: f64,
+        /// Diffusion of the walk, s/√s (finite, `≥ 0`).
+        sigma: f64,
+        /// Lower reflecting bound, s (finite, `≥ 0`).
+        low: f64,
+        /// Upper reflecting bound, s (finite, `≥ low`).
+        high: f64,
+        /// Time constant of the lag, s (finite, `≥ high − low` and `> 0`).
+        smoothing: f64,
+    },
     /// A recorded delay per send tick (`delays[k]` for tick `k`); the last value holds
     /// past the end.
     Trace {
@@ -139,6 +169,31 @@ fn ordered(prefix: &str, low: f64, high: f64) -> Result<()> {
             format!("must be <= {} = {high}", join(prefix, "high")),
         ))
     }
+}
+
+/// `smoothing ≥ high − low` (all known finite): a transport delay then falls slower than
+/// time passes; the error names `smoothing`.
+pub(crate) fn order_preserved(prefix: &str, low: f64, high: f64, smoothing: f64) -> Result<()> {
+    if smoothing >= high - low {
+        Ok(())
+    } else {
+        Err(Error::config(
+            join(prefix, "smoothing"),
+            smoothing,
+            format!(
+                "must be >= high - low = {} s, or the delay may fall faster than time \
+                 passes and packets overtake one another",
+                high - low
+            ),
+        ))
+    }
+}
+
+/// `d = low·(1 − u·(1 − (low/high)^alpha))^(−1/alpha)`: the Pareto law truncated to
+/// `[low, high]` at the quantile `u ∈ [0, 1)`.
+fn bounded_pareto(u: f64, low: f64, high: f64, alpha: f64) -> f64 {
+    let tail = (low / high).powf(alpha);
+    (low * (1.0 - u * (1.0 - tail)).powf(-1.0 / alpha)).clamp(low, high)
 }
 
 /// A non-empty list of finite, non-negative delays; the error names the index.
@@ -217,6 +272,29 @@ impl DelayProcess {
                 }
                 Ok(())
             }
+            DelayProcess::Pareto { low, high, alpha } => {
+                validate::positive(&join(prefix, "low"), *low)?;
+                validate::nonnegative(&join(prefix, "high"), *high)?;
+                ordered(prefix, *low, *high)?;
+                validate::positive(&join(prefix, "alpha"), *alpha)
+            }
+            DelayProcess::Transport {
+                initial,
+                sigma,
+                low,
+                high,
+                smoothing,
+            } => {
+                DelayProcess::RandomWalk {
+                    initial: *initial,
+                    sigma: *sigma,
+                    low: *low,
+                    high: *high,
+                }
+                .validate(prefix)?;
+                validate::positive(&join(prefix, "smoothing"), *smoothing)?;
+                order_preserved(prefix, *low, *high, *smoothing)
+            }
             DelayProcess::Trace { delays } => delay_list(&join(prefix, "delays"), delays),
         }
     }
@@ -225,7 +303,10 @@ impl DelayProcess {
     fn max_delay(&self) -> f64 {
         match self {
             DelayProcess::Constant { delay } => *delay,
-            DelayProcess::Uniform { high, .. } | DelayProcess::RandomWalk { high, .. } => *high,
+            DelayProcess::Uniform { high, .. }
+            | DelayProcess::RandomWalk { high, .. }
+            | DelayProcess::Pareto { high, .. }
+            | DelayProcess::Transport { high, .. } => *high,
             DelayProcess::Piecewise { delays, .. } | DelayProcess::Trace { delays } => {
                 delays.iter().copied().fold(0.0, f64::max)
             }
@@ -348,6 +429,8 @@ pub struct Channel<T: Sequenced> {
     corrupt_rng: Rng,
     /// Current value of the random walk, s.
     walk: f64,
+    /// Current value of a transport delay, s.
+    transport: f64,
     /// Gilbert–Elliott state: `true` when bad.
     bad: bool,
     /// Current piece of a piecewise process.
@@ -403,7 +486,9 @@ impl<T: Sequenced> Channel<T> {
         })?;
         ring.resize(cap, Slot::EMPTY);
         let walk = match settings.delay {
-            DelayProcess::RandomWalk { initial, .. } => initial,
+            DelayProcess::RandomWalk { initial, .. } | DelayProcess::Transport { initial, .. } => {
+                initial
+            }
             _ => 0.0,
         };
         let delay_rng = rng.fork(FORK_DELAY);
@@ -418,6 +503,7 @@ impl<T: Sequenced> Channel<T> {
             dup_rng,
             corrupt_rng,
             walk,
+            transport: walk,
             bad: false,
             piece: 0,
             ring,
@@ -480,6 +566,24 @@ impl<T: Sequenced> Channel<T> {
                 let prev = self.walk;
                 self.walk = reflect(prev + step * z, *low, *high);
                 (self.walk, reflect(prev + step * zc, *low, *high))
+            }
+            DelayProcess::Pareto { low, high, alpha } => (
+                bounded_pareto(self.delay_rng.uniform(), *low, *high, *alpha),
+                bounded_pareto(self.dup_rng.uniform(), *low, *high, *alpha),
+            ),
+            DelayProcess::Transport {
+                sigma,
+                low,
+                high,
+                smoothing,
+                ..
+            } => {
+                let z = self.delay_rng.normal();
+                self.walk = reflect(self.walk + sigma * sqrt_dt * z, *low, *high);
+                let lag = -(-dt / smoothing).exp_m1();
+                self.transport =
+                    (self.transport + lag * (self.walk - self.transport)).clamp(*low, *high);
+                (self.transport, self.transport)
             }
             DelayProcess::Trace { delays } => {
                 let i = usize::try_from(tick)
@@ -995,6 +1099,107 @@ mod tests {
     }
 
     #[test]
+    fn pareto_follows_its_truncated_law() {
+        // Known answer: the empirical distribution against the closed-form
+        // F(x) = (1 − (L/x)^α) / (1 − (L/H)^α), and the mean against
+        // E[d] = α L^α (H^(1−α) − L^(1−α)) / ((1 − α)(1 − (L/H)^α)).
+        let (low, high, alpha) = (0.04, 0.4, 1.2);
+        let s = settings(DelayProcess::Pareto { low, high, alpha });
+        assert_eq!(s.max_delay(), high);
+        let mut ch = channel(&s, 9);
+        let n = 100_000u64;
+        let probes = [0.045, 0.06, 0.1, 0.2, 0.3];
+        let mut below = [0u64; 5];
+        let mut sum = 0.0;
+        for tick in 0..n {
+            ch.send(tick, pkt(tick));
+            let d = ch.last_true_delay();
+            assert!((low..=high).contains(&d), "{d}");
+            sum += d;
+            for (b, &x) in below.iter_mut().zip(&probes) {
+                *b += u64::from(d <= x);
+            }
+            ch.receive(tick);
+        }
+        let tail = (low / high).powf(alpha);
+        for (&b, &x) in below.iter().zip(&probes) {
+            let f = (1.0 - (low / x).powf(alpha)) / (1.0 - tail);
+            let got = b as f64 / n as f64;
+            // Binomial σ ≤ 0.0016 at n = 10⁵: 5σ.
+            assert!((got - f).abs() < 0.008, "F({x}) = {got}, want {f}");
+        }
+        let mean = alpha * low.powf(alpha) * (high.powf(1.0 - alpha) - low.powf(1.0 - alpha))
+            / ((1.0 - alpha) * (1.0 - tail));
+        assert!(
+            (sum / n as f64 / mean - 1.0).abs() < 0.01,
+            "{} vs {mean}",
+            sum / n as f64
+        );
+        // Heavy tail, bounded: the extremes are reached.
+        assert_eq!(bounded_pareto(0.0, low, high, alpha), low);
+        assert!((bounded_pareto(1.0 - 1e-16, low, high, alpha) - high).abs() < 1e-9);
+    }
+
+    #[test]
+    fn transport_delay_is_smooth_bounded_and_keeps_the_order() {
+        // A wide, fast walk smoothed at exactly the limit smoothing = high − low: τ stays in
+        // range, never falls by a tick per tick, and every arrival is in send order.
+        let (low, high) = (0.04, 0.2);
+        let s = settings(DelayProcess::Transport {
+            initial: 0.12,
+            sigma: 0.2,
+            low,
+            high,
+            smoothing: high - low,
+        });
+        let mut ch = channel(&s, 5);
+        let n = 20_000u64;
+        let mut prev = 0.12;
+        let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+        let mut max_fall = 0.0f64;
+        let (mut last_arrival, mut same_tick) = (0u64, 0u64);
+        for tick in 0..n {
+            ch.send(tick, pkt(tick));
+            let d = ch.last_true_delay();
+            assert!((low..=high).contains(&d));
+            assert!(
+                d - prev > -DT * (high - low) / (high - low),
+                "tick {tick}: {prev} → {d}"
+            );
+            max_fall = max_fall.max(prev - d);
+            (lo, hi) = (lo.min(d), hi.max(d));
+            prev = d;
+            // Its arrival tick, as the channel schedules it: never before the last one's.
+            let arrival = tick + ((d / DT - 1e-9).ceil() as u64).max(1);
+            assert!(arrival >= last_arrival, "tick {tick} overtakes");
+            same_tick += u64::from(arrival == last_arrival && arrival < n);
+            last_arrival = arrival;
+            ch.receive(tick);
+        }
+        // Explores the range; falls at most (1 − e^(−dt/T))·(high − low) < dt per tick.
+        assert!(lo < 0.07 && hi > 0.17, "[{lo}, {hi}]");
+        assert!(max_fall < DT, "{max_fall}");
+        // Nothing overtook: the only arrivals not delivered are those superseded by a newer
+        // one due in the same tick (where τ fell across a tick boundary).
+        assert_eq!(ch.stale(), same_tick);
+        assert!(same_tick < n / 10, "{same_tick}");
+
+        // With no diffusion it is the constant `initial`, as a transport delay must be.
+        let s = settings(DelayProcess::Transport {
+            initial: 0.1,
+            sigma: 0.0,
+            low,
+            high,
+            smoothing: 1.0,
+        });
+        let mut ch = channel(&s, 5);
+        for tick in 0..100 {
+            ch.send(tick, pkt(tick));
+            assert_eq!(ch.last_true_delay(), 0.1);
+        }
+    }
+
+    #[test]
     fn random_walk_stays_in_range_and_diffuses_as_defined() {
         // Wide bounds: reflection is rare, increments are N(0, σ²dt).
         let sigma = 0.01;
@@ -1192,6 +1397,31 @@ mod tests {
             "forward.delay.initial"
         );
         assert_eq!(bad(rw(0.1, 1.0, 0.3, 0.2), none, 0.0), "forward.delay.low");
+        let pareto = |low, high, alpha| DelayProcess::Pareto { low, high, alpha };
+        assert_eq!(bad(pareto(0.0, 0.2, 1.5), none, 0.0), "forward.delay.low");
+        assert_eq!(bad(pareto(0.3, 0.2, 1.5), none, 0.0), "forward.delay.low");
+        assert_eq!(
+            bad(pareto(0.04, 0.2, 0.0), none, 0.0),
+            "forward.delay.alpha"
+        );
+        let transport = |initial, smoothing| DelayProcess::Transport {
+            initial,
+            sigma: 0.1,
+            low: 0.04,
+            high: 0.2,
+            smoothing,
+        };
+        assert_eq!(bad(transport(0.3, 1.0), none, 0.0), "forward.delay.initial");
+        assert_eq!(
+            bad(transport(0.1, 0.0), none, 0.0),
+            "forward.delay.smoothing"
+        );
+        // Faster than the band allows: packets could overtake one another.
+        assert_eq!(
+            bad(transport(0.1, 0.15), none, 0.0),
+            "forward.delay.smoothing"
+        );
+        assert!(settings(transport(0.1, 0.16)).validate("").is_ok());
         let ok = DelayProcess::Constant { delay: 0.1 };
         assert_eq!(
             bad(ok.clone(), LossModel::Bernoulli { p: 1.5 }, 0.0),
