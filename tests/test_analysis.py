@@ -305,7 +305,11 @@ def test_the_conditions_audit_and_its_delays() -> None:
     base = scenarios.paper_tuned().replace(duration=4.0)
     rows = conditions_audit(["a1", "wave"], seeds=[0, 1], base=base)
     assert len(rows) == (3 + 2) * len(CONDITIONS) * 2  # a1: printed, paper_tuned, tuned
-    by = {c: [r for r in rows if r["condition"] == c] for c in CONDITIONS}
+    by = {c: [r for r in rows if r["condition"] == c and r["admissible"]] for c in CONDITIONS}
+    # The channel is the seed's whatever the controller: one delay per condition and seed
+    # (on the runs that were not stopped by a fault).
+    for c, mine in by.items():
+        assert len({(r["seed"], r["delay_held"]) for r in mine}) == 2, c
     held = {c: np.mean([r["delay_held"] for r in mine]) for c, mine in by.items()}
     packet = {c: np.mean([r["delay_packet"] for r in mine]) for c, mine in by.items()}
     # A transport delay keeps the order: what is held is as old as the delay itself (to a
@@ -321,3 +325,24 @@ def test_the_conditions_audit_and_its_delays() -> None:
     with pytest.raises(ConfigError) as e:
         conditions_audit(["a1"], seeds=[0], base=base, conditions=("netem",))
     assert e.value.field == "conditions"
+
+
+def test_a_passive_controller_on_a_passive_plant_renders_every_wall() -> None:
+    # Known answer (Niemeyer & Slotine's wave variables): with passive devices a wave
+    # teleoperator is passive at any delay, so every passive wall is stable and the Z-width
+    # is unbounded; on the paper's active devices (v_v < 0) that guarantee is void, and the
+    # same controller loses walls from the softest on (docs/results/zwidth.csv, light grasp:
+    # 19 of 20 seeds stable at K_e = 1, 2 at 4, none at 16).
+    from teleop_asp.analysis import DAMPED_PLANT, zwidth
+    from teleop_asp.pareto import settings_of
+
+    [(_, which, wave), _] = settings_of(scenarios.paper_tuned(), ["wave"])
+    assert which == "printed"
+    rows = zwidth(wave.replace(**DAMPED_PLANT), k_e=(1.0, 64.0, 4096.0), b_e=(0.0, 0.5),
+                  seeds=[0, 1], refine=False)  # fmt: skip
+    assert len(rows) == 6 and all(r["stable"] == 2 for r in rows), rows
+    op = wave.operator  # the audit's light grasp: half the paper's hand
+    light = {"operator.k_h": 0.5 * op.k_h, "operator.b_h": 0.5 * op.b_h}
+    active = zwidth(wave.replace(**light), k_e=(16.0,), b_e=(0.0,), seeds=range(100, 104),
+                    refine=False)  # fmt: skip
+    assert active[0]["stable"] == 0

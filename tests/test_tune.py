@@ -107,6 +107,10 @@ def test_the_shipped_settings_are_the_studies_best() -> None:
         assert study.trials == 800, c  # the budget the doubling rule ended at (docs/tuning.md)
         # the shipped settings are the best trial's, to the bit
         assert {t.path: tn._get(s, t.path) for t in tn.SPACES[c]} == study.best_values, c
+        # and the tuned settings on paper_tuned's plant are the shipped scenario itself
+        assert tn.tuned_on(scenarios.paper_tuned(), c) == scenarios.tuned(c), c
+        short = tn.tuned_on(SHORT, c)
+        assert short.duration == SHORT.duration and short.controller == c
         assert s.replace(seed=0, name=study.scenario.name) == study.scenario, c
     # and the best trial's objective is what the code computes, for A1 and A2
     for c in ("a1", "a2"):

@@ -708,7 +708,8 @@ def conditions_table(rows: Sequence[dict[str, Any]]) -> str:
     """The conditions audit's Markdown tables: the mean benchmark score of the admissible
     runs of each setting under each condition, with the runs admissible; then, per
     condition, the delays (the packets' own mean, the held packet's age, the effective
-    round trip, over every run).
+    round trip) over the admissible runs (a run stopped by a fault records no delays past
+    it; the channel is the seed's whatever the controller).
 
     Parameters
     ----------
@@ -737,8 +738,8 @@ def conditions_table(rows: Sequence[dict[str, Any]]) -> str:
     lines += ["", "| condition | packet delay, mean (ms) | age of the packet held, mean (ms) "
               "| effective round trip, mean (ms) |", "|---|---:|---:|---:|"]  # fmt: skip
     for cond in conds:
-        here = [r for r in rows if r["condition"] == cond]
-        cells = [f"{1e3 * np.mean([r[k] for r in here]):.1f}"
+        here = [r for r in rows if r["condition"] == cond and int(r["admissible"])]
+        cells = [f"{1e3 * np.mean([r[k] for r in here]):.1f}" if here else "n/a"
                  for k in ("delay_packet", "delay_held", "rtt_eff")]  # fmt: skip
         lines.append(f"| {cond} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

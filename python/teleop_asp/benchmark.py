@@ -90,7 +90,7 @@ def benchmark(
     for c in cs:
         for which, point in tuning._start_points(base, c, scenarios.paper()).items():
             plan.append((c, which, tuning.apply(base, c, point)))
-        plan.append((c, "tuned", scenarios.tuned(c)))
+        plan.append((c, "tuned", tuning.tuned_on(base, c)))
     batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
     done = runs(batch, threads)
     keys = [(c, which, seed) for c, which, _ in plan for seed in seeds]

@@ -97,7 +97,8 @@ def stiffest_wall(
 def settings_of(base: Scenario, controllers: Sequence[str]) -> list[tuple[str, str, Scenario]]:
     """The settings the figure shows: each controller as printed and as tuned, and as
     ``paper_tuned`` where that differs from printed (A1, and direct force reflection's
-    observers; a baseline's printed and ``paper_tuned`` settings are one).
+    observers; a baseline's printed and ``paper_tuned`` settings are one), each on
+    ``base``'s plant, world, network and duration.
 
     Parameters
     ----------
@@ -118,7 +119,7 @@ def settings_of(base: Scenario, controllers: Sequence[str]) -> list[tuple[str, s
             if which == "paper_tuned" and points[which] == points["printed"]:
                 continue
             out.append((c, which, tuning.apply(base, c, points[which])))
-        out.append((c, "tuned", scenarios.tuned(c)))
+        out.append((c, "tuned", tuning.tuned_on(base, c)))
     return out
 
 

@@ -40,6 +40,7 @@ __all__ = [
     "studies_table",
     "tune",
     "tune_all",
+    "tuned_on",
     "write_result",
 ]
 
@@ -179,6 +180,30 @@ def apply(base: Scenario, controller: str, values: Mapping[str, float]) -> Scena
                 field=k,
             )
     return base.replace(controller=controller, **{k: float(v) for k, v in values.items()})
+
+
+def tuned_on(base: Scenario, controller: str) -> Scenario:
+    """``base`` running ``controller`` with its shipped tuned settings
+    (:func:`teleop_asp.scenarios.tuned`): the tunable ones only, so that the plant, world,
+    network and duration are ``base``'s (on ``paper_tuned`` it is the shipped scenario,
+    tested).
+
+    Parameters
+    ----------
+    base : Scenario
+    controller : str
+        One of :data:`SPACES`.
+
+    Returns
+    -------
+    Scenario
+        Named ``"tuned_<controller>"``.
+    """
+    from . import scenarios
+
+    shipped = scenarios.tuned(controller)
+    point = {t.path: _get(shipped, t.path) for t in _space(controller)}
+    return apply(base, controller, point).replace(name=shipped.name)
 
 
 def _space(controller: str) -> tuple[Tunable, ...]:
