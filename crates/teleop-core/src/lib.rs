@@ -12,6 +12,7 @@ pub mod error;
 pub mod estimation;
 pub mod linalg;
 pub mod model;
+pub mod net;
 pub mod scenario;
 pub mod sim;
 pub mod validate;
