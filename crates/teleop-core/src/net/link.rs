@@ -174,6 +174,7 @@ pub struct Link<Tx, Rx> {
     rx: Receiver<Rx>,
     tx: TxStats,
     max_per_poll: usize,
+    insecure: bool,
     _tx: PhantomData<Tx>,
 }
 
@@ -191,17 +192,7 @@ impl<Tx: Wire, Rx: Wire> Link<Tx, Rx> {
     /// socket cannot be bound or set non-blocking.
     pub fn new(settings: &LinkSettings, key: Option<Key>) -> Result<Self> {
         let s = settings;
-        if key.is_none() && !s.insecure && (requires_key(&s.bind) || requires_key(&s.peer)) {
-            return Err(Error::config(
-                "key_file",
-                "none",
-                format!(
-                    "a link bound to {} or talking to {} off the loopback addresses needs a \
-                     pre-shared key (or insecure)",
-                    s.bind, s.peer
-                ),
-            ));
-        }
+        unkeyed_allowed(key.is_some(), s.insecure, &s.bind, &s.peer)?;
         if s.max_per_poll == 0 {
             return Err(Error::config("max_per_poll", 0, "must be ≥ 1"));
         }
@@ -221,6 +212,7 @@ impl<Tx: Wire, Rx: Wire> Link<Tx, Rx> {
                 ..TxStats::default()
             },
             max_per_poll: s.max_per_poll,
+            insecure: s.insecure,
             _tx: PhantomData,
         })
     }
@@ -316,4 +308,34 @@ impl<Tx: Wire, Rx: Wire> Link<Tx, Rx> {
     pub fn peer(&self) -> SocketAddr {
         self.peer
     }
+
+    /// Send to `peer` from now on (two links on ephemeral ports learn each other's
+    /// address after both are bound). The same [`Error::Config`] for `"key_file"` as
+    /// [`Link::new`] if this link has no key and `peer` is off loopback.
+    pub fn set_peer(&mut self, peer: SocketAddr) -> Result<()> {
+        let bind = self.local_addr()?;
+        unkeyed_allowed(self.key.is_some(), self.insecure, &bind, &peer)?;
+        self.peer = peer;
+        Ok(())
+    }
+}
+
+/// Refuse a link without a key off the loopback addresses, unless `insecure`.
+fn unkeyed_allowed(
+    keyed: bool,
+    insecure: bool,
+    bind: &SocketAddr,
+    peer: &SocketAddr,
+) -> Result<()> {
+    if keyed || insecure || !(requires_key(bind) || requires_key(peer)) {
+        return Ok(());
+    }
+    Err(Error::config(
+        "key_file",
+        "none",
+        format!(
+            "a link bound to {bind} or talking to {peer} off the loopback addresses needs a \
+             pre-shared key (or insecure)"
+        ),
+    ))
 }
