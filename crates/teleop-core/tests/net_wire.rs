@@ -75,7 +75,7 @@ fn fb(seq: u64) -> FeedbackPacket {
             q: 0.19,
         }),
         aux: [0.0, 1.0, -2.0, 0.125],
-        link_up: seq % 2 == 0,
+        link_up: seq.is_multiple_of(2),
     }
 }
 
@@ -135,7 +135,7 @@ fn forward_round_trip_is_bit_exact() {
                         EXTREMES[(i + 4) % 9],
                         -x,
                     ],
-                    link_up: seq % 2 == 0,
+                    link_up: seq.is_multiple_of(2),
                 };
                 for session in [0, 1, u64::MAX, 0x0123_4567_89AB_CDEF] {
                     let mut buf = [0u8; FORWARD_LEN];
@@ -281,11 +281,12 @@ fn fb_datagram(p: &FeedbackPacket) -> [u8; FEEDBACK_LEN] {
 fn every_wire_reason_is_refused_and_counted() {
     let mut rx: Receiver<ForwardPacket> = Receiver::new(None, 0.5, true).unwrap();
     let good = fwd_datagram(&fwd(10));
-    let mut cases: Vec<(Vec<u8>, Reject)> = Vec::new();
-    cases.push((good[..FORWARD_LEN - 1].to_vec(), Reject::Size));
-    cases.push((Vec::new(), Reject::Size));
-    cases.push(([good.as_slice(), &[0]].concat(), Reject::Size));
-    cases.push((fb_datagram(&fb(10)).to_vec(), Reject::Size));
+    let mut cases: Vec<(Vec<u8>, Reject)> = vec![
+        (good[..FORWARD_LEN - 1].to_vec(), Reject::Size),
+        (Vec::new(), Reject::Size),
+        ([good.as_slice(), &[0]].concat(), Reject::Size),
+        (fb_datagram(&fb(10)).to_vec(), Reject::Size),
+    ];
     let edit = |f: &dyn Fn(&mut [u8]), crc: bool| {
         let mut b = good;
         f(&mut b);
@@ -880,14 +881,14 @@ fn a_garbage_flood_is_rejected_and_counted() {
                 _ => FEEDBACK_LEN,
             };
             rng.fill(&mut buf[..len]);
-            if len >= 8 && i % 2 == 0 {
+            if len >= 8 && i.is_multiple_of(2) {
                 buf[..4].copy_from_slice(&MAGIC);
                 buf[4] = VERSION;
                 buf[5] = 1;
             }
             flood.send_to(&buf[..len], target).unwrap();
             // A genuine packet every 20 datagrams, and a poll: the link keeps working.
-            if i % 20 == 0 {
+            if i.is_multiple_of(20) {
                 let now = t0.elapsed().as_secs_f64();
                 m.send(&fwd(genuine), now);
                 genuine += 1;

@@ -2,8 +2,10 @@
 //! test binary's own): the simulation's calls (`Channel::send/receive`,
 //! `Device::step/measure`, `Operator::torque`, `Wall::torque`), `Ieaob::step`,
 //! `DelayObserver::step` (every Padé order, and through its health check's recoveries),
-//! the master and the slave ticks, and the whole simulated system's tick. Each is warmed
-//! up, the counter read, 10⁴ ticks run, and the counter must not have moved.
+//! the master and the slave ticks, the whole simulated system's tick, and the UDP link's
+//! encoding, MAC, decoding and receiving (`net::auth::seal/open`, `net::link::Receiver`,
+//! `Link::send/poll` on 127.0.0.1). Each is warmed up, the counter read, 10⁴ ticks run,
+//! and the counter must not have moved.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -214,6 +216,53 @@ fn system_tick_under_faults_does_not_allocate() {
         });
         assert_eq!(n, 0, "allocations at ticks {at:?} ({:?})", sys.fault());
     }
+}
+
+#[test]
+fn net_encode_mac_decode_and_receive_do_not_allocate() {
+    use teleop_core::net::auth::{open, seal, Key};
+    use teleop_core::net::link::{LinkSettings, MasterLink, Receiver, SlaveLink};
+    use teleop_core::net::wire::MAX_LEN;
+    let key = Key::new(&[7u8; 32]).unwrap();
+    for k in [Some(&key), None] {
+        let mut rx: Receiver<FeedbackPacket> = Receiver::new(k.cloned(), 0.5, true).unwrap();
+        let n = allocations_of(100, |t| {
+            let mut buf = [0u8; MAX_LEN];
+            let len = seal(&fb(t, 0.01), 99, k, &mut buf);
+            let d = open::<FeedbackPacket>(&buf[..len], k, true).unwrap();
+            assert_eq!(d.packet.seq, t);
+            rx.receive(&buf[..len], t as f64 * 1e-3).unwrap();
+            // Refused ones too: a damaged datagram, a replay, a wrong size.
+            buf[40] ^= 1;
+            assert!(rx.receive(&buf[..len], t as f64 * 1e-3).is_err());
+            buf[40] ^= 1;
+            assert!(rx.receive(&buf[..len], t as f64 * 1e-3).is_err() == k.is_some());
+            assert!(rx.receive(&buf[..len - 1], t as f64 * 1e-3).is_err());
+        });
+        assert_eq!(n, 0);
+    }
+    // A real link on loopback: send and poll (sockets made before counting).
+    let local = "127.0.0.1:0".parse().unwrap();
+    let mut m = MasterLink::new(&LinkSettings::new(local, local, 0.5), Some(key.clone())).unwrap();
+    let mut s = SlaveLink::new(&LinkSettings::new(local, local, 0.5), Some(key)).unwrap();
+    s.set_peer(m.local_addr().unwrap()).unwrap();
+    m.set_peer(s.local_addr().unwrap()).unwrap();
+    let n = allocations_of(100, |t| {
+        let now = t as f64 * 1e-3;
+        m.send(
+            &ForwardPacket {
+                seq: t,
+                sent: now,
+                ..ForwardPacket::default()
+            },
+            now,
+        );
+        s.send(&fb(t, 0.0), now);
+        s.poll(now);
+        m.poll(now);
+    });
+    assert_eq!(n, 0);
+    assert!(m.rx_stats().packets_accepted > 0 && s.rx_stats().packets_accepted > 0);
 }
 
 thread_local! {
