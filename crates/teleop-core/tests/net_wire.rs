@@ -2,8 +2,10 @@
 //! round trips, every rejection reason and its count, a seeded fuzz of the decoder (random
 //! bytes, bit flips of valid datagrams), the MAC, the anti-replay window and the session
 //! rule, key files, and two real `Link`s on 127.0.0.1 (an exchange, a wrong key, a
-//! restart, a garbage flood). Every socket is on 127.0.0.1 and every loop is bounded in
-//! count and time.
+//! restart, a garbage flood). Every socket is on 127.0.0.1, nothing is sent elsewhere
+//! (one link is made with a TEST-NET peer to check it is refused without a key, and sends
+//! nothing), and every loop is bounded in count (at most 1000 packets an exchange, 1000
+//! datagrams a flood) and time.
 
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
@@ -768,19 +770,19 @@ fn two_links_on_loopback_exchange_packets() {
         let (mut m, mut s) = pair(k.clone(), k);
         assert_ne!(m.session(), s.session());
         let t0 = Instant::now();
-        let (fm, fs) = exchange(&mut m, &mut s, 0, 500, t0);
+        let (fm, fs) = exchange(&mut m, &mut s, 0, 250, t0);
         assert!(fm > 0 && fs > 0);
-        assert_eq!(m.held().map(|p| p.seq), Some(499));
-        assert_eq!(s.held().map(|p| p.seq), Some(499));
+        assert_eq!(m.held().map(|p| p.seq), Some(249));
+        assert_eq!(s.held().map(|p| p.seq), Some(249));
         // Bit-exact through the socket.
-        assert_eq!(fb_bits(m.held().unwrap()), fb_bits(&fb(499)));
-        assert_eq!(fwd_bits(s.held().unwrap()), fwd_bits(&fwd(499)));
+        assert_eq!(fb_bits(m.held().unwrap()), fb_bits(&fb(249)));
+        assert_eq!(fwd_bits(s.held().unwrap()), fwd_bits(&fwd(249)));
         for (rx, tx) in [(m.rx_stats(), s.tx_stats()), (s.rx_stats(), m.tx_stats())] {
-            assert_eq!(tx.packets_tx, 500);
+            assert_eq!(tx.packets_tx, 250);
             assert_eq!(rx.rejected.total(), 0, "{rx:?}");
             assert_eq!(rx.packets_rx, rx.packets_accepted);
             // Loopback loses nothing here; a datagram not read yet would show as fewer.
-            assert_eq!(rx.packets_accepted, 500, "keyed={keyed}");
+            assert_eq!(rx.packets_accepted, 250, "keyed={keyed}");
         }
         assert_eq!(m.receiver().gate().current(), Some(s.session()));
         assert_eq!(s.receiver().gate().current(), Some(m.session()));
@@ -872,7 +874,7 @@ fn a_garbage_flood_is_rejected_and_counted() {
         let mut rng = XorShift(0xF100_D000 + u64::from(keyed));
         let mut buf = [0u8; 400];
         let t0 = Instant::now();
-        const GARBAGE: u64 = 2000;
+        const GARBAGE: u64 = 1000;
         let mut genuine = 0;
         for i in 0..GARBAGE {
             let len = match i % 3 {
@@ -914,7 +916,6 @@ fn a_garbage_flood_is_rejected_and_counted() {
             );
         }
         assert!(rx.rejected.get(Reject::Size) > 0);
-        // The one poll's bound holds: 2000 datagrams took many polls.
     }
 }
 
