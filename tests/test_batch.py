@@ -42,3 +42,20 @@ def test_bad_thread_counts_are_refused(bad: object) -> None:
     with pytest.raises(InputError) as e:
         ta.runs([scenarios.paper_tuned().replace(duration=0.1)], threads=bad)  # type: ignore[arg-type]
     assert e.value.field == "threads"
+
+
+def test_map_runs_scores_chunk_by_chunk_in_order() -> None:
+    from teleop_asp.batch import map_runs, runs
+
+    short = scenarios.paper_tuned().replace(duration=0.3)
+    batch = [short.replace(seed=s) for s in range(6)]  # two chunks of 4 × 1 thread
+    held: list[int] = []
+
+    def fn(r: ta.Run) -> tuple[int, float]:
+        held.append(r.scenario.seed)
+        return r.scenario.seed, float(r.metrics()["pos_rmse"])
+
+    got = map_runs(fn, batch, threads=1)
+    assert [s for s, _ in got] == list(range(6)) == held
+    assert got == [(r.scenario.seed, float(r.metrics()["pos_rmse"])) for r in runs(batch, 1)]
+    assert map_runs(fn, [], threads=1) == []

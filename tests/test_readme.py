@@ -125,3 +125,17 @@ def test_the_readme_shows_the_committed_analyses() -> None:
 
     w = benchmark.read_csv(RESULTS / "zwidth.csv")
     assert zwidth_table(w) in README
+
+
+def test_the_readme_shows_the_committed_conditions() -> None:
+    from teleop_asp.analysis import conditions_paired, conditions_table
+
+    rows = benchmark.read_csv(RESULTS / "conditions.csv")
+    scores, delays = conditions_table(rows).split("\n\n")
+    assert scores in README and delays in README
+    text = (RESULTS / "conditions.md").read_text()
+    assert conditions_table(rows) in text and conditions_paired(rows) in text
+    # the rows the README quotes from the paired table
+    for line in conditions_paired(rows).splitlines():
+        if line.startswith("| transport |"):
+            assert line in README

@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 
 from ._stats import mean_interval
-from .batch import runs
+from .batch import map_runs, runs
 from .errors import InputError
 from .metrics import scalar_scores
+from .run import Run
 from .scenario import Delay, Scenario
 
 __all__ = [
@@ -192,15 +193,16 @@ def ablate(
     mean_rtt = {s: float(np.nanmean(r.rtt_eff)) for s, r in zip(seeds, full, strict=True)}
     others = [v for v in variants if v != "full"]
     batch = [variant(base.replace(seed=s), v, mean_rtt[s]) for v in others for s in seeds]
-    done = runs(batch, threads)
-    rows: list[dict[str, Any]] = []
-    for v, s, r in [("full", s, r) for s, r in zip(seeds, full, strict=True)] + [
-        (v, s, r) for (v, s), r in zip([(v, s) for v in others for s in seeds], done, strict=True)
-    ]:
+
+    def row(r: Run) -> dict[str, Any]:
         p = r.scenario.predictor
         held = p.fixed_delay if p.delay == "fixed" else math.nan
-        rows.append({"variant": v, "seed": s, "tau_held": held, **scalar_scores(r.metrics())})
-    return rows
+        return {"tau_held": held, **scalar_scores(r.metrics())}
+
+    done = map_runs(row, batch, threads)
+    keys = [("full", s) for s in seeds] + [(v, s) for v in others for s in seeds]
+    scored = [row(r) for r in full] + done
+    return [{"variant": v, "seed": s, **m} for (v, s), m in zip(keys, scored, strict=True)]
 
 
 def ablation_table(rows: Sequence[dict[str, Any]]) -> str:

@@ -175,7 +175,7 @@ def energy_audit(
         ``passive``, ``stable`` and ``admissible`` (0 or 1).
     """
     from . import scenarios, tuning
-    from .batch import runs
+    from .batch import map_runs
     from .benchmark import HELD_OUT
     from .pareto import settings_of
 
@@ -192,14 +192,16 @@ def energy_audit(
             for plant in plants]  # fmt: skip
     batch = [s.replace(seed=seed) for *_, s in plan for seed in seeds]
     keys = [(c, which, plant, seed) for c, which, plant, _ in plan for seed in seeds]
-    out: list[dict[str, Any]] = []
-    for (c, which, plant, seed), r in zip(keys, runs(batch, threads), strict=True):
+
+    def audit(r: Any) -> dict[str, float]:
         e, m = energy(r), r.metrics()
-        out.append({"controller": c, "settings": which, "plant": plant, "seed": seed,
-                    "min": e["min"], "final": float(e["delivered"][-1]),
-                    "passive": float(e["passive"]), "stable": float(m["stable"]),
-                    "admissible": float(m["admissible"])})  # fmt: skip
-    return out
+        return {"min": e["min"], "final": float(e["delivered"][-1]),
+                "passive": float(e["passive"]), "stable": float(m["stable"]),
+                "admissible": float(m["admissible"])}  # fmt: skip
+
+    return [{"controller": c, "settings": which, "plant": plant, "seed": seed, **a}
+            for (c, which, plant, seed), a in zip(keys, map_runs(audit, batch, threads),
+                                                  strict=True)]  # fmt: skip
 
 
 def _groups(rows: Sequence[dict[str, Any]], third: str) -> dict[tuple[str, ...], list[Any]]:
@@ -514,7 +516,7 @@ def zwidth(
         ``seeds``, ``stable_fraction``, ``lo``, ``hi`` (its Clopper–Pearson 95 %
         interval).
     """
-    from .batch import runs
+    from .batch import map_runs
 
     seeds = [int(s) for s in seeds]
     ks, bs = [float(k) for k in k_e], [float(b) for b in b_e]
@@ -529,7 +531,7 @@ def zwidth(
             return [int(evaluate(k, b)) for k, b in points]
         batch = [scenario.replace(seed=seed, **{"wall.k_e": k, "wall.b_e": b})
                  for k, b in points for seed in seeds]  # fmt: skip
-        done = [bool(r.metrics()["stable"]) for r in runs(batch, threads)]
+        done = map_runs(lambda r: bool(r.metrics()["stable"]), batch, threads)
         n = len(seeds)
         return [sum(done[i * n : (i + 1) * n]) for i in range(len(points))]
 
@@ -678,7 +680,7 @@ def conditions_audit(
         and of the effective round trip (``rtt_eff``, s).
     """
     from . import scenarios, tuning
-    from .batch import runs
+    from .batch import map_runs
     from .benchmark import HELD_OUT
     from .metrics import scalar_scores
     from .pareto import settings_of
@@ -693,15 +695,17 @@ def conditions_audit(
             tuning.SPACES)) for cond in conditions]  # fmt: skip
     batch = [_in_condition(s, cond, seed) for _, _, cond, s in plan for seed in seeds]
     keys = [(c, which, cond, seed) for c, which, cond, _ in plan for seed in seeds]
-    out: list[dict[str, Any]] = []
-    for (c, which, cond, seed), r in zip(keys, runs(batch, threads), strict=True):
+
+    def scores(r: Any) -> dict[str, Any]:
         half = len(r["t"]) // 2
         means = {name: float(np.nanmean(np.asarray(r[col])[half:]))
                  for name, col in (("delay_packet", "t1_true"), ("delay_held", "t1_eff"),
                                    ("rtt_eff", "rtt_eff"))}  # fmt: skip
-        out.append({"controller": c, "settings": which, "condition": cond, "seed": seed,
-                    **scalar_scores(r.metrics()), **means})  # fmt: skip
-    return out
+        return {**scalar_scores(r.metrics()), **means}
+
+    return [{"controller": c, "settings": which, "condition": cond, "seed": seed, **m}
+            for (c, which, cond, seed), m in zip(keys, map_runs(scores, batch, threads),
+                                                 strict=True)]  # fmt: skip
 
 
 def conditions_table(rows: Sequence[dict[str, Any]]) -> str:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import operator
 import os
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 from ._core import simulate_many
 from ._progress import Progress
@@ -22,7 +22,7 @@ from .errors import InputError
 from .run import Run
 from .scenario import SEED_MAX, Scenario
 
-__all__ = ["TASK_SEEDS", "monte_carlo", "runs"]
+__all__ = ["TASK_SEEDS", "map_runs", "monte_carlo", "runs"]
 
 
 def _threads(threads: int | None) -> int:
@@ -65,6 +65,36 @@ def runs(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Run]
         Run(s, arrays, counters, fault=fault, events=events)
         for s, (arrays, counters, fault, events) in zip(scenarios, out, strict=True)
     ]
+
+
+T = TypeVar("T")
+
+
+def map_runs(
+    fn: Callable[[Run], T], scenarios: Sequence[Scenario], threads: int | None = None
+) -> list[T]:
+    """``fn`` of the run of each scenario, in their order, simulated in chunks of
+    ``4 × threads`` so that only one chunk of recorded runs is held at a time (an audit of
+    a thousand 18 s runs would otherwise hold about 6 GB).
+
+    Parameters
+    ----------
+    fn : callable
+        Of a :class:`teleop_asp.Run`; what it returns is kept, the run is not.
+    scenarios : sequence of Scenario
+    threads : int or None, optional
+        Worker threads (default: the machine's cores).
+
+    Returns
+    -------
+    list
+        ``fn``'s results, in the order of ``scenarios``.
+    """
+    n_threads, size = _plan(threads, None)
+    out: list[T] = []
+    for start in range(0, len(scenarios), size):
+        out.extend(fn(r) for r in runs(scenarios[start : start + size], n_threads))
+    return out
 
 
 def monte_carlo(

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ._stats import mean_interval, wilcoxon_greater
-from .batch import runs
+from .batch import map_runs
 from .errors import InputError
 from .metrics import scalar_scores
 from .scenario import Scenario
@@ -92,11 +92,11 @@ def benchmark(
             plan.append((c, which, tuning.apply(base, c, point)))
         plan.append((c, "tuned", tuning.tuned_on(base, c)))
     batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
-    done = runs(batch, threads)
+    done = map_runs(lambda r: scalar_scores(r.metrics()), batch, threads)
     keys = [(c, which, seed) for c, which, _ in plan for seed in seeds]
     return [
-        {"controller": c, "settings": which, "seed": seed, **scalar_scores(r.metrics())}
-        for (c, which, seed), r in zip(keys, done, strict=True)
+        {"controller": c, "settings": which, "seed": seed, **m}
+        for (c, which, seed), m in zip(keys, done, strict=True)
     ]
 
 

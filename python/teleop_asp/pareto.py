@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from ._stats import mean_interval
-from .batch import runs
+from .batch import map_runs
 from .compare import held_through
 from .errors import InputError
 from .metrics import scalar_scores
@@ -178,7 +178,7 @@ def pareto(
 
         def evaluate(f: float, s: Scenario = s, at: dict[float, Any] = at) -> dict[str, bool]:
             batch = [s.replace(seed=seed, **{"wall.k_e": f * k0}) for seed in seeds]
-            at[f] = [scalar_scores(r.metrics()) for r in runs(batch, threads)]
+            at[f] = map_runs(lambda run: scalar_scores(run.metrics()), batch, threads)
             return _walls_of(at[f])
 
         found = stiffest_wall(evaluate, factors, refine)
