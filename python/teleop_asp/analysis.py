@@ -766,6 +766,7 @@ def conditions_paired(rows: Sequence[dict[str, Any]], baseline: str = "a1") -> s
         A Markdown table, one row per condition and controller.
     """
     from . import scenarios
+    from .benchmark import paired_cells
     from .compare import Comparison
 
     lines = [
@@ -777,15 +778,7 @@ def conditions_paired(rows: Sequence[dict[str, Any]], baseline: str = "a1") -> s
         mine = [dict(r) for r in rows if r["condition"] == cond and r["settings"] == "tuned"]
         score = {(r["controller"], r["seed"]): r["benchmark_score"] for r in mine}
         for t in Comparison(scenarios.paper_tuned(), mine).paired("benchmark_score", baseline):
-            seeds = [s for (c, s) in score if c == t["controller"] and (baseline, s) in score]
-            lower = sum(score[(baseline, s)] < score[(t["controller"], s)] for s in seeds)
-            if math.isnan(t["effect"]):
-                diff = "n/a (an inadmissible run)"
-            else:
-                diff = f"{t['effect']:+.3g} [{t['ci'][0]:+.3g}, {t['ci'][1]:+.3g}]"
-            p = "n/a" if math.isnan(t["p"]) else f"{t['p_holm']:.2g}"
-            lines.append(f"| {cond} | {t['controller']} | {lower}/{len(seeds)} | {diff} | "
-                         f"{p} |")  # fmt: skip
+            lines.append(f"| {cond} " + paired_cells(t, score, baseline))
     return "\n".join(lines)
 
 

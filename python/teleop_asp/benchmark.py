@@ -28,6 +28,7 @@ __all__ = [
     "SCORES",
     "TEXT_COLUMNS",
     "benchmark",
+    "paired_cells",
     "paired_table",
     "read_csv",
     "report",
@@ -308,18 +309,44 @@ def paired_table(
         "|---|---|---:|---:|---:|",
     ]
     for key, label, scale in PAIRED_SCORES:
+        score = {k: r[key] for k, r in by.items()}
         for t in cmp.paired(key, baseline):
-            seeds = [s for (c, s) in by if c == t["controller"] and (baseline, s) in by]
-            lower = sum(by[(baseline, s)][key] < by[(t["controller"], s)][key] for s in seeds)
-            if math.isnan(t["effect"]):
-                diff = "n/a (an inadmissible run)"
-            else:
-                lo, hi = t["ci"]
-                diff = f"{scale * t['effect']:+.3g} [{scale * lo:+.3g}, {scale * hi:+.3g}]"
-            p = "n/a" if math.isnan(t["p"]) else f"{t['p_holm']:.2g}"
-            lines.append(f"| {label} | {t['controller']} | {lower}/{t['pairs']} | {diff} | "
-                         f"{p} |")  # fmt: skip
+            lines.append(f"| {label} " + paired_cells(t, score, baseline, scale))
     return "\n".join(lines)
+
+
+def paired_cells(
+    test: dict[str, Any], score: dict[tuple[str, int], float], baseline: str, scale: float = 1.0
+) -> str:
+    """The cells of one row of a paired table: the controller, the seeds on which
+    ``baseline`` scores lower, the mean paired difference (other − baseline, times
+    ``scale``) with its 95 % interval, and the Holm-adjusted p-value.
+
+    Parameters
+    ----------
+    test : dict
+        One row of :meth:`teleop_asp.Comparison.paired`.
+    score : dict
+        ``(controller, seed)`` → the score.
+    baseline : str
+    scale : float, optional
+        To the unit shown.
+
+    Returns
+    -------
+    str
+        ``"| controller | lower/pairs | difference | p |"``.
+    """
+    c = test["controller"]
+    seeds = [s for (k, s) in score if k == c and (baseline, s) in score]
+    lower = sum(score[(baseline, s)] < score[(c, s)] for s in seeds)
+    if math.isnan(test["effect"]):
+        diff = "n/a (an inadmissible run)"
+    else:
+        lo, hi = test["ci"]
+        diff = f"{scale * test['effect']:+.3g} [{scale * lo:+.3g}, {scale * hi:+.3g}]"
+    p = "n/a" if math.isnan(test["p"]) else f"{test['p_holm']:.2g}"
+    return f"| {c} | {lower}/{test['pairs']} | {diff} | {p} |"
 
 
 def report(rows: Sequence[dict[str, Any]]) -> str:
