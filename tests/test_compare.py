@@ -189,3 +189,35 @@ def test_a_comparison_as_a_parquet_table_with_its_provenance(tmp_path: Path) -> 
     for r, row in zip(table, c.rows, strict=True):  # every score as computed
         for k, v in row.items():
             assert r[k] == v or (isinstance(v, float) and math.isnan(v) and math.isnan(r[k]))
+
+
+def test_a_sweep_as_a_parquet_table_with_its_provenance(tmp_path: Path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    import hashlib
+
+    import teleop_asp
+    from teleop_asp.compare import delay_sweep, sweep_to_parquet
+
+    sw = stiffness_sweep(_short(), [1.0, 4.0], ["a1", "wave"], [3, 4], threads=2)
+    table = pq.read_table(sweep_to_parquet(sw, tmp_path / "s.parquet")).to_pylist()
+    assert [(r["controller"], r["k_e"], r["seed"]) for r in table] == [
+        (c, k, s) for c in ("a1", "wave") for k in (1.0, 4.0) for s in (3, 4)]  # fmt: skip
+    assert {r["teleop_asp_version"] for r in table} == {teleop_asp.__version__}
+    want = hashlib.sha256(_short().replace(controller="wave", seed=0, **{"wall.k_e": 4.0})
+                          .to_toml().encode()).hexdigest()  # fmt: skip
+    assert {r["scenario_sha256"] for r in table
+            if r["controller"] == "wave" and r["k_e"] == 4.0} == {want}  # fmt: skip
+    # the counts of the sweep are the rows' stable flags
+    for c in ("a1", "wave"):
+        for i, k in enumerate((1.0, 4.0)):
+            mine = [r for r in table if r["controller"] == c and r["k_e"] == k]
+            assert sum(r["stable"] for r in mine) == sw["stable"][c][i]
+    ds = delay_sweep(_short(), [(0.01, 0.02), (0.04, 0.2)], [1.0], ["a1"], [3], threads=2)
+    table = pq.read_table(sweep_to_parquet(ds, tmp_path / "d.parquet")).to_pylist()
+    assert [(r["delay_low"], r["delay_high"]) for r in table] == [(0.01, 0.02), (0.04, 0.2)]
+    # and the command writes it beside the counts
+    path = _short().save(tmp_path / "short.toml")
+    assert main(["sweep", str(path), "--controllers", "a1", "--stiffness", "1", "--seeds", "2",
+                 "--out", str(tmp_path / "o")]) == 0  # fmt: skip
+    assert len(pq.read_table(tmp_path / "o" / "sweep.parquet")) == 2  # seeds 0 and 1
+    assert "rows" not in json.loads((tmp_path / "o" / "sweep.json").read_text())

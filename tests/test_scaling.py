@@ -77,7 +77,10 @@ def test_compare_and_the_sweep_on_an_executor_are_the_local_ones() -> None:
         there = compare(SHORT, ["a1", "wave"], [2, 0], executor=ex)
         sweep = stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], executor=ex)
     assert all(_same(a, b) for a, b in zip(there.rows, here.rows, strict=True))
-    assert sweep == stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], threads=1)
+    local = stiffness_sweep(SHORT, [1.0, 8.0], ["wave"], [0, 1], threads=1)
+    rows, local_rows = sweep.pop("rows"), local.pop("rows")
+    assert sweep == local  # the counts
+    assert all(_same(a, b) for a, b in zip(rows, local_rows, strict=True))  # every run's scores
 
 
 def test_a_failed_task_cancels_the_others() -> None:

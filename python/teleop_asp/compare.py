@@ -31,6 +31,7 @@ __all__ = [
     "delay_sweep",
     "held_through",
     "stiffness_sweep",
+    "sweep_to_parquet",
 ]
 
 #: The scores a comparison summarises: (key, label).
@@ -197,10 +198,7 @@ class Comparison:
         """
         from . import __version__
 
-        digest: dict[str, str] = {}
-        for c in self.controllers():
-            text = self.scenario.replace(controller=c, seed=0).to_toml()
-            digest[c] = hashlib.sha256(text.encode()).hexdigest()
+        digest = {c: _sha256(self.scenario.replace(controller=c)) for c in self.controllers()}
         return [{"teleop_asp_version": __version__, "scenario_sha256": digest[r["controller"]],
                  **r} for r in self.rows]  # fmt: skip
 
@@ -222,17 +220,9 @@ class Comparison:
         ImportError
             If pyarrow is not installed (``pip install "teleop-asp[parquet]"``).
         """
-        try:
-            import pyarrow as pa
-            import pyarrow.parquet as pq
-        except ImportError as exc:
-            raise ImportError('Parquet needs pyarrow: pip install "teleop-asp[parquet]"') from exc
-        rows = self.provenance()
-        keys = list(rows[0]) if rows else ["controller", "seed"]
-        table = pa.table({k: [r[k] for r in rows] for k in keys})
-        p = Path(path)
-        pq.write_table(table, p)
-        return p
+        digest = {c: _sha256(self.scenario.replace(controller=c)) for c in self.controllers()}
+        return _write_parquet([{"scenario_sha256": digest[r["controller"]], **r}
+                               for r in self.rows], path)  # fmt: skip
 
 
 def _w_plus(x: Sequence[float], y: Sequence[float]) -> float:
@@ -347,7 +337,9 @@ def stiffness_sweep(
     -------
     dict
         ``{"stiffnesses": [...], "seeds": n, "stable": {controller: [count per stiffness]},
-        "stiffest": {controller: float or None}}``.
+        "stiffest": {controller: float or None}, "rows": [...]}``; ``rows`` holds one dict
+        per controller, stiffness and seed: ``controller``, ``k_e``, ``seed``,
+        ``scenario_sha256`` and the scalar scores (:func:`sweep_to_parquet` writes them).
     """
     cs = _check_controllers(controllers)
     _scenario(scenario, "scenario")
@@ -404,17 +396,73 @@ def _sweep(
     """:func:`stiffness_sweep` of checked arguments, calling ``done(1)`` per point."""
     stable: dict[str, list[int]] = {}
     stiffest: dict[str, float | None] = {}
+    rows: list[dict[str, Any]] = []
     for c in cs:
         counts = []
         for k in ks:
             s = scenario.replace(controller=c, **{"wall.k_e": k})
             ms = _scores(s, seed_list, plan, lambda _n: None, {}, executor, threads)
             counts.append(sum(bool(m["stable"]) for m in ms))
+            digest = _sha256(s)
+            rows += [{"controller": c, "k_e": k, "seed": int(m["seed"]),
+                      "scenario_sha256": digest, **_scalar_scores(m)} for m in ms]  # fmt: skip
             done(1)
         stable[c] = counts
         walls = zip(ks, (n == len(seed_list) for n in counts), strict=True)
         stiffest[c], _ = held_through(walls)
-    return {"stiffnesses": ks, "seeds": len(seed_list), "stable": stable, "stiffest": stiffest}
+    return {"stiffnesses": ks, "seeds": len(seed_list), "stable": stable, "stiffest": stiffest,
+            "rows": rows}  # fmt: skip
+
+
+def _sha256(s: Scenario) -> str:
+    """The SHA-256 of ``s``'s TOML text with seed 0 (one value for every seed of it)."""
+    return hashlib.sha256(s.replace(seed=0).to_toml().encode()).hexdigest()
+
+
+def _write_parquet(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """``rows`` with the package's version in front, as a Parquet table at ``path``."""
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError as exc:
+        raise ImportError('Parquet needs pyarrow: pip install "teleop-asp[parquet]"') from exc
+    from . import __version__
+
+    full = [{"teleop_asp_version": __version__, **r} for r in rows]
+    keys = list(full[0]) if full else ["teleop_asp_version", "controller", "seed"]
+    p = Path(path)
+    pq.write_table(pa.table({k: [r[k] for r in full] for k in keys}), p)
+    return p
+
+
+def sweep_to_parquet(sweeps: dict[str, Any] | Sequence[dict[str, Any]], path: str | Path) -> Path:
+    """Write the runs of a :func:`stiffness_sweep` (or of every sweep of a
+    :func:`delay_sweep`) as a Parquet table: one row per controller, wall, delay range and
+    seed, with the provenance (``teleop_asp_version``, ``scenario_sha256`` of the swept
+    scenario with seed 0), ``k_e``, ``delay_low`` and ``delay_high`` (s; those of a delay
+    sweep only) and every scalar score.
+
+    Parameters
+    ----------
+    sweeps : dict or sequence of dict
+    path : str or Path
+
+    Returns
+    -------
+    Path
+        ``path``, written.
+
+    Raises
+    ------
+    ImportError
+        If pyarrow is not installed (``pip install "teleop-asp[parquet]"``).
+    """
+    parts = [sweeps] if isinstance(sweeps, dict) else list(sweeps)
+    rows = []
+    for sw in parts:
+        lo_hi = {"delay_low": sw["delay"][0], "delay_high": sw["delay"][1]} if "delay" in sw else {}
+        rows += [{**lo_hi, **r} for r in sw["rows"]]
+    return _write_parquet(rows, path)
 
 
 def delay_sweep(

@@ -417,7 +417,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     -------
     int
     """
-    from .compare import delay_sweep, stiffness_sweep
+    from .compare import delay_sweep, stiffness_sweep, sweep_to_parquet
 
     out, s = _inputs(args)
     if args.delays:
@@ -432,7 +432,12 @@ def sweep_command(args: argparse.Namespace) -> int:
             lo, hi = sw["delay"]
             head = f"Delays U[{lo:g}, {hi:g}] s each way.\n\n"
         parts.append(head + sweep_markdown(sw))
-    (out / "sweep.json").write_text(json.dumps(sweeps if args.delays else sweeps[0], indent=2))
+    counts = [{k: v for k, v in sw.items() if k != "rows"} for sw in sweeps]
+    (out / "sweep.json").write_text(json.dumps(counts if args.delays else counts[0], indent=2))
+    try:
+        sweep_to_parquet(sweeps, out / "sweep.parquet")
+    except ImportError as exc:
+        print(f"teleop-asp: sweep.parquet not written: {exc}", file=sys.stderr)
     return _report(out / "sweep.md", "\n\n".join(parts), "\n")
 
 
