@@ -2,7 +2,8 @@
 (docs/analysis.md): the energy audit of a run and of every controller on the paper's active
 plant and on a damped one; transparency in frequency (the impedance the operator feels
 against the environment's); the Z-width (the walls rendered stably, for a light and a firm
-grasp); operators that differ per seed. ``teleop-asp analyse`` runs them.
+grasp and hands off); delay laws beside the paper's (correlated, heavy-tailed, a transport
+delay) and operators that differ per seed. ``teleop-asp analyse`` runs them.
 
 The energy audit (:func:`energy`) integrates the power the operator and the environment put
 into the teleoperator, ``T_h q̇_m − T_e q̇_s`` (DESIGN §2: ``T_e ≥ 0`` when the wall pushes
