@@ -266,6 +266,50 @@ def simulate_many(
     """Run many scenarios on threads, the GIL released: one (arrays, counters, fault, events)
     each."""
 
+_ScoredTuple = tuple[
+    dict[str, Any],
+    dict[str, npt.NDArray[np.float64]],
+    dict[str, float],
+    str | None,
+    list[tuple[int, str, str]],
+]
+
+def score(
+    config: Mapping[str, Any] | _HasToDict | str,
+    *,
+    record: bool = True,
+    osc_threshold: float | None = None,
+    pe_window: float | None = None,
+    pe_hop: float | None = None,
+    pe_tol: float | None = None,
+) -> _ScoredTuple:
+    """Run one scenario and score it as it runs: (scores, arrays, counters, fault, events)."""
+
+def score_many(
+    configs: Sequence[Mapping[str, Any] | _HasToDict | str],
+    threads: int | None = None,
+    *,
+    record: bool = False,
+    osc_threshold: float | None = None,
+    pe_window: float | None = None,
+    pe_hop: float | None = None,
+    pe_tol: float | None = None,
+) -> list[_ScoredTuple]:
+    """Run and score many scenarios on threads, the GIL released; without record no
+    columns are kept."""
+
+def score_arrays(
+    config: Mapping[str, Any] | _HasToDict | str,
+    arrays: Mapping[str, npt.NDArray[np.float64]],
+    fault_tick: int,
+    *,
+    osc_threshold: float | None = None,
+    pe_window: float | None = None,
+    pe_hop: float | None = None,
+    pe_tol: float | None = None,
+) -> dict[str, Any]:
+    """Score a recorded run's arrays in the core (the scores of score())."""
+
 def _simulate_preset(
     name: str, seed: int, duration: float
 ) -> _RunTuple:

@@ -3,7 +3,8 @@
 :func:`runs` simulates a list of scenarios with ``_core.simulate_many`` (the GIL released,
 one run at a time handed to each of ``threads`` worker threads) and returns them as
 :class:`~teleop_asp.Run`; :func:`monte_carlo` does so for one scenario over many seeds in
-chunks, keeping only each run's metrics, so that memory stays bounded however many seeds;
+chunks, each run scored in the core as it runs and keeping no column (``record=False``:
+its memory does not grow with its length), so that memory stays bounded however many seeds;
 given an ``executor`` (any ``concurrent.futures``-style object with ``submit``, a
 ``dask.distributed.Client`` included) it sends the seeds out in chunks, the scenario as TOML
 text, and gathers the results in seed order (docs/scaling.md).
@@ -16,9 +17,10 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
-from ._core import simulate_many
+from ._core import score_many, simulate_many
 from ._progress import Progress
 from .errors import InputError
+from .metrics import check_options
 from .run import Run
 from .scenario import SEED_MAX, Scenario
 
@@ -89,7 +91,8 @@ def monte_carlo(
         Worker threads of the core (default: the machine's cores).
     chunk : int or None, optional
         Runs simulated at once (default ``4 × threads``; with an executor, the seeds of one
-        task, default :data:`TASK_SEEDS`); their arrays are dropped once scored.
+        task, default :data:`TASK_SEEDS`); none keeps its arrays, each is scored by the
+        core as it runs.
     progress : bool, optional
         Show ``done/total`` on standard error as chunks finish (a bar on a terminal, whole
         lines elsewhere).
@@ -100,7 +103,7 @@ def monte_carlo(
         runs its chunk on ``threads`` threads of the core (default 1 with an executor: one
         task per worker process). The results are those of a local run, in seed order.
     **metrics_options
-        Passed to :meth:`teleop_asp.Run.metrics`.
+        The scoring options of :meth:`teleop_asp.Run.metrics` (checked before any run).
 
     Returns
     -------
@@ -213,11 +216,19 @@ def _monte_carlo(
     """:func:`monte_carlo` with a :func:`_plan`, calling ``done(n)`` as each chunk of ``n``
     runs is scored."""
     n_threads, size = plan
+    # Checked before any run: what Run.metrics would refuse (an unknown option: TypeError).
+    settings = check_options(**metrics_options)
     out: list[dict[str, Any]] = []
     for start in range(0, len(seeds), size):
         batch = [scenario.replace(seed=s) for s in seeds[start : start + size]]
-        for s, run in zip(batch, runs(batch, n_threads), strict=True):
-            m = run.metrics(**metrics_options)
+        for s in batch:
+            s.validate()
+        # Scored in the core as they run, no column kept: what Run.metrics() returns.
+        scored = score_many([s.to_dict() for s in batch], n_threads, record=False, **settings)
+        for s, (scores, _arrays, counters, fault, _events) in zip(batch, scored, strict=True):
+            m = dict(scores)
+            m["counters"] = dict(counters)
+            m["fault"] = fault
             m["seed"] = s.seed
             out.append(m)
         done(len(batch))

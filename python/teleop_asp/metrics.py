@@ -31,6 +31,7 @@ __all__ = [
     "all_finite",
     "benchmark_score",
     "chattering",
+    "check_options",
     "compute",
     "delay_errors",
     "delayed_by_age",
@@ -697,22 +698,9 @@ def compute(
         If an array the scores need is missing (``.field`` its name), or a setting of the
         scoring is not positive.
     """
-    settings = {
-        "osc_threshold": osc_threshold,
-        "pe_window": pe_window,
-        "pe_hop": pe_hop,
-        "pe_tol": pe_tol,
-    }
-    for name, v in settings.items():
-        if isinstance(v, bool) or not isinstance(v, numbers.Real):
-            raise InputError(f"{name} must be a number, got {v!r}", field=name)
-        try:
-            fv = float(v)
-        except OverflowError:  # an int beyond the doubles, 10**400 say
-            fv = math.inf
-        if not (math.isfinite(fv) and fv > 0.0):
-            got = repr(v) if math.isfinite(fv) or not isinstance(v, int) else "an int beyond 1e308"
-            raise InputError(f"{name} must be finite and > 0, got {got}", field=name)
+    check_options(
+        osc_threshold=osc_threshold, pe_window=pe_window, pe_hop=pe_hop, pe_tol=pe_tol
+    )
 
     def get(name: str) -> FloatArray:
         try:
@@ -729,6 +717,52 @@ def compute(
             get, arrays, scenario, counters or {}, osc_threshold, pe_window, pe_hop, pe_tol
         )
     out["counters"] = dict(counters or {})
+    return out
+
+
+def check_options(
+    *,
+    osc_threshold: float = 0.02,
+    pe_window: float = 1.0,
+    pe_hop: float = 0.1,
+    pe_tol: float = 1e-3,
+) -> dict[str, float]:
+    """The scoring options of :func:`compute`, checked, with its defaults.
+
+    Parameters
+    ----------
+    osc_threshold, pe_window, pe_hop, pe_tol : float, optional
+        As :func:`compute`.
+
+    Returns
+    -------
+    dict of str to float
+        All four by name, as floats (what the core's scorer takes:
+        ``teleop_asp._core.score_many``, ``score_arrays``).
+
+    Raises
+    ------
+    InputError
+        If one is not a number, or not finite and > 0 (``.field`` its name).
+    """
+    settings = {
+        "osc_threshold": osc_threshold,
+        "pe_window": pe_window,
+        "pe_hop": pe_hop,
+        "pe_tol": pe_tol,
+    }
+    out: dict[str, float] = {}
+    for name, v in settings.items():
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise InputError(f"{name} must be a number, got {v!r}", field=name)
+        try:
+            fv = float(v)
+        except OverflowError:  # an int beyond the doubles, 10**400 say
+            fv = math.inf
+        if not (math.isfinite(fv) and fv > 0.0):
+            got = repr(v) if math.isfinite(fv) or not isinstance(v, int) else "an int beyond 1e308"
+            raise InputError(f"{name} must be finite and > 0, got {got}", field=name)
+        out[name] = fv
     return out
 
 

@@ -98,6 +98,9 @@ ARRAYS: dict[str, str] = {
     "t_s_cmd": "torque commanded to the slave, before the device's saturation (N·m)",
 }
 
+#: The arrays an A1 run records (a comparison controller's, less metrics.A1_ONLY).
+_RECORDED = frozenset(ARRAYS)
+
 # Keys of a saved run that are not arrays; names of arrays must not clash with them, nor
 # with the parameters of numpy.savez_compressed.
 _META = ("__scenario__", "__counters__", "__version__")
@@ -305,9 +308,40 @@ class Run:
         ------
         InputError
             If an array the scores need is missing.
+
+        Notes
+        -----
+        A run that holds exactly the arrays its controller records (a simulated or loaded
+        run) is scored by the core (``_core.score_arrays``, the scores a Monte-Carlo
+        computes as it runs); any other run by :func:`teleop_asp.metrics.compute`, its
+        reference twin (equal to relative 1e-9, ``tests/test_core_scores.py``).
         """
-        out = _metrics.compute(self._arrays, self._scenario, self._counters, **options)
+        out = self._core_metrics(options)
+        if out is None:
+            out = _metrics.compute(self._arrays, self._scenario, self._counters, **options)
         out["fault"] = self._fault
+        return out
+
+    def _core_metrics(self, options: Mapping[str, float]) -> dict[str, Any] | None:
+        """The core's scores of the run, or ``None`` where :func:`metrics.compute` must
+        score it (a run built by hand with other arrays, a fault tick that is no int)."""
+        from . import _core
+
+        settings = _metrics.check_options(**options)  # a bad option: compute's errors
+        a1 = self._scenario.controller in _metrics.A1_CONTROLLERS
+        if set(self._arrays) != (_RECORDED if a1 else _RECORDED - _metrics.A1_ONLY):
+            return None
+        fault_tick = self._counters.get("fault_tick", -1)
+        try:
+            tick = int(fault_tick)
+        except (TypeError, ValueError, OverflowError):
+            return None
+        if tick != fault_tick or not -(2**63) <= tick < 2**63:
+            return None
+        out: dict[str, Any] = _core.score_arrays(
+            self._scenario.to_dict(), self._arrays, tick, **settings
+        )
+        out["counters"] = dict(self._counters)
         return out
 
     def plot(

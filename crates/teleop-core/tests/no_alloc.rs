@@ -2,7 +2,8 @@
 //! test binary's own): the simulation's calls (`Channel::send/receive`,
 //! `Device::step/measure`, `Operator::torque`, `Wall::torque`), `Ieaob::step`,
 //! `DelayObserver::step` (every Padé order, and through its health check's recoveries),
-//! the master and the slave ticks, and the whole simulated system's tick. Each is warmed
+//! the master and the slave ticks, and the whole simulated system's tick, with its scorer
+//! (`sim::score::Scorer::push`). Each is warmed
 //! up, the counter read, 10⁴ ticks run, and the counter must not have moved.
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -171,6 +172,23 @@ fn system_tick_does_not_allocate() {
 }
 
 #[test]
+fn system_tick_with_its_scorer_does_not_allocate() {
+    use teleop_core::sim::score::{ScoreSettings, Scorer};
+    for settings in [paper_tuned(0), direct(paper_tuned(0))] {
+        let mut s = settings;
+        s.duration = 60.0;
+        let mut sys = Teleop::new(&s).unwrap();
+        let mut scorer = Scorer::new(&s, &ScoreSettings::default(), true).unwrap();
+        let n = allocations_of(1000, |_| {
+            let r = sys.tick().unwrap();
+            scorer.push(&r, sys.fault().is_some());
+        });
+        assert_eq!(n, 0);
+        assert!(scorer.finish().pos_rmse.is_finite());
+    }
+}
+
+#[test]
 fn system_tick_under_faults_does_not_allocate() {
     use teleop_core::sim::channel::LossModel;
     use teleop_core::sim::system::{SensorFault, SensorFaultKind};
@@ -204,10 +222,17 @@ fn system_tick_under_faults_does_not_allocate() {
             fault(6.5, SensorFaultKind::Offset(10.0)),
         ];
         let mut sys = Teleop::new(&s).unwrap();
+        let mut scorer = teleop_core::sim::score::Scorer::new(
+            &s,
+            &teleop_core::sim::score::ScoreSettings::default(),
+            true,
+        )
+        .unwrap();
         let mut at = Vec::with_capacity(16);
         let n = allocations_of(1000, |k| {
             let before = allocations();
-            sys.tick().unwrap();
+            let r = sys.tick().unwrap();
+            scorer.push(&r, sys.fault().is_some());
             if allocations() != before && at.len() < 16 {
                 at.push(k);
             }

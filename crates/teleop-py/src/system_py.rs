@@ -12,7 +12,10 @@ use teleop_core::control::packet::{
 };
 use teleop_core::control::safety::Supervisor;
 use teleop_core::control::slave::SlaveOutputs;
-use teleop_core::sim::system::{simulate_with as core_simulate, Event};
+use teleop_core::sim::score::{ScoreSettings, Scores};
+use teleop_core::sim::system::{
+    run_with as core_run, simulate_with as core_simulate, Event, RunOptions,
+};
 
 use crate::errors::{caught, input_err, read_arg, read_array1, readers, what, IntoPyResult};
 use crate::interrupt::run_detached;
@@ -22,6 +25,9 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(_simulate_preset, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(score, m)?)?;
+    m.add_function(wrap_pyfunction!(score_many, m)?)?;
+    m.add_function(wrap_pyfunction!(score_arrays, m)?)?;
     m.add_class::<ForwardPacket>()?;
     m.add_class::<FeedbackPacket>()?;
     m.add_class::<Master>()?;
@@ -128,6 +134,237 @@ fn simulate_many<'py>(
         .collect()
 }
 
+/// Run one scenario and score it in the core as it runs (the scores of
+/// teleop_asp.metrics.compute with these options, docs/metrics.md), the GIL released.
+///
+/// Returns (scores, arrays, counters, fault, events): the dict of scores (floats, bools,
+/// and dicts of floats keyed "M", "v_v", "v_c" or "m", "s", "v"; no "counters"), then as
+/// simulate(), arrays empty unless record. Invalid options are a ConfigError naming them.
+#[pyfunction]
+#[pyo3(signature = (config, *, record=true, osc_threshold=None, pe_window=None, pe_hop=None, pe_tol=None))]
+fn score<'py>(
+    py: Python<'py>,
+    config: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = record_arg)] record: bool,
+    osc_threshold: Option<&Bound<'py, PyAny>>,
+    pe_window: Option<&Bound<'py, PyAny>>,
+    pe_hop: Option<&Bound<'py, PyAny>>,
+    pe_tol: Option<&Bound<'py, PyAny>>,
+) -> PyResult<ScoredTuple<'py>> {
+    let options = run_options(py, record, [osc_threshold, pe_window, pe_hop, pe_tol])?;
+    let settings = scenario_py::system(config)?;
+    let log = run_detached(py, |halt| core_run(&settings, &options, halt))?;
+    scored_to_py(py, log)
+}
+
+/// Run many scenarios on `threads` threads (default: the machine's cores), the GIL
+/// released, each scored as it runs (as score()); without record (the default) no run
+/// keeps its columns, and memory does not grow with the runs' length. Returns one
+/// (scores, arrays, counters, fault, events) per scenario, in order.
+#[pyfunction]
+#[pyo3(signature = (configs, threads=None, *, record=false, osc_threshold=None, pe_window=None, pe_hop=None, pe_tol=None))]
+#[allow(clippy::too_many_arguments)]
+fn score_many<'py>(
+    py: Python<'py>,
+    configs: &Bound<'py, PyAny>,
+    threads: Option<&Bound<'py, PyAny>>,
+    #[pyo3(from_py_with = record_arg)] record: bool,
+    osc_threshold: Option<&Bound<'py, PyAny>>,
+    pe_window: Option<&Bound<'py, PyAny>>,
+    pe_hop: Option<&Bound<'py, PyAny>>,
+    pe_tol: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Vec<ScoredTuple<'py>>> {
+    let threads = threads
+        .filter(|t| !t.is_none())
+        .map(|t| {
+            crate::errors::read_arg_in::<usize>(t, "threads", "must be a non-negative integer")
+        })
+        .transpose()?
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+        });
+    let options = run_options(py, record, [osc_threshold, pe_window, pe_hop, pe_tol])?;
+    let settings = sequence(configs, "configs", "scenarios (Scenario or dict)")?
+        .iter()
+        .map(|c| scenario_py::system(c))
+        .collect::<PyResult<Vec<_>>>()?;
+    let logs = run_detached(py, |halt| {
+        Ok(teleop_core::sim::system::run_many_with(
+            &settings, threads, &options, halt,
+        ))
+    })?;
+    logs.into_iter()
+        .map(|r| scored_to_py(py, r.py_err(py)?))
+        .collect()
+}
+
+/// Score a recorded run in the core (as score() scores it while it runs), from its arrays:
+/// a dict of float64 arrays of one length T, holding every array the scenario's controller
+/// records (more are ignored). `fault_tick` is counters["fault_tick"] (negative: none):
+/// the ticks from it on are scored with the last packet age before it. Returns the dict of
+/// scores of score(). A missing array, or arrays of different lengths, is an InputError
+/// naming it; invalid options a ConfigError.
+#[pyfunction]
+#[pyo3(signature = (config, arrays, fault_tick, *, osc_threshold=None, pe_window=None, pe_hop=None, pe_tol=None))]
+#[allow(clippy::too_many_arguments)]
+fn score_arrays<'py>(
+    py: Python<'py>,
+    config: &Bound<'py, PyAny>,
+    arrays: &Bound<'py, PyAny>,
+    #[pyo3(from_py_with = fault_tick_arg)] fault_tick: i64,
+    osc_threshold: Option<&Bound<'py, PyAny>>,
+    pe_window: Option<&Bound<'py, PyAny>>,
+    pe_hop: Option<&Bound<'py, PyAny>>,
+    pe_tol: Option<&Bound<'py, PyAny>>,
+) -> PyResult<Bound<'py, PyDict>> {
+    use teleop_core::sim::score::Scorer;
+    use teleop_core::sim::system::TickRecord;
+    let options = run_options(py, false, [osc_threshold, pe_window, pe_hop, pe_tol])?;
+    let settings = scenario_py::system(config)?;
+    let arrays = arrays.cast::<PyDict>().map_err(|_| {
+        input_err(
+            py,
+            "arrays",
+            format!("expected a dict, got {}", what(arrays)),
+        )
+    })?;
+    let a1 = settings.baseline.is_none();
+    let keep = TickRecord::recorded_by(a1);
+    let get = |name: &str| -> PyResult<Bound<'py, PyAny>> {
+        arrays
+            .get_item(name)?
+            .ok_or_else(|| input_err(py, name, format!("the run has no array {name:?}")))
+    };
+    let n = get("t")?.len()?;
+    let mut columns = Vec::with_capacity(keep.len());
+    for &i in &keep {
+        let name = TickRecord::NAMES[i];
+        columns.push((i, read_array1(&get(name)?, name, n)?));
+    }
+    let views: Vec<_> = columns.iter().map(|(i, c)| (*i, c.as_array())).collect();
+    let scores = caught(|| {
+        let score = options.scores.unwrap_or_default();
+        let mut scorer = Scorer::with_ticks(&settings, &score, a1, n as u64)?;
+        let mut values = [f64::NAN; TickRecord::NAMES.len()];
+        for k in 0..n {
+            for (i, v) in &views {
+                values[*i] = v[k];
+            }
+            let faulted = fault_tick >= 0 && fault_tick as u64 <= k as u64;
+            scorer.push(&TickRecord::from_values(&values), faulted);
+        }
+        Ok(scorer.finish())
+    })
+    .py_err(py)?;
+    scores_to_py(py, &scores)
+}
+
+/// `record` and the scoring options (None: the default) of score() and score_many().
+fn run_options(
+    py: Python<'_>,
+    record: bool,
+    given: [Option<&Bound<'_, PyAny>>; 4],
+) -> PyResult<RunOptions> {
+    let d = ScoreSettings::default();
+    let defaults = [d.osc_threshold, d.pe_window, d.pe_hop, d.pe_tol];
+    let names = ["osc_threshold", "pe_window", "pe_hop", "pe_tol"];
+    let mut v = defaults;
+    for ((slot, g), name) in v.iter_mut().zip(given).zip(names) {
+        if let Some(g) = g.filter(|g| !g.is_none()) {
+            *slot = read_arg(g, name)?;
+        }
+    }
+    let s = ScoreSettings {
+        osc_threshold: v[0],
+        pe_window: v[1],
+        pe_hop: v[2],
+        pe_tol: v[3],
+    };
+    s.validate().py_err(py)?;
+    Ok(RunOptions {
+        record,
+        scores: Some(s),
+    })
+}
+
+type ScoredTuple<'py> = (
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Bound<'py, PyDict>,
+    Option<String>,
+    Vec<(u64, &'static str, &'static str)>,
+);
+
+/// The scores as the dict of metrics.compute (its keys in its order, less "counters").
+fn scores_to_py<'py>(py: Python<'py>, s: &Scores) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let three = |keys: [&str; 3], v: [f64; 3]| keys.into_iter().zip(v).into_py_dict(py);
+    let params = ["M", "v_v", "v_c"];
+    let obs = ["m", "s", "v"];
+    for (k, v) in [
+        ("pos_rmse", s.pos_rmse),
+        ("pos_rmse_free", s.pos_rmse_free),
+        ("pos_rmse_contact", s.pos_rmse_contact),
+        ("force_rmse_contact", s.force_rmse_contact),
+        ("force_rmse_contact_rel", s.force_rmse_contact_rel),
+        ("drag_free", s.drag_free),
+        ("t_h_est_rmse", s.t_h_est_rmse),
+        ("t_e_est_rmse", s.t_e_est_rmse),
+        ("tau_bias", s.tau_bias),
+        ("tau_abs_err_mean", s.tau_abs_err_mean),
+    ] {
+        d.set_item(k, v)?;
+    }
+    d.set_item(
+        "master_param_rel_err",
+        three(params, s.master_param_rel_err)?,
+    )?;
+    d.set_item("slave_param_rel_err", three(params, s.slave_param_rel_err)?)?;
+    d.set_item("vim_param_rel_err", three(params, s.vim_param_rel_err)?)?;
+    for (k, v) in [
+        ("effort_m", s.effort_m),
+        ("effort_s", s.effort_s),
+        ("effort", s.effort),
+        ("chattering_m", s.chattering_m),
+        ("chattering_s", s.chattering_s),
+        ("chattering", s.chattering),
+        ("max_abs_q", s.max_abs_q),
+        ("excursion", s.excursion),
+        ("osc_rms", s.osc_rms),
+    ] {
+        d.set_item(k, v)?;
+    }
+    d.set_item("finite", s.finite)?;
+    d.set_item("stable", s.stable)?;
+    d.set_item("saturation", s.saturation)?;
+    d.set_item("admissible", s.admissible)?;
+    d.set_item("benchmark_score", s.benchmark_score)?;
+    d.set_item("pe_min_eig", s.pe_min_eig)?;
+    d.set_item(
+        "pe_min_eig_by_observer",
+        three(obs, s.pe_min_eig_by_observer)?,
+    )?;
+    d.set_item("pe_excited_fraction", three(obs, s.pe_excited_fraction)?)?;
+    Ok(d)
+}
+
+fn scored_to_py(
+    py: Python<'_>,
+    mut log: teleop_core::sim::system::RunLog,
+) -> PyResult<ScoredTuple<'_>> {
+    let scores = match log.scores.take() {
+        Some(s) => scores_to_py(py, &s)?,
+        None => {
+            return Err(crate::errors::core_err(
+                py,
+                teleop_core::Error::numerical("the run was not scored"),
+            ))
+        }
+    };
+    let (arrays, counters, fault, events) = log_to_py(py, log)?;
+    Ok((scores, arrays, counters, fault, events))
+}
+
 /// The items of a sequence argument `field` (a list, a tuple, any iterable but a str or a
 /// mapping), else an InputError saying it expected a sequence of `items`.
 fn sequence<'py>(
@@ -227,6 +464,10 @@ readers! {
     // Master.step, Slave.step: the encoder reading.
     fn y_arg(read_arg) -> f64 = "y";
     fn link_up_arg(read_arg_bool) -> bool = "link_up";
+    // score, score_many: keep the columns.
+    fn record_arg(read_arg_bool) -> bool = "record";
+    // score_arrays: the tick of the fault, negative for none.
+    fn fault_tick_arg(read_arg) -> i64 = "fault_tick";
 }
 
 /// An optional argument (None: not given) read with [`read_arg`].

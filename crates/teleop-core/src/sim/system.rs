@@ -28,6 +28,7 @@ use crate::sim::device::{Device, DeviceSettings};
 use crate::sim::rng::{
     Rng, STREAM_FEEDBACK, STREAM_FORWARD, STREAM_MASTER_ENCODER, STREAM_SLAVE_ENCODER,
 };
+use crate::sim::score::{ScoreSettings, Scorer, Scores};
 use crate::sim::world::{Operator, Wall};
 use crate::sim::{memory, stop};
 use crate::{validate, Error, Result};
@@ -188,6 +189,13 @@ macro_rules! record {
                     .collect()
             }
 
+            /// The record of these values, in [`TickRecord::NAMES`] order (the inverse of
+            /// [`TickRecord::values`]).
+            pub fn from_values(v: &[f64; Self::NAMES.len()]) -> Self {
+                let mut it = v.iter().copied();
+                Self { $($name: it.next().unwrap_or(f64::NAN),)* }
+            }
+
             /// A record of NaN.
             pub fn nan() -> Self {
                 Self { $($name: f64::NAN,)* }
@@ -344,6 +352,32 @@ pub struct RunLog {
     pub fault: Option<(u64, Error)>,
     /// Safe-state entries and exits and the fault, in order.
     pub events: Vec<Event>,
+    /// The run's scores, if they were asked for ([`RunOptions::scores`]).
+    pub scores: Option<Scores>,
+}
+
+/// What a run keeps: its log, its scores, or both.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunOptions {
+    /// Record the log's columns (`false`: [`RunLog::names`] and [`RunLog::columns`] are
+    /// empty and the run's memory does not grow with its length).
+    pub record: bool,
+    /// Score the run as it goes ([`crate::sim::score`]) with these settings.
+    pub scores: Option<ScoreSettings>,
+}
+
+impl RunOptions {
+    /// The log and no scores: what [`simulate`] keeps.
+    pub const RECORD: Self = Self {
+        record: true,
+        scores: None,
+    };
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self::RECORD
+    }
 }
 
 /// The system: plant, world, network and controllers.
@@ -841,9 +875,30 @@ pub fn simulate(settings: &SystemSettings) -> Result<RunLog> {
 /// ([`memory::columns`]): a run too long for memory is an [`Error::Config`] for
 /// `"duration"` saying how many bytes it needed, not an abort of the process.
 pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) -> Result<RunLog> {
+    run_with(settings, &RunOptions::RECORD, stop)
+}
+
+/// [`simulate_with`], keeping what `options` asks for: the log (reserved as there), the
+/// scores ([`crate::sim::score::Scorer`], fed every tick; invalid score settings are an
+/// [`Error::Config`] naming them), or both. Without the log, the run's memory is O(1) in
+/// its length (but for the scorer's rings, `docs/metrics.md`).
+pub fn run_with(
+    settings: &SystemSettings,
+    options: &RunOptions,
+    stop: &mut dyn FnMut() -> bool,
+) -> Result<RunLog> {
     let mut sys = System::new(settings)?;
     let n = sys.ticks();
-    let keep = TickRecord::recorded_by(sys.master().a1().is_some());
+    let a1 = sys.master().a1().is_some();
+    let mut scorer = options
+        .scores
+        .map(|s| Scorer::new(settings, &s, a1))
+        .transpose()?;
+    let keep = if options.record {
+        TickRecord::recorded_by(a1)
+    } else {
+        Vec::new()
+    };
     let names: Vec<&'static str> = keep.iter().map(|&i| TickRecord::NAMES[i]).collect();
     let mut columns = memory::columns(names.len(), n).map_err(|bytes| {
         Error::config(
@@ -891,9 +946,14 @@ pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) 
                 *before = now;
             }
         }
-        let values = rec.values();
-        for (c, &i) in columns.iter_mut().zip(&keep) {
-            c.push(values[i]);
+        if let Some(sc) = scorer.as_mut() {
+            sc.push(&rec, sys.fault().is_some());
+        }
+        if options.record {
+            let values = rec.values();
+            for (c, &i) in columns.iter_mut().zip(&keep) {
+                c.push(values[i]);
+            }
         }
     }
     Ok(RunLog {
@@ -902,6 +962,7 @@ pub fn simulate_with(settings: &SystemSettings, stop: &mut dyn FnMut() -> bool) 
         counters: sys.counters(),
         fault: sys.fault().cloned(),
         events,
+        scores: scorer.map(|s| s.finish()),
     })
 }
 
@@ -919,6 +980,16 @@ pub fn simulate_many(settings: &[SystemSettings], threads: usize) -> Vec<Result<
 pub fn simulate_many_with(
     settings: &[SystemSettings],
     threads: usize,
+    poll: &mut dyn FnMut() -> bool,
+) -> Vec<Result<RunLog>> {
+    run_many_with(settings, threads, &RunOptions::RECORD, poll)
+}
+
+/// [`simulate_many_with`], each run keeping what `options` asks for ([`run_with`]).
+pub fn run_many_with(
+    settings: &[SystemSettings],
+    threads: usize,
+    options: &RunOptions,
     poll: &mut dyn FnMut() -> bool,
 ) -> Vec<Result<RunLog>> {
     use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -941,7 +1012,7 @@ pub fn simulate_many_with(
                         let Some(s) = settings.get(i) else {
                             break;
                         };
-                        done.push((i, simulate_with(s, &mut stop)));
+                        done.push((i, run_with(s, options, &mut stop)));
                     }
                     // The receiver outlives every worker: this cannot fail.
                     let _ = done_tx.send(());
