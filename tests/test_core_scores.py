@@ -238,3 +238,23 @@ def _core_config_error() -> type[Exception]:
     from teleop_asp import ConfigError
 
     return ConfigError
+
+
+def test_packet_ages_of_any_order_are_scored_as_by_compute() -> None:
+    # A run built by hand with every recorded array, its packet ages drawn at random
+    # (jumping back and forth, NaN, negative, beyond the run): Run.metrics() scores it in
+    # the core, looking back over the whole run.
+    s = scenarios.paper_tuned(seed=2).replace(duration=3.0)
+    r = Teleop(s).run()
+    arrays = r.arrays
+    rng = np.random.default_rng(5)
+    age = rng.uniform(0.0, 1.5, len(r))
+    age[rng.random(len(r)) < 0.05] = np.nan
+    age[rng.random(len(r)) < 0.01] = -0.1
+    age[rng.random(len(r)) < 0.01] = 10.0
+    arrays["t1_eff"] = age
+    counters = {**r.counters, "fault_tick": 2000}
+    m = Run(s, arrays, counters).metrics()
+    ref = metrics.compute(arrays, s, counters)
+    for k in ("pos_rmse", "pos_rmse_free", "pos_rmse_contact", "force_rmse_contact", "drag_free"):
+        assert m[k] == pytest.approx(ref[k], rel=REL, abs=0.0), k

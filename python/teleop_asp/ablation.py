@@ -199,7 +199,10 @@ def ablate(
     ]:
         p = r.scenario.predictor
         held = p.fixed_delay if p.delay == "fixed" else math.nan
-        rows.append({"variant": v, "seed": s, "tau_held": held, **scalar_scores(r.metrics())})
+        # The NumPy twin's scores, as the committed docs/results/ablation*.csv (the core's
+        # differ in the last bits).
+        m = scalar_scores(r.metrics(reference=True))
+        rows.append({"variant": v, "seed": s, "tau_held": held, **m})
     return rows
 
 

@@ -94,8 +94,15 @@ def benchmark(
     batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
     done = runs(batch, threads)
     keys = [(c, which, seed) for c, which, _ in plan for seed in seeds]
+    # Scored by the NumPy twin: the committed results (docs/results/benchmark.csv) are its,
+    # and the core's scores differ from them in the last bits (relative 1e-13 at most).
     return [
-        {"controller": c, "settings": which, "seed": seed, **scalar_scores(r.metrics())}
+        {
+            "controller": c,
+            "settings": which,
+            "seed": seed,
+            **scalar_scores(r.metrics(reference=True)),
+        }
         for (c, which, seed), r in zip(keys, done, strict=True)
     ]
 

@@ -277,11 +277,15 @@ class Run:
 
     # --- scores, figures, files ---------------------------------------------------------
 
-    def metrics(self, **options: float) -> dict[str, Any]:
+    def metrics(self, *, reference: bool = False, **options: float) -> dict[str, Any]:
         """The scores of the run (docs/metrics.md, :func:`teleop_asp.metrics.compute`).
 
         Parameters
         ----------
+        reference : bool, optional
+            Score with :func:`teleop_asp.metrics.compute`, the NumPy reference twin, even
+            where the core could (see the notes): the scores of the committed results
+            (``docs/results``), which the core's match to the last bits only.
         **options : float
             The scoring options of :func:`teleop_asp.metrics.compute`, by name (its
             defaults where left out): ``osc_threshold`` (``stable`` requires ``osc_rms``
@@ -316,7 +320,7 @@ class Run:
         computes as it runs); any other run by :func:`teleop_asp.metrics.compute`, its
         reference twin (equal to relative 1e-9, ``tests/test_core_scores.py``).
         """
-        out = self._core_metrics(options)
+        out = None if reference else self._core_metrics(options)
         if out is None:
             out = _metrics.compute(self._arrays, self._scenario, self._counters, **options)
         out["fault"] = self._fault

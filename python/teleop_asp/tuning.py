@@ -232,7 +232,9 @@ def objective(
     scores: list[float] = []
     for i in range(0, len(batch), step):
         done = runs(batch[i : i + step], threads)
-        scores += [float(r.metrics()["benchmark_score"]) for r in done]
+        # The NumPy twin's scores, as the committed studies (docs/results/tuning) hold them:
+        # the core's differ in the last bits.
+        scores += [float(r.metrics(reference=True)["benchmark_score"]) for r in done]
         if not all(math.isfinite(x) for x in scores):
             return math.inf, scores
     return sum(scores) / len(scores), scores

@@ -241,10 +241,23 @@ fn score_arrays<'py>(
         let name = TickRecord::NAMES[i];
         columns.push((i, read_array1(&get(name)?, name, n)?));
     }
-    let views: Vec<_> = columns.iter().map(|(i, c)| (*i, c.as_array())).collect();
+    // Contiguous columns (what a run holds) are read in place, others copied once.
+    let views: Vec<(usize, std::borrow::Cow<'_, [f64]>)> = columns
+        .iter()
+        .map(|(i, c)| {
+            let col = c.as_slice().map_or_else(
+                |_| std::borrow::Cow::Owned(c.as_array().to_vec()),
+                std::borrow::Cow::Borrowed,
+            );
+            (*i, col)
+        })
+        .collect();
     let scores = caught(|| {
         let score = options.scores.unwrap_or_default();
         let mut scorer = Scorer::with_ticks(&settings, &score, a1, n as u64)?;
+        // The arrays' packet ages may be anything (a run built by hand): look back over
+        // the whole run.
+        scorer.keep_all_history();
         let mut values = [f64::NAN; TickRecord::NAMES.len()];
         for k in 0..n {
             for (i, v) in &views {

@@ -469,6 +469,8 @@ pub struct Scorer {
     finite: bool,
     // tracking
     history: History,
+    keep_all: bool,
+    lost: bool,
     last_age: f64,
     pos: Sum,
     pos_free: Sum,
@@ -555,6 +557,8 @@ impl Scorer {
             checks,
             finite: true,
             history: History::new(history),
+            keep_all: false,
+            lost: false,
             last_age: f64::NAN,
             pos: Sum::default(),
             pos_free: Sum::default(),
@@ -584,6 +588,15 @@ impl Scorer {
                 Excitation::new(system.master.ieaob_v.eps, -1.0, dt, n, settings),
             ],
         })
+    }
+
+    /// Keep the whole history of the master's position and the operator's torque (`n`
+    /// ticks), not only what a held packet can still refer to: for a log read back, whose
+    /// packet ages may be anything (a run built by hand), not those of a simulation.
+    /// Call before the first [`Scorer::push`].
+    pub fn keep_all_history(&mut self) {
+        self.keep_all = true;
+        self.history = History::new(usize::try_from(self.n).unwrap_or(usize::MAX).min(1 << 24));
     }
 
     /// Score the next tick's record; `faulted` once a controller fault holds the system
@@ -643,13 +656,15 @@ impl Scorer {
                     self.drag.add(r.t_h * r.t_h);
                 }
             } else {
-                // A packet older than one held before: cannot happen (a receiver keeps
-                // the freshest), and is scored as undefined if it does.
-                debug_assert!(false, "history lost at tick {k} for tick {src}");
+                // A packet older than one held before: cannot happen in a simulated run
+                // (a receiver keeps the freshest), and leaves the tracking scores NaN.
+                self.lost = true;
             }
-            // No later tick refers further back than this one.
-            self.history.keep_from(src);
-        } else if faulted && !age.is_finite() {
+            if !self.keep_all {
+                // No later tick refers further back than this one.
+                self.history.keep_from(src);
+            }
+        } else if faulted && !age.is_finite() && !self.keep_all {
             // Held without an age: no later tick is defined.
             self.history.keep_from(k + 1);
         }
@@ -711,7 +726,8 @@ impl Scorer {
 
     /// The scores of the ticks pushed (the whole run's once every tick is in).
     pub fn finish(&self) -> Scores {
-        let f = self.force.rms();
+        let tracked = |x: f64| if self.lost { f64::NAN } else { x };
+        let f = tracked(self.force.rms());
         let te = self.t_e_contact.rms();
         let (tau_bias, tau_abs_err_mean) = if self.tau.n == 0 {
             (f64::NAN, f64::NAN)
@@ -757,7 +773,7 @@ impl Scorer {
             self.saturated as f64 / self.k as f64
         };
         let admissible = stable && saturation <= MAX_SATURATION;
-        let (pos_rmse_free, drag_free) = (self.pos_free.rms(), self.drag.rms());
+        let (pos_rmse_free, drag_free) = (tracked(self.pos_free.rms()), tracked(self.drag.rms()));
         let terms = [
             pos_rmse_free / BENCHMARK_SCALES[0],
             f / BENCHMARK_SCALES[1],
@@ -781,9 +797,9 @@ impl Scorer {
             by_obs[0].min(by_obs[1]).min(by_obs[2])
         };
         Scores {
-            pos_rmse: self.pos.rms(),
+            pos_rmse: tracked(self.pos.rms()),
             pos_rmse_free,
-            pos_rmse_contact: self.pos_contact.rms(),
+            pos_rmse_contact: tracked(self.pos_contact.rms()),
             force_rmse_contact: f,
             force_rmse_contact_rel: if te > 0.0 { f / te } else { f64::NAN },
             drag_free,
@@ -959,5 +975,35 @@ mod tests {
             Err(crate::Error::Config { field, .. }) => assert_eq!(field, "pe_hop"),
             other => panic!("{:?}", other.map(|_| ())),
         }
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    use super::*;
+    use crate::sim::scenarios::paper_tuned;
+    use crate::sim::system::System;
+
+    #[test]
+    #[ignore]
+    fn time_the_scorer() {
+        let s = paper_tuned(0);
+        let mut sys = System::new(&s).unwrap();
+        let recs: Vec<_> = (0..sys.ticks()).map(|_| sys.tick().unwrap()).collect();
+        for _ in 0..3 {
+            let t = std::time::Instant::now();
+            let mut sc = Scorer::new(&s, &ScoreSettings::default(), true).unwrap();
+            for r in &recs {
+                sc.push(r, false);
+            }
+            let out = sc.finish();
+            eprintln!("{:?} per run ({})", t.elapsed(), out.pos_rmse);
+        }
+        let t = std::time::Instant::now();
+        let mut sys = System::new(&s).unwrap();
+        for _ in 0..sys.ticks() {
+            std::hint::black_box(sys.tick().unwrap());
+        }
+        eprintln!("{:?} bare run", t.elapsed());
     }
 }
