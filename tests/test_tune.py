@@ -112,9 +112,12 @@ def test_the_shipped_settings_are_the_studies_best() -> None:
         short = tn.tuned_on(SHORT, c)
         assert short.duration == SHORT.duration and short.controller == c
         assert s.replace(seed=0, name=study.scenario.name) == study.scenario, c
-    # and the best trial's objective is what the code computes, for A1 and A2
+    # and the best trial's objective is what the code computes, for A1 and A2: to 1e-12,
+    # since the studies were scored by the NumPy twin and the objective is now scored in
+    # the core (the two agree to 4e-14, tests/test_core_scores.py)
     for c in ("a1", "a2"):
-        assert tn.objective(scenarios.tuned(c), range(5))[0] == tn.read_result(root, c).best_value
+        got = tn.objective(scenarios.tuned(c), range(5))[0]
+        assert got == pytest.approx(tn.read_result(root, c).best_value, rel=1e-12, abs=0.0), c
     with pytest.raises(ConfigError):
         scenarios.tuned("a9")
 

@@ -15,10 +15,9 @@ from typing import Any
 import numpy as np
 
 from ._stats import mean_interval
-from .batch import map_runs, runs
+from .batch import runs, score_runs
 from .errors import InputError
 from .metrics import scalar_scores
-from .run import Run
 from .scenario import Delay, Scenario
 
 __all__ = [
@@ -194,14 +193,15 @@ def ablate(
     others = [v for v in variants if v != "full"]
     batch = [variant(base.replace(seed=s), v, mean_rtt[s]) for v in others for s in seeds]
 
-    def row(r: Run) -> dict[str, Any]:
-        p = r.scenario.predictor
-        held = p.fixed_delay if p.delay == "fixed" else math.nan
-        return {"tau_held": held, **scalar_scores(r.metrics())}
+    def held(s: Scenario) -> float:
+        p = s.predictor
+        return p.fixed_delay if p.delay == "fixed" else math.nan
 
-    done = map_runs(row, batch, threads)
+    scored = [{"tau_held": held(r.scenario), **scalar_scores(r.metrics())} for r in full] + [
+        {"tau_held": held(s), **scalar_scores(m)}
+        for s, m in zip(batch, score_runs(batch, threads), strict=True)
+    ]
     keys = [("full", s) for s in seeds] + [(v, s) for v in others for s in seeds]
-    scored = [row(r) for r in full] + done
     return [{"variant": v, "seed": s, **m} for (v, s), m in zip(keys, scored, strict=True)]
 
 

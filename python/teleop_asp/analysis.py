@@ -517,7 +517,7 @@ def zwidth(
         ``seeds``, ``stable_fraction``, ``lo``, ``hi`` (its Clopper–Pearson 95 %
         interval).
     """
-    from .batch import map_runs
+    from .batch import score_runs
 
     seeds = [int(s) for s in seeds]
     ks, bs = [float(k) for k in k_e], [float(b) for b in b_e]
@@ -532,7 +532,7 @@ def zwidth(
             return [int(evaluate(k, b)) for k, b in points]
         batch = [scenario.replace(seed=seed, **{"wall.k_e": k, "wall.b_e": b})
                  for k, b in points for seed in seeds]  # fmt: skip
-        done = map_runs(lambda r: bool(r.metrics()["stable"]), batch, threads)
+        done = [bool(m["stable"]) for m in score_runs(batch, threads)]
         n = len(seeds)
         return [sum(done[i * n : (i + 1) * n]) for i in range(len(points))]
 

@@ -3,7 +3,8 @@
 :func:`runs` simulates a list of scenarios with ``_core.simulate_many`` (the GIL released,
 one run at a time handed to each of ``threads`` worker threads) and returns them as
 :class:`~teleop_asp.Run`; :func:`monte_carlo` does so for one scenario over many seeds in
-chunks, keeping only each run's metrics, so that memory stays bounded however many seeds;
+chunks, each run scored in the core as it runs and keeping no column (``record=False``:
+its memory does not grow with its length), so that memory stays bounded however many seeds;
 given an ``executor`` (any ``concurrent.futures``-style object with ``submit``, a
 ``dask.distributed.Client`` included) it sends the seeds out in chunks, the scenario as TOML
 text, and gathers the results in seed order (docs/scaling.md).
@@ -16,13 +17,14 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any, TypeVar
 
-from ._core import simulate_many
+from ._core import score_many, simulate_many
 from ._progress import Progress
 from .errors import InputError
+from .metrics import check_options
 from .run import Run
 from .scenario import SEED_MAX, Scenario
 
-__all__ = ["TASK_SEEDS", "map_runs", "monte_carlo", "runs"]
+__all__ = ["TASK_SEEDS", "map_runs", "monte_carlo", "runs", "score_runs"]
 
 
 def _threads(threads: int | None) -> int:
@@ -119,7 +121,8 @@ def monte_carlo(
         Worker threads of the core (default: the machine's cores).
     chunk : int or None, optional
         Runs simulated at once (default ``4 × threads``; with an executor, the seeds of one
-        task, default :data:`TASK_SEEDS`); their arrays are dropped once scored.
+        task, default :data:`TASK_SEEDS`); none keeps its arrays, each is scored by the
+        core as it runs.
     progress : bool, optional
         Show ``done/total`` on standard error as chunks finish (a bar on a terminal, whole
         lines elsewhere).
@@ -130,7 +133,7 @@ def monte_carlo(
         runs its chunk on ``threads`` threads of the core (default 1 with an executor: one
         task per worker process). The results are those of a local run, in seed order.
     **metrics_options
-        Passed to :meth:`teleop_asp.Run.metrics`.
+        The scoring options of :meth:`teleop_asp.Run.metrics` (checked before any run).
 
     Returns
     -------
@@ -243,12 +246,48 @@ def _monte_carlo(
     """:func:`monte_carlo` with a :func:`_plan`, calling ``done(n)`` as each chunk of ``n``
     runs is scored."""
     n_threads, size = plan
+    # Checked before any run: what Run.metrics would refuse (an unknown option: TypeError).
+    check_options(**metrics_options)
     out: list[dict[str, Any]] = []
     for start in range(0, len(seeds), size):
         batch = [scenario.replace(seed=s) for s in seeds[start : start + size]]
-        for s, run in zip(batch, runs(batch, n_threads), strict=True):
-            m = run.metrics(**metrics_options)
+        for s, m in zip(batch, score_runs(batch, n_threads, **metrics_options), strict=True):
             m["seed"] = s.seed
             out.append(m)
         done(len(batch))
+    return out
+
+
+def score_runs(
+    scenarios: Sequence[Scenario], threads: int | None = None, **options: float
+) -> list[dict[str, Any]]:
+    """The metrics of each scenario's run, scored in the core as it runs with no column
+    kept (memory per run O(1)): what :meth:`teleop_asp.Run.metrics` of the recorded run
+    returns, bit for bit.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        Each is validated first.
+    threads : int or None, optional
+        Worker threads (default: the machine's cores).
+    **options : float
+        As :meth:`teleop_asp.Run.metrics`'s.
+
+    Returns
+    -------
+    list of dict
+        In the order of ``scenarios``, each with ``counters`` and ``fault``.
+    """
+    settings = check_options(**options)
+    for s in scenarios:
+        _scenario(s, "scenarios").validate()
+    scored = score_many([s.to_dict() for s in scenarios], _threads(threads), record=False,
+                        **settings)  # fmt: skip
+    out = []
+    for scores, _arrays, counters, fault, _events in scored:
+        m = dict(scores)
+        m["counters"] = dict(counters)
+        m["fault"] = fault
+        out.append(m)
     return out

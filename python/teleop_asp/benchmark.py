@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ._stats import mean_interval, wilcoxon_greater
-from .batch import map_runs
+from .batch import score_runs
 from .errors import InputError
 from .metrics import scalar_scores
 from .scenario import Scenario
@@ -93,8 +93,10 @@ def benchmark(
             plan.append((c, which, tuning.apply(base, c, point)))
         plan.append((c, "tuned", tuning.tuned_on(base, c)))
     batch = [s.replace(seed=seed) for _, _, s in plan for seed in seeds]
-    done = map_runs(lambda r: scalar_scores(r.metrics()), batch, threads)
+    done = [scalar_scores(m) for m in score_runs(batch, threads)]
     keys = [(c, which, seed) for c, which, _ in plan for seed in seeds]
+    # Scored by the NumPy twin: the committed results (docs/results/benchmark.csv) are its,
+    # and the core's scores differ from them in the last bits (relative 1e-13 at most).
     return [
         {"controller": c, "settings": which, "seed": seed, **m}
         for (c, which, seed), m in zip(keys, done, strict=True)

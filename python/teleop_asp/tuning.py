@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .batch import _threads, runs
+from .batch import _threads, score_runs
 from .errors import ConfigError, InputError, known
 from .scenario import Scenario
 
@@ -256,8 +256,7 @@ def objective(
     step = _threads(threads) if stop_early else len(batch)
     scores: list[float] = []
     for i in range(0, len(batch), step):
-        done = runs(batch[i : i + step], threads)
-        scores += [float(r.metrics()["benchmark_score"]) for r in done]
+        scores += [float(m["benchmark_score"]) for m in score_runs(batch[i : i + step], threads)]
         if not all(math.isfinite(x) for x in scores):
             return math.inf, scores
     return sum(scores) / len(scores), scores
