@@ -413,3 +413,52 @@ fn per_tick_calls_do_not_allocate() {
         assert!(master.q() > 0.1);
     }
 }
+
+#[test]
+fn net_nodes_and_the_real_time_loop_do_not_allocate_per_tick() {
+    use teleop_core::control::link::{MasterSide, SlaveSide};
+    use teleop_core::net::backend::SimJoint;
+    use teleop_core::net::node::{Node, NodeSettings};
+    use teleop_core::net::rt::{monotonic, Flow, LoopSettings, RtLoop};
+    // A master and a slave over a keyed link on 127.0.0.1, emulation on, stepped in this
+    // thread as fast as they go (the loop's sleeping is apart, below).
+    let mut s = paper_tuned(0);
+    s.duration = 10.2;
+    let local = "127.0.0.1:0".parse().unwrap();
+    let node = NodeSettings::new(local, local);
+    let key = teleop_core::net::Key::new(&[3u8; 32]).unwrap();
+    let mut m =
+        Node::<MasterSide, _>::new(&s, &node, Some(key.clone()), SimJoint::master(&s).unwrap())
+            .unwrap();
+    let mut sl =
+        Node::<SlaveSide, _>::new(&s, &node, Some(key), SimJoint::slave(&s).unwrap()).unwrap();
+    m.set_peer(sl.local_addr().unwrap()).unwrap();
+    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    let n = allocations_of(100, |k| {
+        let now = k as f64 * 1e-3;
+        assert_eq!(m.tick(k, now, false), Flow::Continue);
+        assert_eq!(sl.tick(k, now, false), Flow::Continue);
+    });
+    assert_eq!(n, 0, "{n} allocations");
+    // With U[0.04, 0.2] s per packet most are overtaken on the emulated network and only
+    // the freshest due is sent: some 10 % of the ticks.
+    let (rm, rs) = (m.link().rx_stats(), sl.link().rx_stats());
+    assert!(
+        rm.packets_accepted > 500 && rs.packets_accepted > 500,
+        "{rm:?} {rs:?}"
+    );
+    assert_eq!(rm.packets_rx, rm.packets_accepted);
+
+    let mut rt = RtLoop::new(LoopSettings::new(1e-3)).unwrap();
+    let mut at_10 = 0;
+    let mut extra = 0;
+    rt.run(monotonic(), 200, |k, _| {
+        if k == 10 {
+            at_10 = allocations();
+        } else if k == 199 {
+            extra = allocations() - at_10;
+        }
+        Flow::Continue
+    });
+    assert_eq!(extra, 0);
+}

@@ -815,7 +815,7 @@ fn resolvable(
 }
 
 /// What a change of a safe-state code means.
-fn safe_event(code: f64) -> &'static str {
+pub(crate) fn safe_event(code: f64) -> &'static str {
     match code as i64 {
         0 => "resume",
         1 => "safe:silence",

@@ -1,0 +1,99 @@
+//! Master and slave nodes on two threads over a real UDP link on 127.0.0.1, each at its
+//! tick on the real clock (`teleop_core::net::node`): they exchange packets and the slave
+//! follows the master; under different keys nothing passes and both go to their safe
+//! states.
+
+use std::sync::atomic::AtomicBool;
+
+use teleop_core::control::link::{MasterSide, SlaveSide};
+use teleop_core::net::backend::SimJoint;
+use teleop_core::net::node::{loop_settings, Node, NodeLog, NodeSettings};
+use teleop_core::net::rt::monotonic;
+use teleop_core::net::Key;
+use teleop_core::sim::scenarios::paper_tuned;
+use teleop_core::sim::system::SystemSettings;
+
+fn column<'a>(log: &'a NodeLog, name: &str) -> &'a [f64] {
+    let i = log.names.iter().position(|n| *n == name).unwrap();
+    &log.columns[i]
+}
+
+/// Both sides of `s` on threads from a common epoch, under `keys` (master's, slave's).
+fn pair(s: &SystemSettings, keys: (Option<Key>, Option<Key>)) -> (NodeLog, NodeLog) {
+    let local = "127.0.0.1:0".parse().unwrap();
+    let mut node = NodeSettings::new(local, local);
+    node.start_at = Some(monotonic() + 0.05);
+    let mut m = Node::<MasterSide, _>::new(s, &node, keys.0, SimJoint::master(s).unwrap()).unwrap();
+    let mut sl = Node::<SlaveSide, _>::new(s, &node, keys.1, SimJoint::slave(s).unwrap()).unwrap();
+    m.set_peer(sl.local_addr().unwrap()).unwrap();
+    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    let ls = loop_settings(s, &node);
+    let never = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let a = scope.spawn(|| m.run(ls, &never).unwrap());
+        let b = scope.spawn(|| sl.run(ls, &never).unwrap());
+        (a.join().unwrap(), b.join().unwrap())
+    })
+}
+
+#[test]
+fn two_nodes_on_the_real_clock_reproduce_the_simulated_run() {
+    let mut s = paper_tuned(0);
+    s.duration = 1.5;
+    let (m, sl) = pair(&s, (None, None));
+    assert_eq!(m.stats.ticks_recorded, 1500);
+    assert_eq!(sl.stats.ticks_recorded, 1500);
+    assert!(m.fault.is_none() && sl.fault.is_none());
+    assert!(m.events.is_empty(), "{:?}", m.events);
+    assert!(sl.events.is_empty(), "{:?}", sl.events);
+    for log in [&m, &sl] {
+        let rx = &log.stats.rx;
+        assert!(rx.packets_accepted > 100, "{rx:?}");
+        assert_eq!(rx.packets_rx, rx.packets_accepted);
+        // The run and the ramp after it.
+        assert_eq!(log.stats.timing.ticks, 1600);
+        assert!(log.stats.timing.period.quantile_us(0.5).unwrap() < 1500.0);
+    }
+    // The slave follows the master within a few tens of mrad, as in the simulation.
+    let (q_m, q_s) = (column(&m, "q_m"), column(&sl, "q_s"));
+    let worst = q_m
+        .iter()
+        .zip(q_s)
+        .skip(300)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 0.05, "{worst}");
+    // One-way ages on the shared tick clock: the emulated U[0.04, 0.2] s and a tick or two.
+    let t1 = column(&sl, "t1_eff");
+    let held: Vec<f64> = t1.iter().copied().filter(|v| v.is_finite()).collect();
+    let mean = held.iter().sum::<f64>() / held.len() as f64;
+    assert!((0.04..0.1).contains(&mean), "{mean}");
+}
+
+#[test]
+fn different_keys_exchange_nothing_and_both_sides_go_safe() {
+    let mut s = paper_tuned(0);
+    s.duration = 0.6;
+    let keys = (
+        Some(Key::new(&[1u8; 32]).unwrap()),
+        Some(Key::new(&[2u8; 32]).unwrap()),
+    );
+    let (m, sl) = pair(&s, keys);
+    for log in [&m, &sl] {
+        let rx = &log.stats.rx;
+        assert_eq!(rx.packets_accepted, 0);
+        assert!(rx.packets_rx > 0);
+        assert_eq!(rx.rejected.total(), rx.packets_rx);
+        assert_eq!(
+            rx.rejected.get(teleop_core::net::Reject::Mac),
+            rx.packets_rx
+        );
+        let safe = log
+            .events
+            .iter()
+            .find(|e| e.what.starts_with("safe:"))
+            .unwrap_or_else(|| panic!("{:?}", log.events));
+        // t_max = 0.25 s of silence from the start.
+        assert!((250..=253).contains(&safe.tick), "{safe:?}");
+    }
+}
