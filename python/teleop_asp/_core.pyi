@@ -275,3 +275,27 @@ def soak(
     scenario: Mapping[str, Any] | _HasToDict | str, ticks: int, every: int = 10000
 ) -> dict[str, Any]:
     """Run ticks ticks keeping checks, extremes and a sample every `every` ticks: a dict."""
+
+def monotonic() -> float:
+    """Seconds of CLOCK_MONOTONIC, the clock of the nodes' epochs."""
+
+def run_node(
+    side: str,
+    scenario: Mapping[str, Any] | _HasToDict | str,
+    bind: str,
+    peer: str,
+    *,
+    key_file: str | None = None,
+    duration: float | None = None,
+    emulate: bool | None = None,
+    insecure: bool | None = None,
+    start_at: float | None = None,
+    spin: float | None = None,
+    realtime: bool | None = None,
+) -> tuple[
+    dict[str, npt.NDArray[np.float64]],
+    list[tuple[int, str, str]],
+    str | None,
+    dict[str, Any],
+]:
+    """Run one side as a real-time process over UDP: (arrays, events, fault, stats)."""

@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     from .identifiability import add_parser as add_identifiability_parser
 
     add_identifiability_parser(sub)
+    from .net import add_parsers as add_net_parsers
+
+    add_net_parsers(sub)
     return parser
 
 
@@ -154,6 +157,12 @@ def _identifiability(args: argparse.Namespace) -> int:
     return command(args)
 
 
+def _net(args: argparse.Namespace) -> int:
+    from .net import command
+
+    return command(args)
+
+
 def _dispatch(args: argparse.Namespace) -> int:
     if args.command == "demo":
         from .demo import demo
@@ -172,6 +181,9 @@ def _dispatch(args: argparse.Namespace) -> int:
         "pareto": experiment.pareto_command,
         "analyse": experiment.analyse_command,
         "identifiability": _identifiability,
+        "master": _net,
+        "slave": _net,
+        "loopback": _net,
     }[args.command]
     return command(args)
 

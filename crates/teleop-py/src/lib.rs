@@ -11,6 +11,7 @@ mod delay_observer_py;
 pub mod errors;
 mod ieaob_py;
 mod interrupt;
+mod net_py;
 mod pade_py;
 mod scenario_py;
 mod soak_py;
@@ -39,5 +40,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     scenario_py::register(m)?;
     system_py::register(m)?;
     soak_py::register(m)?;
+    net_py::register(m)?;
     Ok(())
 }
