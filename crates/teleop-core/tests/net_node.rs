@@ -97,3 +97,54 @@ fn different_keys_exchange_nothing_and_both_sides_go_safe() {
         assert!((250..=253).contains(&safe.tick), "{safe:?}");
     }
 }
+
+#[test]
+fn nodes_in_lockstep_are_the_simulated_system_with_a_tick_more_feedback_delay() {
+    use teleop_core::net::rt::{Flow, LoopStats};
+    use teleop_core::sim::channel::DelayProcess;
+    use teleop_core::sim::system::simulate;
+    let mut s = paper_tuned(0);
+    s.duration = 5.0;
+    let local = "127.0.0.1:0".parse().unwrap();
+    let node = NodeSettings::new(local, local);
+    let mut m = Node::<MasterSide, _>::new(&s, &node, None, SimJoint::master(&s).unwrap()).unwrap();
+    let mut sl = Node::<SlaveSide, _>::new(&s, &node, None, SimJoint::slave(&s).unwrap()).unwrap();
+    m.set_peer(sl.local_addr().unwrap()).unwrap();
+    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    for k in 0..m.max_ticks() {
+        let now = k as f64 * s.dt;
+        let a = m.tick(k, now, false);
+        // Loopback delivers at once; give the kernel a moment all the same.
+        std::thread::yield_now();
+        let b = sl.tick(k, now, false);
+        if a == Flow::Stop && b == Flow::Stop {
+            break;
+        }
+    }
+    let (m, sl) = (m.finish(LoopStats::new()), sl.finish(LoopStats::new()));
+    // The master polls before the slave sends at the same tick: a feedback packet
+    // delivered by the slave's emulator at tick k reaches the master's controller at k+1.
+    let mut shifted = s.clone();
+    shifted.feedback.delay = DelayProcess::Uniform {
+        low: 0.041,
+        high: 0.201,
+    };
+    let sim = simulate(&shifted).unwrap();
+    let col = |name: &str| {
+        let i = sim.names.iter().position(|n| *n == name).unwrap();
+        &sim.columns[i]
+    };
+    for (log, names) in [
+        (&m, ["q_m", "t_m", "tau_hat"]),
+        (&sl, ["q_s", "t_s", "t_e_hat"]),
+    ] {
+        for name in names {
+            let worst = column(log, name)
+                .iter()
+                .zip(col(name))
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-9, "{name}: {worst}");
+        }
+    }
+}

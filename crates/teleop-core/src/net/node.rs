@@ -19,6 +19,15 @@
 //! the device and return the log. A peer silent for `t_max` puts the controller in its
 //! own safe state (its watchdog), which the events record.
 //!
+//! Phase: the slave's tick `k` falls half a tick after the master's (`NodeSide::PHASE`).
+//! A forward packet the master's emulator delivers at its tick `k` is then taken by the
+//! slave at its tick `k`, and a feedback packet the slave's delivers at `k` by the master
+//! at `k + 1`, whatever the order in which the scheduler wakes the two processes, as long
+//! as each wakes within half a tick of its release. With the same seed, two nodes on the
+//! real clock are thus the simulated system with one tick more feedback delay (exactly,
+//! when stepped in lockstep: `tests/net_node.rs`); woken in a random order instead, each
+//! packet would take a random extra tick.
+//!
 //! Times: the packets' send times are `k·dt` on the sender's own tick clock. Two nodes
 //! given the same epoch on one host (`CLOCK_MONOTONIC` is shared by its processes) have
 //! the same tick clock, so the ages a receiver logs (`t1_eff`, `t2_eff`) are one-way
@@ -253,6 +262,10 @@ pub trait NodeSide: Side {
     const COLUMNS: &'static [&'static str];
     /// The channel stream of the packets it sends (as the simulated system's).
     const STREAM: u64;
+    /// Where its ticks fall after the epoch, in ticks: 0 at the master, ½ at the slave,
+    /// so that each side takes the other's packets at a tick fixed by the tick clock,
+    /// not by which process the scheduler wakes first (see the module documentation).
+    const PHASE: f64;
     /// Its controller from the settings.
     fn controller(s: &SystemSettings) -> Result<Limited<Self::Ctl>>;
     /// Its simulated joint from the settings.
@@ -280,6 +293,7 @@ impl NodeSide for MasterSide {
     const NAME: &'static str = "master";
     const COLUMNS: &'static [&'static str] = MASTER_COLUMNS;
     const STREAM: u64 = STREAM_FORWARD;
+    const PHASE: f64 = 0.0;
 
     fn controller(s: &SystemSettings) -> Result<Limited<MasterController>> {
         crate::control::any::AnyMaster::new(s.master.clone(), s.baseline.as_ref())
@@ -356,6 +370,7 @@ impl NodeSide for SlaveSide {
     const NAME: &'static str = "slave";
     const COLUMNS: &'static [&'static str] = SLAVE_COLUMNS;
     const STREAM: u64 = STREAM_FEEDBACK;
+    const PHASE: f64 = 0.5;
 
     fn controller(s: &SystemSettings) -> Result<Limited<SlaveController>> {
         crate::control::any::AnySlave::new(s.slave.clone(), s.baseline.as_ref())
@@ -715,7 +730,7 @@ where
     /// `spin` and `realtime` of `node` (the node's own were fixed at construction).
     pub fn run(mut self, loop_settings: LoopSettings, stop: &AtomicBool) -> Result<NodeLog> {
         let mut rt = RtLoop::new(loop_settings)?;
-        let epoch = self.start_at.unwrap_or_else(monotonic);
+        let epoch = self.start_at.unwrap_or_else(monotonic) + S::PHASE * self.dt;
         let max = self.max_ticks();
         rt.run(epoch, max, |k, now| {
             self.tick(k, now, stop.load(Ordering::Relaxed))

@@ -217,8 +217,15 @@ pub struct LoopStats {
     pub privileges: Privileges,
 }
 
+impl Default for LoopStats {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl LoopStats {
-    fn new() -> Self {
+    /// Nothing measured yet.
+    pub fn new() -> Self {
         Self {
             ticks: 0,
             deadline_misses: 0,
