@@ -419,7 +419,7 @@ fn net_nodes_and_the_real_time_loop_do_not_allocate_per_tick() {
     use teleop_core::control::link::{MasterSide, SlaveSide};
     use teleop_core::net::backend::SimJoint;
     use teleop_core::net::node::{Node, NodeSettings};
-    use teleop_core::net::rt::{monotonic, Flow, LoopSettings, RtLoop};
+    use teleop_core::net::rt::{Flow, LoopSettings, RtLoop};
     // A master and a slave over a keyed link on 127.0.0.1, emulation on, stepped in this
     // thread as fast as they go (the loop's sleeping is apart, below).
     let mut s = paper_tuned(0);
@@ -452,7 +452,7 @@ fn net_nodes_and_the_real_time_loop_do_not_allocate_per_tick() {
     let mut rt = RtLoop::new(LoopSettings::new(1e-3)).unwrap();
     let mut at_10 = 0;
     let mut extra = 0;
-    rt.run(monotonic(), 200, |k, _| {
+    rt.run(None, 200, |k, _| {
         if k == 10 {
             at_10 = allocations();
         } else if k == 199 {

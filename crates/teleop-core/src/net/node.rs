@@ -40,7 +40,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use super::backend::{Backend, SimJoint, Truth};
 use super::link::{Link, LinkSettings, RxStats, TxStats};
-use super::rt::{monotonic, Flow, LoopSettings, LoopStats, RtLoop};
+use super::rt::{Flow, LoopSettings, LoopStats, RtLoop};
 use super::wire::Wire;
 use super::Key;
 use crate::control::any::{BaselineKind, Limited, MasterController, SlaveController};
@@ -140,7 +140,7 @@ pub struct NodeSettings {
     pub emulate: bool,
     /// Allow a link without a key off the loopback addresses.
     pub insecure: bool,
-    /// The epoch of tick 0, s of [`monotonic`] (give both sides the same one); `None`:
+    /// The epoch of tick 0, s of [`super::rt::monotonic`] (give both sides the same one); `None`:
     /// when the loop starts.
     pub start_at: Option<f64>,
     /// Spin this long before each release, s (0: none, the default).
@@ -730,7 +730,7 @@ where
     /// `spin` and `realtime` of `node` (the node's own were fixed at construction).
     pub fn run(mut self, loop_settings: LoopSettings, stop: &AtomicBool) -> Result<NodeLog> {
         let mut rt = RtLoop::new(loop_settings)?;
-        let epoch = self.start_at.unwrap_or_else(monotonic) + S::PHASE * self.dt;
+        let epoch = self.start_at.map(|e| e + S::PHASE * self.dt);
         let max = self.max_ticks();
         rt.run(epoch, max, |k, now| {
             self.tick(k, now, stop.load(Ordering::Relaxed))

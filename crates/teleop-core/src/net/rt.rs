@@ -269,21 +269,22 @@ impl RtLoop {
     }
 
     /// Run `step(k, now)` for `k = 0, 1, …` at the releases `epoch + k·dt` (`epoch` in
-    /// seconds of [`monotonic`], `now` the wake-up time in seconds since `epoch`), until
-    /// it returns [`Flow::Stop`] or `max_ticks` ticks are done. Asks for the timer slack
-    /// and, if set, the real-time privileges first, for the calling thread. Allocates
-    /// nothing per tick. An epoch in the past starts at once and catches up.
+    /// seconds of [`monotonic`], `None`: now; `now` the wake-up time in seconds since
+    /// `epoch`), until it returns [`Flow::Stop`] or `max_ticks` ticks are done. Asks for
+    /// the timer slack and, if set, the real-time privileges first, for the calling
+    /// thread (locking the memory of a large process takes tens of milliseconds: an
+    /// epoch of `None` is taken after it). Allocates nothing per tick. An epoch in the
+    /// past starts at once and catches up.
     pub fn run<F: FnMut(u64, f64) -> Flow>(
         &mut self,
-        epoch: f64,
+        epoch: Option<f64>,
         max_ticks: u64,
         mut step: F,
     ) -> &LoopStats {
         self.stats.privileges = prepare(&self.settings);
-        let epoch_ns = if epoch.is_finite() && epoch > 0.0 {
-            (epoch * 1e9) as u64
-        } else {
-            monotonic_ns()
+        let epoch_ns = match epoch {
+            Some(e) if e.is_finite() && e > 0.0 => (e * 1e9) as u64,
+            _ => monotonic_ns(),
         };
         let mut last_wake: Option<u64> = None;
         let mut late_max = 0u64;
@@ -488,7 +489,7 @@ mod tests {
         let mut seen = Vec::with_capacity(100);
         let t0 = monotonic();
         let stats = l
-            .run(t0, 100, |k, now| {
+            .run(Some(t0), 100, |k, now| {
                 seen.push((k, now));
                 if k == 49 {
                     Flow::Stop
@@ -515,7 +516,7 @@ mod tests {
     fn a_late_epoch_catches_up_without_skipping() {
         let mut l = RtLoop::new(LoopSettings::new(1e-3)).unwrap();
         let mut ks = Vec::new();
-        let stats = l.run(monotonic() - 0.02, 30, |k, _| {
+        let stats = l.run(Some(monotonic() - 0.02), 30, |k, _| {
             ks.push(k);
             Flow::Continue
         });
@@ -529,10 +530,7 @@ mod tests {
         let mut s = LoopSettings::new(1e-3);
         s.realtime = true;
         let mut l = RtLoop::new(s).unwrap();
-        let p = l
-            .run(monotonic(), 2, |_, _| Flow::Continue)
-            .privileges
-            .clone();
+        let p = l.run(None, 2, |_, _| Flow::Continue).privileges.clone();
         assert!(p.requested);
         assert_eq!(p.fifo, p.fifo_error.is_none());
         assert_eq!(p.mlock, p.mlock_error.is_none());
