@@ -505,6 +505,7 @@ def loopback(
     key_file: str | os.PathLike[str] | None = None,
     emulate: bool = True,
     plots: bool = False,
+    realtime: bool = False,
 ) -> Run:
     """Run both sides as two processes on 127.0.0.1 and merge their logs.
 
@@ -524,6 +525,8 @@ def loopback(
         Emulate the scenario's channel on the sending sides.
     plots : bool, optional
         Write the figures into ``out``.
+    realtime : bool, optional
+        Have both sides ask for ``SCHED_FIFO`` and locked memory.
 
     Returns
     -------
@@ -561,6 +564,7 @@ def loopback(
                     root / side,
                     key_file=key_file,
                     emulate=emulate,
+                    extra=["--realtime"] if realtime else [],
                 )
             release(procs.values())
             _wait_all(procs.values(), s.duration + 60.0)
@@ -705,6 +709,11 @@ def add_parsers(sub: Any) -> None:
     )
     p.add_argument("--out", default="results/loopback", help="output directory")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="have both sides ask for SCHED_FIFO and locked memory",
+    )
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -780,6 +789,7 @@ def _loopback_command(args: argparse.Namespace) -> int:
         key_file=args.key_file,
         emulate=args.emulate == "on",
         plots=not args.no_plots,
+        realtime=args.realtime,
     )
     m = run.metrics()
     for side in ("master", "slave"):
