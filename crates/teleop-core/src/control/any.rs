@@ -98,6 +98,14 @@ impl<S: Side, C: Controller<S>> Controller<S> for Limited<C> {
     fn link(&self) -> &LinkEnd<S> {
         self.ctl.link()
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<S> {
+        self.ctl.link_mut()
+    }
+
+    fn new_session(&mut self) {
+        self.ctl.new_session();
+    }
 }
 
 /// One side's choice of controller: an enum of A1's and each baseline's (the variants
@@ -146,6 +154,20 @@ macro_rules! side {
                 match self {
                     Self::A1(c) => c.link(),
                     $(Self::$v(c) => c.link(),)*
+                }
+            }
+
+            fn link_mut(&mut self) -> &mut LinkEnd<$side> {
+                match self {
+                    Self::A1(c) => c.link_mut(),
+                    $(Self::$v(c) => c.link_mut(),)*
+                }
+            }
+
+            fn new_session(&mut self) {
+                match self {
+                    Self::A1(c) => c.new_session(),
+                    $(Self::$v(c) => c.new_session(),)*
                 }
             }
         }

@@ -150,6 +150,18 @@ pub trait Controller<S: Side> {
     /// Its end of the link.
     fn link(&self) -> &LinkEnd<S>;
 
+    /// Its end of the link, to change.
+    fn link_mut(&mut self) -> &mut LinkEnd<S>;
+
+    /// The peer started a new authenticated session (a restarted process, its sequence
+    /// numbers from 0: the UDP link's session rule, [`crate::net::auth::SessionGate`]):
+    /// forget what is held of the old stream, so that the new one is taken at once
+    /// ([`Held::restart`]). A controller that keeps more of the peer's stream (the VIM's
+    /// last packet) forgets that too. Never called by the simulated system.
+    fn new_session(&mut self) {
+        self.link_mut().held.restart();
+    }
+
     /// This tick's outputs.
     fn outputs(&self) -> &S::Outputs {
         &self.link().out

@@ -437,6 +437,18 @@ impl Controller<MasterSide> for Master {
     fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
+        &mut self.link
+    }
+
+    /// The held packet forgotten ([`Controller::new_session`]), and the VIM's last slave
+    /// packet ([`Vim::new_session`]): the restarted slave's numbering and impulse start
+    /// from 0.
+    fn new_session(&mut self) {
+        self.link.held.restart();
+        self.vim.new_session();
+    }
 }
 
 /// Propagate `ieaob` with `torque`; on a numerical failure recover and try once more.

@@ -79,6 +79,7 @@ pub struct Held<P> {
     candidate: Option<(u64, u32)>,
     foreign: u64,
     resyncs: u64,
+    restarts: u64,
 }
 
 impl<P> Default for Held<P> {
@@ -88,6 +89,7 @@ impl<P> Default for Held<P> {
             candidate: None,
             foreign: 0,
             resyncs: 0,
+            restarts: 0,
         }
     }
 }
@@ -141,6 +143,21 @@ impl<P: Sequenced> Held<P> {
         self.candidate = Some((s, run));
         *rejected = rejected.saturating_add(1);
         Receipt::Rejected
+    }
+
+    /// Forget the packet held and any run of foreign packets (the counts are kept): the
+    /// peer started a new session (a restarted process numbering from 0, which the
+    /// link's session rule has authenticated, [`crate::net::auth::SessionGate`]), so its
+    /// next packet is fresh whatever its sequence number.
+    pub fn restart(&mut self) {
+        self.packet = None;
+        self.candidate = None;
+        self.restarts = self.restarts.saturating_add(1);
+    }
+
+    /// Times the receiver was restarted on a new peer session ([`Held::restart`]).
+    pub fn restarts(&self) -> u64 {
+        self.restarts
     }
 
     /// Packets dropped as foreign (each also counted in the receiver's `rejected`).
@@ -454,5 +471,18 @@ mod tests {
         h.receive(&fwd(1 << 40), false, &mut rejected);
         h.receive(&fwd(1 << 50), false, &mut rejected);
         assert_eq!(h.resyncs(), 2);
+    }
+
+    #[test]
+    fn a_new_session_is_taken_at_once() {
+        let (mut h, mut rejected) = (Held::new(), 0);
+        h.receive(&fwd(50_000), false, &mut rejected);
+        h.receive(&fwd(0), false, &mut rejected);
+        assert_eq!(h.foreign(), 1);
+        h.restart();
+        assert!(h.is_none());
+        assert_eq!(h.receive(&fwd(0), false, &mut rejected), Receipt::Fresh);
+        assert_eq!(h.receive(&fwd(1), false, &mut rejected), Receipt::Fresh);
+        assert_eq!((h.restarts(), h.resyncs(), h.foreign()), (1, 0, 1));
     }
 }

@@ -222,6 +222,10 @@ impl Controller<SlaveSide> for Slave {
     fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
+        &mut self.link
+    }
 }
 
 #[cfg(test)]

@@ -308,6 +308,13 @@ impl Vim {
         Ok(vim)
     }
 
+    /// Forget the last slave packet seen (its sequence number and impulse): the slave
+    /// restarted in a new session, numbering from 0 with its impulse at zero, and its
+    /// next packet is taken as the first. The model's state and fit are kept.
+    pub fn new_session(&mut self) {
+        self.last = None;
+    }
+
     /// Take in a newly received slave packet: catch IEAOB_v up to its tick and fuse its
     /// position; fit the environment if the slave is in contact. Older or repeated packets
     /// are ignored.

@@ -17,7 +17,11 @@
 //! flag: SIGINT or SIGTERM in the CLI), and the end of the run, ramp the torque from the
 //! controller's to the hold over the scenario's `safety.ramp`, send nothing more, release
 //! the device and return the log. A peer silent for `t_max` puts the controller in its
-//! own safe state (its watchdog), which the events record.
+//! own safe state (its watchdog), which the events record. A restarted peer (a new
+//! session, taken after more than `t_max` of silence, [`super::auth::SessionGate`]) is
+//! taken at once: the link and the controller forget the old stream's packet and
+//! sequence window ([`Controller::new_session`]; the event `"peer_session"`), and the
+//! side leaves its safe state as soon as the new stream's packets arrive.
 //!
 //! Phase: the slave's tick `k` falls half a tick after the master's (`NodeSide::PHASE`).
 //! A forward packet the master's emulator delivers at its tick `k` is then taken by the
@@ -450,6 +454,8 @@ where
     last_cmd: f64,
     last_safe: f64,
     recorded: u64,
+    /// The peer's session changes the controller has been told of.
+    sessions: u64,
     done: bool,
 }
 
@@ -538,6 +544,7 @@ where
             last_cmd: 0.0,
             last_safe: 0.0,
             recorded: 0,
+            sessions: 0,
             done: false,
         })
     }
@@ -592,6 +599,14 @@ where
         let y = self.backend.read(t);
         let truth = self.backend.truth(t);
         let fresh = self.link.poll(now);
+        let sessions = self.link.receiver().gate().changes();
+        if sessions != self.sessions {
+            // The peer restarted (a new session, authenticated, after more than t_max of
+            // silence): its stream numbers from 0, and the controller takes it at once.
+            self.sessions = sessions;
+            self.ctl.new_session();
+            self.event(k, S::NAME, "peer_session");
+        }
         if self.stopping.is_none() && (stop || k >= self.ticks) {
             if k < self.ticks {
                 self.stop_tick = Some(k);

@@ -524,6 +524,10 @@ impl Controller<MasterSide> for CdobMaster {
     fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
+        &mut self.link
+    }
 }
 
 /// The slave of A2: the slave half of the four-channel law.
@@ -595,6 +599,10 @@ impl Controller<SlaveSide> for CdobSlave {
 
     fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
+    }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
+        &mut self.link
     }
 }
 

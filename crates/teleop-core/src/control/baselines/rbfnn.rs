@@ -584,6 +584,10 @@ impl Controller<MasterSide> for RbfnnMaster {
     fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
+        &mut self.link
+    }
 }
 
 /// The slave side of A3: the law tracking the master position as received.
@@ -672,5 +676,9 @@ impl Controller<SlaveSide> for RbfnnSlave {
 
     fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
+    }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
+        &mut self.link
     }
 }

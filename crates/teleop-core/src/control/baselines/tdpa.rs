@@ -236,6 +236,10 @@ impl Controller<MasterSide> for TdpaMaster {
     fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
+        &mut self.link
+    }
 }
 
 /// The slave side.
@@ -328,5 +332,9 @@ impl Controller<SlaveSide> for TdpaSlave {
 
     fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
+    }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
+        &mut self.link
     }
 }

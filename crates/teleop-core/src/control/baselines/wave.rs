@@ -430,6 +430,10 @@ impl Controller<MasterSide> for WaveMaster {
     fn link(&self) -> &LinkEnd<MasterSide> {
         &self.link
     }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
+        &mut self.link
+    }
 }
 
 /// The slave end of the wave-variable baseline.
@@ -495,5 +499,9 @@ impl Controller<SlaveSide> for WaveSlave {
 
     fn link(&self) -> &LinkEnd<SlaveSide> {
         &self.link
+    }
+
+    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
+        &mut self.link
     }
 }
