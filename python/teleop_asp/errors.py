@@ -116,8 +116,9 @@ class SafetyError(TeleopError):
         ``"master"`` or ``"slave"``.
     reason : str or None, optional
         ``"soft_limit"`` (its braking distance would pass ``safety.q_limit``),
-        ``"out_of_range"`` (a consistent reading beyond ``safety.q_range``) or
-        ``"controller"``.
+        ``"out_of_range"`` (a consistent reading beyond ``safety.q_range``),
+        ``"controller"`` or ``"device"`` (the device's driver reported an error: the
+        ``openhaptics`` backend's ``hdGetError``).
 
     Attributes
     ----------

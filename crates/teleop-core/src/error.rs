@@ -64,6 +64,15 @@ pub enum Safety {
     },
     /// The side's controller failed (the run's fault says how).
     Controller,
+    /// The device's driver reported an error (OpenHaptics' `hdGetError`,
+    /// [`crate::net::openhaptics`]): its code (`HD_COMM_ERROR` is `0x302`, ...) and the
+    /// driver's own internal code. The motor is off from then on.
+    Device {
+        /// The driver's error code.
+        code: u32,
+        /// The driver's internal error code.
+        internal: i32,
+    },
 }
 
 /// Result type of the core.
@@ -149,6 +158,11 @@ impl fmt::Display for Error {
                          joint's motion, lies beyond q_range = {q_range} rad"
                     )?,
                     Safety::Controller => write!(f, "stopped: its controller failed")?,
+                    Safety::Device { code, internal } => write!(
+                        f,
+                        "its device reported {} (0x{code:03x}, internal code {internal})",
+                        crate::net::openhaptics::error_name(*code)
+                    )?,
                 }
                 write!(f, "; the device is held (docs/faults.md)")
             }

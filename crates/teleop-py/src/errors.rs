@@ -96,6 +96,7 @@ pub fn stop_reason(why: Option<teleop_core::error::Safety>) -> Option<&'static s
         Safety::SoftLimit { .. } => "soft_limit",
         Safety::OutOfRange { .. } => "out_of_range",
         Safety::Controller => "controller",
+        Safety::Device { .. } => "device",
     })
 }
 

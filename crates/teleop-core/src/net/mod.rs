@@ -2,7 +2,7 @@
 //! packets ([`wire`]), the keyed MAC, anti-replay window and session rule that
 //! authenticate them ([`auth`]), the non-blocking socket that carries them ([`link`]),
 //! the real-time loop that runs a side at its tick ([`rt`]), the device backends it
-//! drives ([`backend`]) and the side as a whole ([`node`]). `docs/realtime.md` describes
+//! drives ([`backend`]; a Touch/Phantom through OpenHaptics, [`openhaptics`]) and the side as a whole ([`node`]). `docs/realtime.md` describes
 //! the datagrams byte by byte, the loop's timing and the emulation.
 //!
 //! Nothing on the per-tick path allocates, and no input, however damaged or forged,
@@ -13,6 +13,7 @@ pub mod auth;
 pub mod backend;
 pub mod link;
 pub mod node;
+pub mod openhaptics;
 pub mod rt;
 pub mod wire;
 

@@ -570,6 +570,11 @@ where
         self.link.set_peer(peer)
     }
 
+    /// The device backend.
+    pub fn backend(&self) -> &B {
+        &self.backend
+    }
+
     /// The link.
     pub fn link(&self) -> &Link<S::Tx, S::Rx> {
         &self.link

@@ -339,8 +339,9 @@ pub fn monotonic() -> f64 {
     monotonic_ns() as f64 / 1e9
 }
 
+/// Nanoseconds of `CLOCK_MONOTONIC` ([`monotonic`]).
 #[cfg(unix)]
-fn monotonic_ns() -> u64 {
+pub(crate) fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
@@ -355,7 +356,7 @@ fn monotonic_ns() -> u64 {
 }
 
 #[cfg(not(unix))]
-fn monotonic_ns() -> u64 {
+pub(crate) fn monotonic_ns() -> u64 {
     use std::sync::OnceLock;
     use std::time::Instant;
     static BASE: OnceLock<Instant> = OnceLock::new();
