@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -18,7 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from teleop_asp import ConfigError, load, net, scenarios
+from teleop_asp import ConfigError, InputError, load, net, scenarios
 from teleop_asp.scenario import Scenario
 
 DT = 1e-3
@@ -238,3 +239,77 @@ def test_the_cli_refuses_bad_arguments_in_one_line(tmp_path: Path) -> None:
     assert p.returncode == 2
     assert p.stderr.strip().splitlines()[-1].startswith("teleop-asp: error:")
     assert "peer" in p.stderr
+
+
+def test_a_restarted_slave_is_taken_at_once(tmp_path: Path) -> None:
+    # The slave's first run ends at 0.8 s; a new one (a new session, numbering from 0)
+    # starts on the same port at 1.4 s, after more than t_max of silence: the master
+    # takes it on its first packet and leaves its safe state at once.
+    s = scenarios.paper_tuned(0).replace(duration=3.0)
+    pm, ps = net.free_ports(2)
+    epoch = time.monotonic() + 0.2
+    out: dict[str, net.SideRun] = {}
+
+    def master() -> None:
+        out["master"] = net.run_master(s, f"127.0.0.1:{pm}", f"127.0.0.1:{ps}", start_at=epoch)
+
+    def slave(name: str, duration: float, start_at: float | None) -> None:
+        out[name] = net.run_slave(s, f"127.0.0.1:{ps}", f"127.0.0.1:{pm}",
+                                  duration=duration, start_at=start_at)  # fmt: skip
+
+    tm = threading.Thread(target=master)
+    tm.start()
+    slave("first", 0.8, epoch)
+    time.sleep(max(0.0, epoch + 1.4 - time.monotonic()))
+    slave("second", 1.4, None)
+    tm.join(30)
+    events = out["master"].events
+    whats = [e["what"] for e in events]
+    assert "safe:silence" in whats and "peer_session" in whats, events
+    k = whats.index("peer_session")
+    assert whats[k + 1] == "resume", events
+    assert events[k + 1]["tick"] - events[k]["tick"] <= 2, events
+    assert 1.4 < events[k]["t"] < 1.4 + s.feedback.delay.high + 0.1, events
+    assert out["master"].counters["packets_rejected_total"] == 0
+
+
+def test_a_bad_path_argument_is_an_input_error_naming_it() -> None:
+    s = scenarios.paper_tuned(0).replace(duration=0.1)
+    for field, kw in (("key_file", {"key_file": 123}), ("hd_library", {"hd_library": 4.5})):
+        with pytest.raises(InputError) as e:
+            net.run_master(s, "127.0.0.1:0", "127.0.0.1:9", device="openhaptics", **kw)
+        assert e.value.field == field
+    with pytest.raises(ConfigError) as e2:
+        net.run_master(s, "127.0.0.1:0", "127.0.0.1:9", device="openhaptics",
+                       hd_library="/nonexistent/libHD.so")  # fmt: skip
+    assert e2.value.field == "hd_library"
+    with pytest.raises(ConfigError) as e2:
+        net.run_master(s, "127.0.0.1:0", "127.0.0.1:9", device="phantom")
+    assert e2.value.field == "device"
+
+
+FAKE_HD = Path(__file__).parent.parent / "crates/teleop-core/tests/fake_hd.c"
+
+
+def test_the_cli_runs_a_side_on_openhaptics_against_a_fake_libhd(tmp_path: Path) -> None:
+    cc = shutil.which(os.environ.get("CC", "cc"))
+    if cc is None:
+        pytest.skip("no C compiler")
+    lib, log = tmp_path / "libHD.so", tmp_path / "fake_hd.log"
+    subprocess.run([cc, "-shared", "-fPIC", "-o", str(lib), str(FAKE_HD),
+                    f'-DLOG_PATH="{log}"', "-lpthread", "-lm"], check=True)  # fmt: skip
+    pm, ps = net.free_ports(2)
+    p = subprocess.run(
+        ["teleop-asp", "master", "paper_tuned", "--device", "openhaptics", "--hd-library",
+         str(lib), "--bind", f"127.0.0.1:{pm}", "--peer", f"127.0.0.1:{ps}",
+         "--duration", "0.5", "--out", str(tmp_path / "out")],
+        capture_output=True, text=True, timeout=60, check=False,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    rt = _realtime(tmp_path / "out")
+    assert rt["backend"] == "openhaptics" and rt["ticks"] == 600 and rt["fault"] is None
+    rows = [line.split() for line in log.read_text().splitlines()]
+    assert rows[-1][0] == "end" and "disabled=1" in rows[-1] and len(rows) == 601
+    run = load(tmp_path / "out" / "run.npz")
+    assert np.array_equal(run["q_m_meas"], [float(r[0]) for r in rows[:500]])
+    assert np.array_equal(run["t_m"] * 1e3, [float(r[1]) for r in rows[:500]])

@@ -139,3 +139,43 @@ def test_the_readme_shows_the_committed_conditions() -> None:
     for line in conditions_paired(rows).splitlines():
         if line.startswith("| transport |"):
             assert line in README
+
+
+REALTIME = RESULTS / "realtime"
+
+
+def test_the_readme_quotes_the_committed_loopback() -> None:
+    import json
+
+    rt = {side: json.loads((REALTIME / side / "realtime.json").read_text())
+          for side in ("master", "slave")}  # fmt: skip
+    m = json.loads((REALTIME / "metrics.json").read_text())
+    sim = json.loads((REALTIME / "sim_seeds.json").read_text())
+    assert (REALTIME / "period_histogram.png").stat().st_size > 10_000
+    sides = ("master", "slave")
+
+    def row(label: str, keys: tuple[str, ...], sep: str = " / ") -> str:
+        cells = [sep.join(f"{rt[s][k]:.0f}" for k in keys) for s in sides]
+        return f"| {label} | " + " | ".join(cells) + " |"
+
+    for line in (
+        row("ticks (18 000 and the 100-tick ramp)", ("ticks",)),
+        row("deadline misses", ("deadline_misses",)),
+        row("period p50 / p99 / p99.9 / max (µs)",
+            ("period_p50_us", "period_p99_us", "period_p999_us", "period_max_us")),
+        row("longest step (µs)", ("step_max_us",)),
+        row("datagrams received / accepted", ("packets_rx", "packets_accepted")),
+    ):  # fmt: skip
+        assert line in README, line
+    assert m["stable"] is True
+    assert all(rt[s]["ticks"] == 18100 and rt[s]["dt"] == 1e-3 for s in sides)
+    pos, force = m["pos_rmse"] * 1e3, m["force_rmse_contact"] * 1e3
+    assert (f"position RMSE {pos:.1f} mrad, contact force RMSE {force:.1f} mN·m"
+            in README)  # fmt: skip
+    p, f = sim["pos_rmse"], sim["force_rmse_contact"]
+    assert sim["seeds"] == 20 and sim["duration"] == 18.0
+    assert (f"(position [{p['q05'] * 1e3:.1f}, {p['q95'] * 1e3:.1f}] mrad,\n"
+            f"force [{f['q05'] * 1e3:.1f}, {f['q95'] * 1e3:.1f}] mN·m)") in README  # fmt: skip
+    # "both inside the 5–95 % range".
+    assert p["q05"] <= m["pos_rmse"] <= p["q95"]
+    assert f["q05"] <= m["force_rmse_contact"] <= f["q95"]

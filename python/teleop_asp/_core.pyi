@@ -1,5 +1,6 @@
 """Type stub of the compiled extension ``teleop_asp._core`` (hand-written, kept exact)."""
 
+import os
 from collections.abc import Mapping, Sequence
 from typing import Any, Protocol, final
 
@@ -329,13 +330,15 @@ def run_node(
     bind: str,
     peer: str,
     *,
-    key_file: str | None = None,
+    key_file: str | os.PathLike[str] | None = None,
     duration: float | None = None,
     emulate: bool | None = None,
     insecure: bool | None = None,
     start_at: float | None = None,
     spin: float | None = None,
     realtime: bool | None = None,
+    device: str | None = None,
+    hd_library: str | os.PathLike[str] | None = None,
 ) -> tuple[
     dict[str, npt.NDArray[np.float64]],
     list[tuple[int, str, str]],

@@ -141,6 +141,8 @@ def _run_side(
     start_at: float | None,
     spin: float,
     realtime: bool,
+    device: str = "sim",
+    hd_library: str | os.PathLike[str] | None = None,
 ) -> SideRun:
     from . import _core
 
@@ -155,14 +157,32 @@ def _run_side(
         s.to_dict(),
         bind,
         peer,
-        key_file=None if key_file is None else os.fspath(key_file),
+        key_file=_path_arg(key_file, "key_file"),
         emulate=emulate,
         insecure=insecure,
         start_at=start_at,
         spin=spin,
         realtime=realtime,
+        device=device,
+        hd_library=_path_arg(hd_library, "hd_library"),
     )
     return SideRun(s, arrays, stats, fault=fault, events=events)
+
+
+def _path_arg(value: object, field: str) -> str | None:
+    """``value`` as a str path (None stays None); an :class:`InputError` naming ``field``
+    for anything but a str or a path-like giving a str."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        return value
+    if isinstance(value, os.PathLike):
+        p = os.fspath(value)
+        if isinstance(p, str):
+            return p
+    raise InputError(
+        f"{field} must be a str or a path, not {type(value).__name__}", field=field
+    )
 
 
 def run_master(
@@ -177,6 +197,8 @@ def run_master(
     start_at: float | None = None,
     spin: float = 0.0,
     realtime: bool = False,
+    device: str = "sim",
+    hd_library: str | os.PathLike[str] | None = None,
 ) -> SideRun:
     """Run the master of ``scenario`` in this process, talking to a slave over UDP.
 
@@ -204,6 +226,12 @@ def run_master(
     realtime : bool, optional
         Ask for ``SCHED_FIFO`` and locked memory (``realtime["realtime"]`` says what was
         granted).
+    device : str, optional
+        ``"sim"`` (the simulated joint with its operator) or ``"openhaptics"`` (joint 1
+        of a Touch/Phantom through OpenHaptics' HD library, the controller stepped in
+        HD's servo callback at 1 kHz; ``start_at`` and ``spin`` are then not used).
+    hd_library : str or path-like or None, optional
+        The HD library for ``"openhaptics"`` (default ``libHD.so`` on the loader's path).
 
     Returns
     -------
@@ -215,8 +243,11 @@ def run_master(
     Raises
     ------
     ConfigError
-        For an invalid scenario, address, key file or duration, or an address that cannot
-        be bound (``.field`` names which).
+        For an invalid scenario, address, key file or duration, an address that cannot
+        be bound, or an HD library or device that cannot be opened (``.field`` names
+        which: ``"hd_library"``, ``"device"``).
+    InputError
+        For a ``key_file`` or ``hd_library`` that is neither a str nor a path.
     """
     return _run_side(
         "master",
@@ -230,6 +261,8 @@ def run_master(
         start_at=start_at,
         spin=spin,
         realtime=realtime,
+        device=device,
+        hd_library=hd_library,
     )
 
 
@@ -245,6 +278,8 @@ def run_slave(
     start_at: float | None = None,
     spin: float = 0.0,
     realtime: bool = False,
+    device: str = "sim",
+    hd_library: str | os.PathLike[str] | None = None,
 ) -> SideRun:
     """Run the slave of ``scenario`` in this process, talking to a master over UDP.
 
@@ -253,7 +288,7 @@ def run_slave(
     scenario : Scenario
     bind, peer : str
         ``HOST:PORT`` of this side and of the master.
-    key_file, duration, emulate, insecure, start_at, spin, realtime
+    key_file, duration, emulate, insecure, start_at, spin, realtime, device, hd_library
         As :func:`run_master` (``emulate`` passes the feedback packets through the
         scenario's feedback channel model).
 
@@ -279,6 +314,8 @@ def run_slave(
         start_at=start_at,
         spin=spin,
         realtime=realtime,
+        device=device,
+        hd_library=hd_library,
     )
 
 
@@ -517,8 +554,9 @@ def loopback(
     out : str or path-like or None, optional
         Directory for ``scenario.toml``, ``master/`` and ``slave/`` (each with
         ``run.npz``, ``realtime.json`` and ``stderr.txt``), the merged ``run.npz``,
-        ``metrics.json`` and, with ``plots``, the figures; ``None``: a temporary one,
-        removed.
+        ``metrics.json`` and, with ``plots``, the figures (the run's, and
+        ``period_histogram.png``: :func:`teleop_asp.plots.plot_period_histogram`);
+        ``None``: a temporary one, removed.
     key_file : str or path-like or None, optional
         A key for both sides.
     emulate : bool, optional
@@ -589,7 +627,13 @@ def loopback(
         )
         run.save(root / "run.npz")
         if plots:
+            from .plots import plot_period_histogram
+
             run.plot(root)
+            plot_period_histogram(
+                [root / side / "realtime.json" for side in ("master", "slave")],
+                root / "period_histogram.png",
+            )
     return run
 
 
@@ -631,7 +675,8 @@ def add_parsers(sub: Any) -> None:
         p = sub.add_parser(
             side,
             help=f"run the {side} as a real-time process over UDP",
-            description=f"Run the {side} of SCENARIO on the simulated device at the "
+            description=f"Run the {side} of SCENARIO on a device (the simulated joint, or a "
+            "Touch/Phantom through OpenHaptics) at the "
             f"scenario's tick, talking to the {other} over UDP (docs/realtime.md). "
             "SIGINT or SIGTERM ramps it to its hold, writes its log and exits 0.",
         )
@@ -645,7 +690,19 @@ def add_parsers(sub: Any) -> None:
             metavar="S",
             help="run length, s (default: the scenario's)",
         )
-        p.add_argument("--device", choices=["sim"], default="sim", help="device backend")
+        p.add_argument(
+            "--device",
+            choices=["sim", "openhaptics"],
+            default="sim",
+            help="device backend: the simulated joint, or joint 1 of a Touch/Phantom "
+            "through OpenHaptics (docs/realtime.md)",
+        )
+        p.add_argument(
+            "--hd-library",
+            default=None,
+            metavar="PATH",
+            help="the OpenHaptics HD library for --device openhaptics (default: libHD.so)",
+        )
         p.add_argument(
             "--key-file",
             default=None,
@@ -756,6 +813,8 @@ def _side_command(args: argparse.Namespace) -> int:
         start_at=start_at,
         spin=args.spin_us * 1e-6,
         realtime=args.realtime,
+        device=args.device,
+        hd_library=args.hd_library,
     )
     rt = run.realtime
     if out is not None:

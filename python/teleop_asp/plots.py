@@ -520,3 +520,84 @@ def plot_zwidth(rows: Sequence[Mapping[str, Any]], path: str | Path, *, dpi: int
     axes[0].set_ylabel("stiffest wall stable on every seed, K_e [N·m/rad]")
     axes[-1].legend(loc="best", fontsize="x-small")
     return _save(fig, FigureCanvasAgg, path, dpi)
+
+
+def plot_period_histogram(
+    realtime_json_paths: Sequence[str | Path], path: str | Path, *, dpi: int = 120
+) -> Path:
+    """The histogram of the loop's periods (the time between consecutive wake-ups), one
+    line per side, from the ``period_histogram_us`` bins of each side's
+    ``realtime.json`` (``teleop-asp master|slave|loopback``, docs/realtime.md): its 1 µs
+    bins summed over 10 µs, as bars on a log scale, the nominal period dashed, the count
+    beyond the histogram's range (if any) in the legend.
+
+    Parameters
+    ----------
+    realtime_json_paths : sequence of str or Path
+        ``realtime.json`` files (typically ``DIR/master/realtime.json`` and
+        ``DIR/slave/realtime.json``); each is labelled by its ``side``.
+    path : str or Path
+        The PNG file.
+    dpi : int, optional
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    InputError
+        If no file is given, or one holds no ``period_histogram_us`` list of
+        ``[lower edge µs, count]`` pairs (``.field`` is ``"realtime_json_paths"``).
+    ImportError
+        If matplotlib is not installed.
+    """
+    import json
+
+    paths = [Path(p) for p in realtime_json_paths]
+    if not paths:
+        raise InputError("no realtime.json given", field="realtime_json_paths")
+    sides: list[tuple[str, FloatArray, FloatArray, int, float]] = []
+    for p in paths:
+        rt = json.loads(p.read_text())
+        bins = rt.get("period_histogram_us") if isinstance(rt, dict) else None
+        if not isinstance(bins, list) or not all(
+            isinstance(b, list) and len(b) == 2 for b in bins
+        ):
+            raise InputError(
+                f"{p} holds no period_histogram_us list of [edge, count] pairs",
+                field="realtime_json_paths",
+            )
+        dt_us = float(rt.get("dt", 1e-3)) * 1e6
+        # The last bin may be the count above the histogram's range (its edge the
+        # range's end, 20 000 µs: teleop_core::net::rt::HISTOGRAM_BINS).
+        limit = 20_000
+        edges = np.array([float(e) for e, _ in bins])
+        counts = np.array([float(c) for _, c in bins])
+        above = 0
+        if edges.size and edges[-1] >= limit:
+            above = int(counts[-1])
+            edges, counts = edges[:-1], counts[:-1]
+        name = str(rt.get("side") or p.parent.name or p.stem)
+        sides.append((name, edges, counts, above, dt_us))
+    Figure, FigureCanvasAgg = _matplotlib()
+    fig = Figure(figsize=(7.0, 3.8), layout="constrained")
+    ax = fig.subplots()
+    width = 10.0  # µs: the 1 µs bins summed in tens, drawn as bars (empty ones not drawn)
+    for i, (name, edges, counts, above, _) in enumerate(sides):
+        n = int(counts.sum()) + above
+        label = f"{name} ({n} periods" + (f", {above} beyond 20 ms)" if above else ")")
+        left = np.floor(edges / width) * width
+        uniq, inv = np.unique(left, return_inverse=True)
+        summed = np.bincount(inv, weights=counts)
+        ax.bar(uniq, summed, width=width, align="edge", color=f"C{i}", alpha=0.6,
+               label=label)  # fmt: skip
+    dt_us = sides[0][4]
+    ax.axvline(dt_us, color="k", ls="--", lw=0.8, label=f"nominal {dt_us:.0f} µs")
+    ax.set_yscale("log")
+    ax.set_ylim(bottom=0.7)
+    ax.set_xlabel(f"period between wake-ups [µs] ({width:.0f} µs bins)")
+    ax.set_ylabel("count")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, FigureCanvasAgg, path, dpi)

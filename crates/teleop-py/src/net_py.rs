@@ -15,7 +15,9 @@ use std::time::Duration;
 use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
+use teleop_core::control::link::{MasterSide, SlaveSide};
 use teleop_core::net::node::{run_master, run_slave, NodeLog, NodeSettings};
+use teleop_core::net::openhaptics::{run_side_hd, HdSettings};
 use teleop_core::net::rt::Histogram;
 use teleop_core::net::wire::Reject;
 use teleop_core::net::{load_key, Key};
@@ -51,6 +53,35 @@ fn address(py: Python<'_>, text: &str, field: &str) -> PyResult<SocketAddr> {
         .ok_or_else(|| refuse("names no address".into()))
 }
 
+/// A path (or name) argument: None, a str, or an os.PathLike giving a str; anything else
+/// an InputError naming `field`.
+fn optional_path(
+    py: Python<'_>,
+    obj: Option<&Bound<'_, PyAny>>,
+    field: &str,
+) -> PyResult<Option<String>> {
+    let Some(o) = obj.filter(|o| !o.is_none()) else {
+        return Ok(None);
+    };
+    if let Ok(s) = o.extract::<String>() {
+        return Ok(Some(s));
+    }
+    if let Ok(p) = o.call_method0("__fspath__") {
+        if let Ok(s) = p.extract::<String>() {
+            return Ok(Some(s));
+        }
+    }
+    let kind = o
+        .get_type()
+        .name()
+        .map_or_else(|_| "?".to_string(), |n| n.to_string());
+    Err(input_err(
+        py,
+        field,
+        format!("must be a str or a path, not {kind}"),
+    ))
+}
+
 fn optional_f64(obj: Option<&Bound<'_, PyAny>>, field: &str) -> PyResult<Option<f64>> {
     obj.filter(|o| !o.is_none())
         .map(|o| read_arg::<f64>(o, field))
@@ -65,7 +96,10 @@ fn optional_f64(obj: Option<&Bound<'_, PyAny>>, field: &str) -> PyResult<Option<
 /// `emulate` passes the packets sent through the scenario's channel model; `start_at` is
 /// the epoch of tick 0 in seconds of monotonic() (give both sides the same; None: now);
 /// `spin` (s) spins that long before each tick; `realtime` asks for SCHED_FIFO and
-/// locked memory.
+/// locked memory. `device` is "sim" (the simulated joint, the default) or "openhaptics"
+/// (joint 1 of a Touch/Phantom through OpenHaptics' HD library `hd_library`, default
+/// "libHD.so", the controller stepped in HD's servo callback; `start_at` and `spin` are
+/// then not used). A path argument of the wrong type raises InputError naming it.
 ///
 /// Returns (arrays, events, fault, stats): a dict of float64 arrays of shape (T,), the
 /// side's columns; the list of (tick, side, what) events; None or the message of the fault
@@ -74,7 +108,7 @@ fn optional_f64(obj: Option<&Bound<'_, PyAny>>, field: &str) -> PyResult<Option<
 /// address that cannot be bound raise ConfigError naming the field. A signal whose
 /// handler raises stops the run cleanly: the log is returned, stats["interrupted"] true.
 #[pyfunction]
-#[pyo3(signature = (side, scenario, bind, peer, *, key_file=None, duration=None, emulate=None, insecure=None, start_at=None, spin=None, realtime=None))]
+#[pyo3(signature = (side, scenario, bind, peer, *, key_file=None, duration=None, emulate=None, insecure=None, start_at=None, spin=None, realtime=None, device=None, hd_library=None))]
 #[allow(clippy::too_many_arguments)]
 fn run_node<'py>(
     py: Python<'py>,
@@ -82,13 +116,15 @@ fn run_node<'py>(
     scenario: &Bound<'py, PyAny>,
     bind: &str,
     peer: &str,
-    key_file: Option<&str>,
+    key_file: Option<&Bound<'py, PyAny>>,
     duration: Option<&Bound<'py, PyAny>>,
     emulate: Option<&Bound<'py, PyAny>>,
     insecure: Option<&Bound<'py, PyAny>>,
     start_at: Option<&Bound<'py, PyAny>>,
     spin: Option<&Bound<'py, PyAny>>,
     realtime: Option<&Bound<'py, PyAny>>,
+    device: Option<&Bound<'py, PyAny>>,
+    hd_library: Option<&Bound<'py, PyAny>>,
 ) -> PyResult<NodeTuple<'py>> {
     let master = match side {
         "master" => true,
@@ -109,18 +145,36 @@ fn run_node<'py>(
     node.realtime = flag(realtime, "realtime", false)?;
     node.start_at = optional_f64(start_at, "start_at")?;
     node.spin = optional_f64(spin, "spin")?.unwrap_or(0.0);
+    let key_file = optional_path(py, key_file, "key_file")?;
     let key: Option<Key> = key_file.map(load_key).transpose().py_err(py)?;
+    let hd = match optional_path(py, device, "device")?.as_deref() {
+        None | Some("sim") => None,
+        Some("openhaptics") => {
+            let mut hd = HdSettings::default();
+            if let Some(lib) = optional_path(py, hd_library, "hd_library")? {
+                hd.library = lib.into();
+            }
+            Some(hd)
+        }
+        Some(other) => {
+            return Err(config_err(
+                py,
+                "device",
+                other,
+                "must be 'sim' or 'openhaptics'".to_string(),
+            ))
+        }
+    };
     let stop = AtomicBool::new(false);
     let mut raised = false;
     let out = py.detach(|| {
         std::thread::scope(|scope| {
             let handle = scope.spawn(|| {
-                caught(|| {
-                    if master {
-                        run_master(&settings, &node, key, &stop)
-                    } else {
-                        run_slave(&settings, &node, key, &stop)
-                    }
+                caught(|| match (&hd, master) {
+                    (None, true) => run_master(&settings, &node, key, &stop),
+                    (None, false) => run_slave(&settings, &node, key, &stop),
+                    (Some(hd), true) => run_side_hd::<MasterSide>(&settings, &node, key, hd, &stop),
+                    (Some(hd), false) => run_side_hd::<SlaveSide>(&settings, &node, key, hd, &stop),
                 })
             });
             while !handle.is_finished() {
