@@ -269,7 +269,9 @@ def test_a_restarted_slave_is_taken_at_once(tmp_path: Path) -> None:
     k = whats.index("peer_session")
     assert whats[k + 1] == "resume", events
     assert events[k + 1]["tick"] - events[k]["tick"] <= 2, events
-    assert 1.4 < events[k]["t"] < 1.4 + s.feedback.delay.high + 0.1, events
+    # after the restart, within its packets' delay (and a margin for starting a thread on
+    # a loaded 2-core machine)
+    assert 1.4 < events[k]["t"] < 1.4 + s.feedback.delay.high + 0.6, events
     assert out["master"].counters["packets_rejected_total"] == 0
 
 

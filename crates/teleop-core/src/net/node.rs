@@ -314,7 +314,6 @@ impl NodeSide for MasterSide {
     fn record(i: &TickInputs, ctl: &Limited<MasterController>) -> TickRecord {
         let nan = MasterOutputs::nan();
         let mo = if i.live { ctl.outputs() } else { &nan };
-        let v = &mo.vim;
         let held = if i.live { ctl.held() } else { None };
         let tr = truth_or_nan(i.truth);
         TickRecord {
@@ -323,45 +322,16 @@ impl NodeSide for MasterSide {
             q_m: tr.q,
             qd_m: tr.qd,
             q_m_meas: i.y,
-            q_m_hat: mo.q_hat,
-            qd_m_hat: mo.qd_hat,
             t_h: tr.external,
-            t_h_hat: mo.t_h_hat,
-            t_e_recv: mo.t_e_recv,
-            t_ve: v.t_ve,
-            t_ve_delayed: mo.t_ve_delayed,
-            t_fb: mo.t_fb,
-            t_sliding: mo.t_sliding,
-            sigma: mo.sigma,
             t_m: i.applied,
             t1_true: i.true_delay,
             t2_eff: held.map_or(f64::NAN, |p| i.t - p.sent),
             rtt_eff: held.and_then(|p| p.echo).map_or(f64::NAN, |e| i.t - e.sent),
-            tau_hat: mo.tau_hat,
-            m_hat_m: mo.m_hat,
-            vv_hat_m: mo.vv_hat,
-            vc_hat_m: mo.vc_hat,
-            m_sd_m: mo.param_sd[0],
-            vv_sd_m: mo.param_sd[1],
-            vc_sd_m: mo.param_sd[2],
-            m_hat_v: v.m_hat,
-            vv_hat_v: v.vv_hat,
-            vc_hat_v: v.vc_hat,
-            m_sd_v: v.param_sd[0],
-            vv_sd_v: v.param_sd[1],
-            vc_sd_v: v.param_sd[2],
-            qdd_hat_m: mo.qdd_hat,
-            qdd_hat_v: v.qdd_hat,
-            qd_hat_v: v.qd_hat,
-            q_v: v.q_v,
-            qd_v: v.qd_v,
-            ke_hat: v.ke_hat,
-            xc_hat: v.xc_hat,
-            be_hat: v.be_hat,
             safe_m: if i.live { mo.safe } else { 4.0 },
             t_m_cmd: i.cmd,
             ..TickRecord::nan()
         }
+        .with_master(mo)
     }
 
     fn safe(ctl: &Limited<MasterController>) -> f64 {
@@ -398,27 +368,16 @@ impl NodeSide for SlaveSide {
             q_s: tr.q,
             qd_s: tr.qd,
             q_s_meas: i.y,
-            q_s_hat: so.q_hat,
-            qd_s_hat: so.qd_hat,
-            q_m_recv: so.q_ref,
-            qd_m_recv: so.qd_ref,
             t_e: tr.external,
-            t_e_hat: so.t_e_hat,
             t_s: i.applied,
             t2_true: i.true_delay,
             t1_eff: held.map_or(f64::NAN, |p| i.t - p.sent),
-            m_hat_s: so.m_hat,
-            vv_hat_s: so.vv_hat,
-            vc_hat_s: so.vc_hat,
-            m_sd_s: so.param_sd[0],
-            vv_sd_s: so.param_sd[1],
-            vc_sd_s: so.param_sd[2],
-            qdd_hat_s: so.qdd_hat,
             contact: tr.contact,
             safe_s: if i.live { so.safe } else { 4.0 },
             t_s_cmd: i.cmd,
             ..TickRecord::nan()
         }
+        .with_slave(so)
     }
 
     fn safe(ctl: &Limited<SlaveController>) -> f64 {

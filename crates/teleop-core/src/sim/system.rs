@@ -338,6 +338,68 @@ record! {
     t_s_cmd,
 }
 
+impl TickRecord {
+    /// This record with the master controller's outputs: its estimates, the torques it
+    /// composes, the VIM's, the delay estimate (the columns the simulated system and a
+    /// master node log alike).
+    pub(crate) fn with_master(self, mo: &MasterOutputs) -> Self {
+        let v = &mo.vim;
+        Self {
+            q_m_hat: mo.q_hat,
+            qd_m_hat: mo.qd_hat,
+            t_h_hat: mo.t_h_hat,
+            t_e_recv: mo.t_e_recv,
+            t_ve: v.t_ve,
+            t_ve_delayed: mo.t_ve_delayed,
+            t_fb: mo.t_fb,
+            t_sliding: mo.t_sliding,
+            sigma: mo.sigma,
+            tau_hat: mo.tau_hat,
+            m_hat_m: mo.m_hat,
+            vv_hat_m: mo.vv_hat,
+            vc_hat_m: mo.vc_hat,
+            m_sd_m: mo.param_sd[0],
+            vv_sd_m: mo.param_sd[1],
+            vc_sd_m: mo.param_sd[2],
+            m_hat_v: v.m_hat,
+            vv_hat_v: v.vv_hat,
+            vc_hat_v: v.vc_hat,
+            m_sd_v: v.param_sd[0],
+            vv_sd_v: v.param_sd[1],
+            vc_sd_v: v.param_sd[2],
+            qdd_hat_m: mo.qdd_hat,
+            qdd_hat_v: v.qdd_hat,
+            qd_hat_v: v.qd_hat,
+            q_v: v.q_v,
+            qd_v: v.qd_v,
+            ke_hat: v.ke_hat,
+            xc_hat: v.xc_hat,
+            be_hat: v.be_hat,
+            ..self
+        }
+    }
+
+    /// This record with the slave controller's outputs: its estimates and the master
+    /// sample it holds (the columns the simulated system and a slave node log alike).
+    pub(crate) fn with_slave(self, so: &SlaveOutputs) -> Self {
+        Self {
+            q_s_hat: so.q_hat,
+            qd_s_hat: so.qd_hat,
+            q_m_recv: so.q_ref,
+            qd_m_recv: so.qd_ref,
+            t_e_hat: so.t_e_hat,
+            m_hat_s: so.m_hat,
+            vv_hat_s: so.vv_hat,
+            vc_hat_s: so.vc_hat,
+            m_sd_s: so.param_sd[0],
+            vv_sd_s: so.param_sd[1],
+            vc_sd_s: so.param_sd[2],
+            qdd_hat_s: so.qdd_hat,
+            ..self
+        }
+    }
+}
+
 /// A run's signals, one column per [`TickRecord`] field, and its counters.
 #[derive(Debug, Clone)]
 pub struct RunLog {
@@ -515,7 +577,6 @@ impl System {
         } else {
             (self.master.outputs(), self.slave.outputs())
         };
-        let v = &mo.vim;
         let held_fb = if self.fault.is_some() {
             None
         } else {
@@ -530,22 +591,8 @@ impl System {
             qd_s,
             q_m_meas: y_m,
             q_s_meas: y_s,
-            q_m_hat: mo.q_hat,
-            qd_m_hat: mo.qd_hat,
-            q_s_hat: so.q_hat,
-            qd_s_hat: so.qd_hat,
-            q_m_recv: so.q_ref,
-            qd_m_recv: so.qd_ref,
             t_h,
             t_e,
-            t_h_hat: mo.t_h_hat,
-            t_e_hat: so.t_e_hat,
-            t_e_recv: mo.t_e_recv,
-            t_ve: v.t_ve,
-            t_ve_delayed: mo.t_ve_delayed,
-            t_fb: mo.t_fb,
-            t_sliding: mo.t_sliding,
-            sigma: mo.sigma,
             t_m,
             t_s,
             t1_true: self.forward.last_true_delay(),
@@ -560,40 +607,15 @@ impl System {
             rtt_eff: held_fb
                 .and_then(|p| p.echo)
                 .map_or(f64::NAN, |e| t - e.sent),
-            tau_hat: mo.tau_hat,
-            m_hat_m: mo.m_hat,
-            vv_hat_m: mo.vv_hat,
-            vc_hat_m: mo.vc_hat,
-            m_sd_m: mo.param_sd[0],
-            vv_sd_m: mo.param_sd[1],
-            vc_sd_m: mo.param_sd[2],
-            m_hat_s: so.m_hat,
-            vv_hat_s: so.vv_hat,
-            vc_hat_s: so.vc_hat,
-            m_sd_s: so.param_sd[0],
-            vv_sd_s: so.param_sd[1],
-            vc_sd_s: so.param_sd[2],
-            m_hat_v: v.m_hat,
-            vv_hat_v: v.vv_hat,
-            vc_hat_v: v.vc_hat,
-            m_sd_v: v.param_sd[0],
-            vv_sd_v: v.param_sd[1],
-            vc_sd_v: v.param_sd[2],
-            qdd_hat_m: mo.qdd_hat,
-            qdd_hat_s: so.qdd_hat,
-            qdd_hat_v: v.qdd_hat,
-            qd_hat_v: v.qd_hat,
-            q_v: v.q_v,
-            qd_v: v.qd_v,
-            ke_hat: v.ke_hat,
-            xc_hat: v.xc_hat,
-            be_hat: v.be_hat,
             contact: if self.wall.in_contact(q_s) { 1.0 } else { 0.0 },
             safe_m: if self.fault.is_some() { 4.0 } else { mo.safe },
             safe_s: if self.fault.is_some() { 4.0 } else { so.safe },
             t_m_cmd,
             t_s_cmd,
-        };
+            ..TickRecord::nan()
+        }
+        .with_master(mo)
+        .with_slave(so);
         self.k += 1;
         Ok(rec)
     }
