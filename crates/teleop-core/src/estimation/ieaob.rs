@@ -47,7 +47,7 @@ use core::str::FromStr;
 
 use nalgebra::{SMatrix, SVector};
 
-use crate::estimation::kalman::{joseph_update, joseph_update_partial, symmetrize};
+use crate::estimation::kalman::{joseph_update_selector, symmetrize};
 use crate::estimation::{health, plausible, SIGNAL_MAX};
 use crate::model::{PhantomJoint1, RobotModel};
 use crate::{validate, Error, Result};
@@ -262,8 +262,8 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
     side: Side,
     dt: f64,
     eps: f64,
-    qc: SMatrix<f64, S, S>,
-    qc_contact: SMatrix<f64, S, S>,
+    qc: Noise<S>,
+    qc_contact: Noise<S>,
     r: SMatrix<f64, N, N>,
     h: SMatrix<f64, N, S>,
     jump: Option<JumpSettings>,
@@ -362,8 +362,8 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             side,
             dt,
             eps,
-            qc: q / dt,
-            qc_contact: q_contact / dt,
+            qc: Noise::new(q / dt),
+            qc_contact: Noise::new(q_contact / dt),
             r,
             h,
             jump,
@@ -425,6 +425,17 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         x: &SVector<f64, S>,
         u: &SVector<f64, N>,
     ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
+        let (f, f2) = self.f_and_rows(x, u)?;
+        Ok((f, jacobian_of::<N, S>(&f2)))
+    }
+
+    /// [`Ieaob::f_and_jacobian`] with only the Jacobian's rows `N..2N` (the `q̈` rows): its
+    /// rows `0..N` are `[0 I 0 …]` and the rest zero, whatever the state.
+    fn f_and_rows(
+        &self,
+        x: &SVector<f64, S>,
+        u: &SVector<f64, N>,
+    ) -> Result<(SVector<f64, S>, SMatrix<f64, N, S>)> {
         let Dynamics {
             q,
             qd,
@@ -460,21 +471,14 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         let f25 = -chol.solve(&SMatrix::<f64, N, N>::from_diagonal(&tanh));
         let f26 = chol.solve(&SMatrix::<f64, N, N>::identity()) * sign;
 
-        let mut fj = SMatrix::<f64, S, S>::zeros();
-        fj.fixed_view_mut::<N, N>(0, Self::QD)
-            .copy_from(&SMatrix::<f64, N, N>::identity());
-        fj.fixed_view_mut::<N, N>(Self::QD, 0).copy_from(&f21);
-        fj.fixed_view_mut::<N, N>(Self::QD, Self::QD)
-            .copy_from(&f22);
-        fj.fixed_view_mut::<N, P>(Self::QD, Self::THETA)
-            .copy_from(&f23);
-        fj.fixed_view_mut::<N, N>(Self::QD, Self::VV)
-            .copy_from(&f24);
-        fj.fixed_view_mut::<N, N>(Self::QD, Self::VC)
-            .copy_from(&f25);
-        fj.fixed_view_mut::<N, N>(Self::QD, Self::TEXT)
-            .copy_from(&f26);
-        Ok((f, fj))
+        let mut f2 = SMatrix::<f64, N, S>::zeros();
+        f2.fixed_view_mut::<N, N>(0, 0).copy_from(&f21);
+        f2.fixed_view_mut::<N, N>(0, Self::QD).copy_from(&f22);
+        f2.fixed_view_mut::<N, P>(0, Self::THETA).copy_from(&f23);
+        f2.fixed_view_mut::<N, N>(0, Self::VV).copy_from(&f24);
+        f2.fixed_view_mut::<N, N>(0, Self::VC).copy_from(&f25);
+        f2.fixed_view_mut::<N, N>(0, Self::TEXT).copy_from(&f26);
+        Ok((f, f2))
     }
 
     /// Propagate `(x, P)` over one tick with `u` held, the discretisation of (13b) in
@@ -509,34 +513,44 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
         // The Jacobian at the start serves twice: for the number of substeps and as the
         // first stage of the first of them.
-        let first = self.f_and_jacobian(x, u)?;
-        let n = substeps_of::<N, S>(&first.1, span)?;
+        let first = self.f_and_rows(x, u)?;
+        let n = substeps_of_rows::<N, S>(&first.1, span)?;
         let dt = span / n as f64;
         let h = 0.5 * dt;
         let w = dt / 6.0;
-        let eye = SMatrix::<f64, S, S>::identity();
-        let qc = if holding { self.qc_contact } else { self.qc };
+        let qc = if holding { &self.qc_contact } else { &self.qc };
         let mut x = *x;
         let mut p = *p;
         for i in 0..n {
             // Stages of Φ̇ = FΦ from Φ = I: D1 = F1, D2 = F2 (I + h D1), ... Every F is zero
             // below its first 2N rows (22b), so every D is, and Φ − I: the products use
-            // only those rows (`mul_top`, `congruence_top`).
-            let (k1, d1) = if i == 0 {
+            // only those rows (`stage`, `congruence_top`), bit for bit the dense ones.
+            let (k1, f1) = if i == 0 {
                 first
             } else {
-                self.f_and_jacobian(&x, u)?
+                self.f_and_rows(&x, u)?
             };
-            let (k2, f2) = self.f_and_jacobian(&(x + k1 * h), u)?;
-            let d2 = mul_top::<N, S>(&f2, &(eye + d1 * h));
-            let (k3, f3) = self.f_and_jacobian(&(x + k2 * h), u)?;
-            let d3 = mul_top::<N, S>(&f3, &(eye + d2 * h));
-            let (k4, f4) = self.f_and_jacobian(&(x + k3 * dt), u)?;
-            let d4 = mul_top::<N, S>(&f4, &(eye + d3 * dt));
+            let d1 = jacobian_of::<N, S>(&f1);
+            let (k2, f2) = self.f_and_rows(&(x + k1 * h), u)?;
+            let d2 = stage::<N, S>(&f2, &d1, h);
+            let (k3, f3) = self.f_and_rows(&(x + k2 * h), u)?;
+            let d3 = stage::<N, S>(&f3, &d2, h);
+            let (k4, f4) = self.f_and_rows(&(x + k3 * dt), u)?;
+            let d4 = stage::<N, S>(&f4, &d3, dt);
             x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * w;
-            let g = (d1 + d2 * 2.0 + d3 * 2.0 + d4) * w;
+            let mut g = SMatrix::<f64, S, S>::zeros();
+            for c in 0..S {
+                for r in 0..2 * N {
+                    g[(r, c)] = (d1[(r, c)] + d2[(r, c)] * 2.0 + d3[(r, c)] * 2.0 + d4[(r, c)]) * w;
+                }
+            }
             // (13b) over the step: Φ P Φᵀ + ½h(Φ Q_c Φᵀ + Q_c), Φ = I + G.
-            p = congruence_top::<N, S>(&g, &p) + (congruence_top::<N, S>(&g, &qc) + qc) * h;
+            let noise = if qc.diagonal {
+                congruence_top_diagonal::<N, S>(&g, &qc.m)
+            } else {
+                congruence_top::<N, S>(&g, &qc.m)
+            };
+            p = congruence_top::<N, S>(&g, &p) + (noise + qc.m) * h;
         }
         symmetrize(&mut p);
         Ok((x, p))
@@ -666,9 +680,9 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
                 for u in upd.iter_mut().take(Self::TEXT).skip(Self::THETA) {
                     *u = false;
                 }
-                joseph_update_partial(&mut st.x, &mut st.p, &nu, &self.h, &self.r, &upd)?
+                joseph_update_selector(&mut st.x, &mut st.p, &nu, &self.r, &upd)?
             } else {
-                joseph_update(&mut st.x, &mut st.p, &nu, &self.h, &self.r)?
+                joseph_update_selector(&mut st.x, &mut st.p, &nu, &self.r, &[true; S])?
             };
             let mut th: SVector<f64, P> = st.x.fixed_rows::<P>(Self::THETA).into_owned();
             self.model.project(&mut th);
@@ -860,6 +874,21 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     }
 }
 
+/// A process-noise intensity `Q_c`, and whether it is diagonal (the usual case, whose
+/// congruence has a cheaper exact form).
+#[derive(Debug, Clone, Copy)]
+struct Noise<const S: usize> {
+    m: SMatrix<f64, S, S>,
+    diagonal: bool,
+}
+
+impl<const S: usize> Noise<S> {
+    fn new(m: SMatrix<f64, S, S>) -> Self {
+        let diagonal = (0..S).all(|i| (0..S).all(|j| i == j || m[(i, j)] == 0.0));
+        Self { m, diagonal }
+    }
+}
+
 /// What [`Ieaob::f_and_jacobian`] needs of the model at one state.
 struct Dynamics<const N: usize, const P: usize> {
     q: SVector<f64, N>,
@@ -879,6 +908,11 @@ fn substeps_of<const N: usize, const S: usize>(fj: &SMatrix<f64, S, S>, dt: f64)
         let row: f64 = (0..2 * N).map(|j| fj[(i, j)].abs()).sum();
         lam = lam.max(row);
     }
+    substeps_for(lam, dt)
+}
+
+/// The substeps for the bound `lam` on the `(q, q̇)` block's eigenvalues.
+fn substeps_for(lam: f64, dt: f64) -> Result<usize> {
     if !lam.is_finite() {
         return Err(Error::numerical("Jacobian is not finite"));
     }
@@ -892,8 +926,103 @@ fn substeps_of<const N: usize, const S: usize>(fj: &SMatrix<f64, S, S>, dt: f64)
     })
 }
 
+/// [`substeps_of`] from the Jacobian's rows `N..2N` alone (its rows `0..N` are
+/// `[0 I 0 …]`, whose `(q, q̇)` row sums are exactly 1): the same number.
+fn substeps_of_rows<const N: usize, const S: usize>(
+    f2: &SMatrix<f64, N, S>,
+    dt: f64,
+) -> Result<usize> {
+    let mut lam = 0.0_f64;
+    for i in 0..2 * N {
+        let row: f64 = if i < N {
+            (0..2 * N)
+                .map(|j| if j == N + i { 1.0_f64 } else { 0.0 })
+                .sum()
+        } else {
+            (0..2 * N).map(|j| f2[(i - N, j)].abs()).sum()
+        };
+        lam = lam.max(row);
+    }
+    substeps_for(lam, dt)
+}
+
+/// The whole Jacobian from its rows `N..2N` (see [`Ieaob::f_and_jacobian`]).
+fn jacobian_of<const N: usize, const S: usize>(f2: &SMatrix<f64, N, S>) -> SMatrix<f64, S, S> {
+    let mut fj = SMatrix::<f64, S, S>::zeros();
+    for j in 0..N {
+        fj[(j, N + j)] = 1.0;
+    }
+    fj.fixed_rows_mut::<N>(N).copy_from(f2);
+    fj
+}
+
+/// The next RK4 stage product `F (I + c D)`, for the Jacobian `F` given by its rows `N..2N`
+/// (`f2`; rows `0..N` are `[0 I 0 …]`, the rest zero) and a stage product `D` zero below
+/// its first `2N` rows. Bit for bit [`mul_top`]`(F, I + c D)`: every term left out is an
+/// exact zero (`I + c D` is the identity below those rows), the others are summed in the
+/// dense product's order.
+fn stage<const N: usize, const S: usize>(
+    f2: &SMatrix<f64, N, S>,
+    d: &SMatrix<f64, S, S>,
+    c: f64,
+) -> SMatrix<f64, S, S> {
+    let m = |k: usize, col: usize| -> f64 {
+        let e = if k == col { 1.0 } else { 0.0 };
+        e + d[(k, col)] * c
+    };
+    let mut out = SMatrix::<f64, S, S>::zeros();
+    for col in 0..S {
+        for j in 0..N {
+            out[(j, col)] = m(N + j, col);
+        }
+        for i in 0..N {
+            let mut s = f2[(i, 0)] * m(0, col);
+            for k in 1..2 * N {
+                s += f2[(i, k)] * m(k, col);
+            }
+            if col >= 2 * N {
+                s += f2[(i, col)];
+            }
+            out[(N + i, col)] = s;
+        }
+    }
+    out
+}
+
+/// [`congruence_top`] for a diagonal `Q`: `G Q` is `G` scaled by columns and `A` is `Q`
+/// below its first `2N` rows, so `A Gᵀ` has one term there. Bit for bit the general one
+/// (the terms left out are exact zeros).
+fn congruence_top_diagonal<const N: usize, const S: usize>(
+    g: &SMatrix<f64, S, S>,
+    q: &SMatrix<f64, S, S>,
+) -> SMatrix<f64, S, S> {
+    let mut a = *q;
+    for c in 0..S {
+        for r in 0..2 * N {
+            a[(r, c)] = q[(r, c)] + g[(r, c)] * q[(c, c)];
+        }
+    }
+    let mut b = a;
+    for r in 0..2 * N {
+        for i in 0..S {
+            let v = if i < 2 * N {
+                let mut s = a[(i, 0)] * g[(r, 0)];
+                for k in 1..S {
+                    s += a[(i, k)] * g[(r, k)];
+                }
+                s
+            } else {
+                a[(i, i)] * g[(r, i)]
+            };
+            b[(i, r)] += v;
+        }
+    }
+    b
+}
+
 /// `F M` for an `F` that is zero below its first `2N` rows (the IEAOB's Jacobian and the
-/// products of it): a third of the dense product's work for the 1-DOF joint.
+/// products of it): the reference that [`stage`] is held to, bit for bit.
+#[cfg(test)]
 fn mul_top<const N: usize, const S: usize>(
     f: &SMatrix<f64, S, S>,
     m: &SMatrix<f64, S, S>,
@@ -989,6 +1118,41 @@ mod tests {
         let dense = phi * p * phi.transpose();
         let top = congruence_top::<1, 6>(&f, &p);
         assert!((dense - top).abs().max() < 1e-13 * dense.abs().max());
+    }
+
+    #[test]
+    fn stage_and_diagonal_congruence_are_the_structured_products_bit_for_bit() {
+        let obs = slave();
+        let x = SVector::<f64, 6>::from_column_slice(&[0.1, -0.3, 4.5e-3, -1.1e-3, 0.9e-3, 0.02]);
+        let u = Vector1::new(0.05);
+        let (_, f2) = obs.f_and_rows(&x, &u).unwrap();
+        let (_, fj) = obs.f_and_jacobian(&x, &u).unwrap();
+        assert_eq!(jacobian_of::<1, 6>(&f2), fj);
+        let (_, g2) = obs.f_and_rows(&(x * 0.9), &u).unwrap();
+        let eye = SMatrix::<f64, 6, 6>::identity();
+        for c in [5e-4, 1e-3] {
+            let dense = mul_top::<1, 6>(&jacobian_of::<1, 6>(&g2), &(eye + fj * c));
+            assert_eq!(stage::<1, 6>(&g2, &fj, c), dense);
+            let d2 = stage::<1, 6>(&g2, &fj, c);
+            let dense = mul_top::<1, 6>(&fj, &(eye + d2 * c));
+            assert_eq!(stage::<1, 6>(&f2, &d2, c), dense);
+        }
+        let g = (fj + stage::<1, 6>(&g2, &fj, 1e-3) * 2.0) * 1e-3;
+        let q = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::from_column_slice(&[
+            1e-11, 1e-7, 1e-17, 0.0, 1e-17, 1e-9,
+        ]));
+        assert_eq!(
+            congruence_top_diagonal::<1, 6>(&g, &q),
+            congruence_top::<1, 6>(&g, &q)
+        );
+        assert!(Noise::new(q).diagonal);
+        let mut q2 = q;
+        q2[(0, 1)] = 1e-12;
+        assert!(!Noise::new(q2).diagonal);
+        assert_eq!(
+            substeps_of_rows::<1, 6>(&f2, 1e-3).unwrap(),
+            substeps_of::<1, 6>(&fj, 1e-3).unwrap()
+        );
     }
 
     #[test]

@@ -86,10 +86,133 @@ pub fn joseph_update_partial<const S: usize, const M: usize>(
     Ok(nis)
 }
 
+/// [`joseph_update_partial`] for the measurement matrix `H = [I_M 0]` (the first `M` states
+/// measured, as the IEAOB's position readings are), without forming `H`: every product by
+/// `H` is a selection of rows or columns, so only the terms that are not exact zeros are
+/// computed, in the dense products' order. Bit for bit the general update with that `H`
+/// (a unit test holds them equal), in a fraction of its work. Allocates nothing.
+pub fn joseph_update_selector<const S: usize, const M: usize>(
+    x: &mut SVector<f64, S>,
+    p: &mut SMatrix<f64, S, S>,
+    innovation: &SVector<f64, M>,
+    r: &SMatrix<f64, M, M>,
+    update: &[bool; S],
+) -> Result<f64> {
+    // P Hᵀ: the first M columns of P; S = H P Hᵀ + R.
+    let pht: SMatrix<f64, S, M> = p.fixed_columns::<M>(0).into_owned();
+    let s = pht.fixed_rows::<M>(0) + r;
+    let chol = s
+        .cholesky()
+        .ok_or_else(|| Error::numerical("innovation covariance is not positive definite"))?;
+    let mut k = chol.solve(&pht.transpose()).transpose();
+    for (i, &u) in update.iter().enumerate() {
+        if !u {
+            k.row_mut(i).fill(0.0);
+        }
+    }
+    let z = chol
+        .l_dirty()
+        .solve_lower_triangular(innovation)
+        .ok_or_else(|| Error::numerical("singular Cholesky factor"))?;
+    let nis = z.norm_squared();
+    // A = P − K (H P), H P the first M rows of P.
+    let mut a = *p;
+    for j in 0..S {
+        for i in 0..S {
+            let mut v = k[(i, 0)] * p[(0, j)];
+            for m in 1..M {
+                v += k[(i, m)] * p[(m, j)];
+            }
+            a[(i, j)] -= v;
+        }
+    }
+    // K R.
+    let mut kr = SMatrix::<f64, S, M>::zeros();
+    for m in 0..M {
+        for i in 0..S {
+            let mut v = k[(i, 0)] * r[(0, m)];
+            for l in 1..M {
+                v += k[(i, l)] * r[(l, m)];
+            }
+            kr[(i, m)] = v;
+        }
+    }
+    // A − (A Hᵀ) Kᵀ + (K R) Kᵀ, A Hᵀ the first M columns of A.
+    let mut p_new = SMatrix::<f64, S, S>::zeros();
+    for j in 0..S {
+        for i in 0..S {
+            let mut ak = a[(i, 0)] * k[(j, 0)];
+            let mut rk = kr[(i, 0)] * k[(j, 0)];
+            for m in 1..M {
+                ak += a[(i, m)] * k[(j, m)];
+                rk += kr[(i, m)] * k[(j, m)];
+            }
+            p_new[(i, j)] = a[(i, j)] - ak + rk;
+        }
+    }
+    symmetrize(&mut p_new);
+    let x_new = *x + k * innovation;
+    if !nis.is_finite()
+        || x_new.iter().any(|v| !v.is_finite())
+        || p_new.iter().any(|v| !v.is_finite())
+    {
+        return Err(Error::numerical(
+            "measurement update produced a non-finite value",
+        ));
+    }
+    *x = x_new;
+    *p = p_new;
+    Ok(nis)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
+
+    #[test]
+    fn selector_update_is_the_general_update_bit_for_bit() {
+        use nalgebra::{Matrix6, Vector6};
+        let m = Matrix6::from_fn(|i, j| ((i * 6 + j) as f64 * 0.37).sin());
+        let p = m * m.transpose() * 1e-3 + Matrix6::identity() * 1e-6;
+        let x = Vector6::from_fn(|i, _| (i as f64 * 0.9).cos());
+        let mut h = SMatrix::<f64, 1, 6>::zeros();
+        h[(0, 0)] = 1.0;
+        let r = Matrix1::new(1e-8);
+        let nu = Vector1::new(3e-4);
+        for upd in [[true; 6], [true, true, false, false, false, true]] {
+            let (mut x1, mut p1, mut x2, mut p2) = (x, p, x, p);
+            let a = joseph_update_partial(&mut x1, &mut p1, &nu, &h, &r, &upd).unwrap();
+            let b = joseph_update_selector(&mut x2, &mut p2, &nu, &r, &upd).unwrap();
+            assert_eq!(a.to_bits(), b.to_bits());
+            assert!(x1
+                .iter()
+                .zip(x2.iter())
+                .all(|(u, v)| u.to_bits() == v.to_bits()));
+            assert!(p1
+                .iter()
+                .zip(p2.iter())
+                .all(|(u, v)| u.to_bits() == v.to_bits()));
+        }
+        // Two readings.
+        let mut h2 = SMatrix::<f64, 2, 6>::zeros();
+        h2[(0, 0)] = 1.0;
+        h2[(1, 1)] = 1.0;
+        let r2 = Matrix2::new(1e-8, 1e-10, 1e-10, 2e-8);
+        let nu2 = Vector2::new(3e-4, -1e-3);
+        let (mut x1, mut p1, mut x2, mut p2) = (x, p, x, p);
+        let a = joseph_update_partial(&mut x1, &mut p1, &nu2, &h2, &r2, &[true; 6]).unwrap();
+        let b = joseph_update_selector(&mut x2, &mut p2, &nu2, &r2, &[true; 6]).unwrap();
+        assert_eq!(a.to_bits(), b.to_bits());
+        assert!(x1
+            .iter()
+            .zip(x2.iter())
+            .all(|(u, v)| u.to_bits() == v.to_bits()));
+        assert!(p1
+            .iter()
+            .zip(p2.iter())
+            .all(|(u, v)| u.to_bits() == v.to_bits()));
+    }
 
     #[test]
     fn partial_update_with_all_states_is_the_full_update() {
