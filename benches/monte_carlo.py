@@ -1,39 +1,68 @@
-"""100-seed Monte-Carlo of ``paper_tuned`` on 1 and on 2 threads of the core.
+"""Monte-Carlo of ``paper_tuned``: threads, the cost of scoring, a 10 000-run projection.
 
-    python benches/monte_carlo.py [--seeds 100]
+    python benches/monte_carlo.py [--seeds 100] [--tries 5]
 
-prints one JSON line: ``sim_1_s``, ``sim_2_s`` (``_core.simulate_many`` of all seeds, only
-``t`` brought back to Python, so the time is the core's), ``speedup`` (their ratio),
-``mc_1_s``, ``mc_2_s`` and ``mc_speedup`` (``teleop_asp.monte_carlo``: simulation plus the
-metrics of every run, which are computed in Python on one core).
+prints one JSON line, every figure the median of ``--tries`` tries (seconds for all seeds):
+
+- ``sim_1_s``, ``sim_2_s``, ``sim_speedup``: the bare simulation on 1 and 2 threads of the
+  core (``_core.simulate_many(..., columns=[])``: nothing recorded, nothing scored);
+- ``scored_1_s``, ``scored_2_s``: the same runs scored by the core as they go, nothing
+  recorded (``_core.score_many(..., record=False)``), and ``scoring_cost``, scored over
+  bare on 2 threads (the issue's target: at most 1.2);
+- ``mc_1_s``, ``mc_2_s``, ``mc_speedup``: end to end, ``teleop_asp.monte_carlo`` (scenario
+  building, the scored batch, the results as dicts) on 1 and 2 threads (target: at least
+  1.8);
+- ``per_run_ms``: ``mc_2_s`` per run, and ``projected_10000_s``: 10 000 runs at that rate
+  (target: at most 120 s on the 2-core development machine);
+- ``threads_available``: the cores the process may use.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import time
+from collections.abc import Callable
 
 from teleop_asp import _core, monte_carlo, scenarios
+
+
+def median_time(f: Callable[[], object], tries: int) -> float:
+    """The median wall time of ``tries`` calls of ``f``, s."""
+    times = []
+    for _ in range(tries):
+        t0 = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--tries", type=int, default=5)
     a = ap.parse_args()
     base = scenarios.paper_tuned()
-    configs = [base.replace(seed=s).to_dict() for s in range(a.seeds)]
+    seeds = range(a.seeds)
+    configs = [base.replace(seed=s).to_dict() for s in seeds]
     out: dict[str, float] = {}
     for th in (1, 2):
-        t0 = time.perf_counter()
-        _core.simulate_many(configs, th, columns=["t"])
-        out[f"sim_{th}_s"] = round(time.perf_counter() - t0, 3)
-    out["speedup"] = round(out["sim_1_s"] / out["sim_2_s"], 2)
-    for th in (1, 2):
-        t0 = time.perf_counter()
-        monte_carlo(base, range(a.seeds), threads=th)
-        out[f"mc_{th}_s"] = round(time.perf_counter() - t0, 3)
-    out["mc_speedup"] = round(out["mc_1_s"] / out["mc_2_s"], 2)
+        out[f"sim_{th}_s"] = median_time(
+            lambda th=th: _core.simulate_many(configs, th, columns=[]), a.tries
+        )
+        out[f"scored_{th}_s"] = median_time(
+            lambda th=th: _core.score_many(configs, th, record=False), a.tries
+        )
+        out[f"mc_{th}_s"] = median_time(lambda th=th: monte_carlo(base, seeds, threads=th), a.tries)
+    out["sim_speedup"] = out["sim_1_s"] / out["sim_2_s"]
+    out["scoring_cost"] = out["scored_2_s"] / out["sim_2_s"]
+    out["mc_speedup"] = out["mc_1_s"] / out["mc_2_s"]
+    out["per_run_ms"] = 1e3 * out["mc_2_s"] / a.seeds
+    out["projected_10000_s"] = 1e4 * out["mc_2_s"] / a.seeds
+    out = {k: round(v, 3) for k, v in out.items()}
+    out["threads_available"] = len(os.sched_getaffinity(0))
     print(json.dumps(out))
 
 

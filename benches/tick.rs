@@ -117,5 +117,32 @@ fn system(c: &mut Criterion) {
     c.bench_function("system_tick", |b| b.iter(|| black_box(sys.tick().unwrap())));
 }
 
-criterion_group!(benches, ieaob, delay_observer, controllers, system);
+/// A small Monte-Carlo batch as `run_many_with` runs it: 4 seeds of `paper_tuned` cut to
+/// 2 s, on one thread, nothing recorded, bare and scored. Per run of the full 18 s
+/// scenario, multiply by 9; 10 000 of them on two cores: by 10 000 · 9 / (4 · 2).
+fn batch(c: &mut Criterion) {
+    use teleop_core::sim::score::ScoreSettings;
+    use teleop_core::sim::system::{run_many_with, RunOptions};
+    let settings: Vec<_> = (0..4)
+        .map(|seed| {
+            let mut s = paper_tuned(seed);
+            s.duration = 2.0;
+            s
+        })
+        .collect();
+    let mut group = c.benchmark_group("batch_4x2s");
+    group.sample_size(10);
+    for (name, scores) in [("bare", None), ("scored", Some(ScoreSettings::default()))] {
+        let options = RunOptions {
+            record: false,
+            scores,
+        };
+        group.bench_function(name, |b| {
+            b.iter(|| black_box(run_many_with(&settings, 1, &options, &mut || false)))
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, ieaob, delay_observer, controllers, system, batch);
 criterion_main!(benches);

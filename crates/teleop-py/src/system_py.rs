@@ -63,7 +63,7 @@ fn simulate<'py>(py: Python<'py>, config: &Bound<'py, PyAny>) -> PyResult<RunTup
 /// Run many scenarios in the core on `threads` threads (default: the machine's cores), the
 /// GIL released, the work split one run at a time. Returns one (arrays, counters, fault,
 /// events) per scenario, in order; `columns` keeps only the arrays named (to bound memory over
-/// large batches; an unknown name is an InputError). Ctrl-C stops every worker
+/// large batches; an unknown name is an InputError; none, `[]`, records nothing). Ctrl-C stops every worker
 /// (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (configs, threads=None, columns=None))]
@@ -111,10 +111,18 @@ fn simulate_many<'py>(
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
+    // No column asked for: nothing recorded (the bare simulation, memory O(1) a run).
+    let nothing = columns.as_ref().is_some_and(|c| c.is_empty());
     let logs = run_detached(py, |halt| {
-        Ok(teleop_core::sim::system::simulate_many_with(
-            &settings, threads, halt,
-        ))
+        Ok(if nothing {
+            let options = teleop_core::sim::system::RunOptions {
+                record: false,
+                scores: None,
+            };
+            teleop_core::sim::system::run_many_with(&settings, threads, &options, halt)
+        } else {
+            teleop_core::sim::system::simulate_many_with(&settings, threads, halt)
+        })
     })?;
     logs.into_iter()
         .map(|r| {

@@ -19,7 +19,13 @@
 
 use std::collections::VecDeque;
 
-use nalgebra::{Matrix4, SymmetricEigen};
+use core::fmt;
+
+use faer::diag::Diag;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::evd::{self_adjoint_evd, self_adjoint_evd_scratch, ComputeEigenvectors};
+use faer::{Mat, Par};
+use nalgebra::Matrix4;
 
 use crate::sim::system::{SystemSettings, TickRecord};
 use crate::{validate, Result};
@@ -333,6 +339,63 @@ struct Excitation {
     excited: u64,
     min_eig: f64,
     non_finite: bool,
+    eig: SmallestEig,
+}
+
+/// The smallest eigenvalue of a symmetric 4×4 matrix by faer's self-adjoint eigensolver
+/// (eigenvalues only, sequential), its matrix, eigenvalues and workspace allocated once:
+/// a window's Gram matrix is scored without allocating.
+struct SmallestEig {
+    a: Mat<f64>,
+    s: Diag<f64>,
+    buf: MemBuffer,
+}
+
+impl fmt::Debug for SmallestEig {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("SmallestEig").finish_non_exhaustive()
+    }
+}
+
+impl SmallestEig {
+    fn new() -> Self {
+        let req = self_adjoint_evd_scratch::<f64>(
+            4,
+            ComputeEigenvectors::No,
+            Par::Seq,
+            Default::default(),
+        );
+        Self {
+            a: Mat::zeros(4, 4),
+            s: Diag::zeros(4),
+            buf: MemBuffer::new(req),
+        }
+    }
+
+    /// The smallest eigenvalue of `m` (symmetric, finite); NaN if the solver does not
+    /// converge.
+    fn of(&mut self, m: &Matrix4<f64>) -> f64 {
+        for j in 0..4 {
+            for i in 0..4 {
+                self.a[(i, j)] = m[(i, j)];
+            }
+        }
+        let stack = MemStack::new(&mut self.buf);
+        match self_adjoint_evd(
+            self.a.as_ref(),
+            self.s.as_mut(),
+            None,
+            Par::Seq,
+            stack,
+            Default::default(),
+        ) {
+            Ok(()) => {
+                let d = self.s.column_vector();
+                (0..4).map(|i| d[i]).fold(f64::INFINITY, f64::min)
+            }
+            Err(_) => f64::NAN,
+        }
+    }
 }
 
 impl Excitation {
@@ -358,6 +421,7 @@ impl Excitation {
             excited: 0,
             min_eig: f64::INFINITY,
             non_finite: false,
+            eig: SmallestEig::new(),
         }
     }
 
@@ -424,7 +488,11 @@ impl Excitation {
             self.non_finite = true;
             return;
         }
-        let smallest = SymmetricEigen::new(m).eigenvalues.min();
+        let smallest = self.eig.of(&m);
+        if smallest.is_nan() {
+            self.non_finite = true;
+            return;
+        }
         self.min_eig = self.min_eig.min(smallest);
         if smallest > self.tol {
             self.excited += 1;
@@ -934,7 +1002,7 @@ mod tests {
                         nalgebra::Vector4::new(-a / m, -v / m, -(v / 0.05).tanh() / m, -1.0 / m);
                     g += f * f.transpose() * dt;
                 }
-                smallest = smallest.min(SymmetricEigen::new(g).eigenvalues.min());
+                smallest = smallest.min(nalgebra::SymmetricEigen::new(g).eigenvalues.min());
                 windows += 1;
                 start += hp;
             }
