@@ -13,14 +13,13 @@ pub const TAYLOR_THETA: f64 = 0.25;
 /// positive (or not a number). `S³/6` multiply–adds, `S` square roots; no allocation
 /// (nalgebra's factorisation, for `S > 8`).
 pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
-    // Column-major storage: entry (i, j) at i + S·j. The factor overwrites the copy's
-    // lower triangle, column by column.
-    let mut a = [0.0_f64; 64];
     if S > 8 {
         return p.cholesky().is_some();
     }
-    let src = p.as_slice();
-    a[..S * S].copy_from_slice(src);
+    // Column-major storage: entry (i, j) at i + S·j. The factor overwrites the copy's
+    // lower triangle, column by column (a fixed-size copy: the loops unroll).
+    let mut m = *p;
+    let a = m.as_mut_slice();
     for j in 0..S {
         let mut d = a[j + S * j];
         for k in 0..j {
@@ -43,6 +42,27 @@ pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
         }
     }
     true
+}
+
+/// Whether every entry of `v` is finite (no NaN, no infinity), for the per-tick checks of
+/// a state and its covariance (`m.as_slice()`): `x·0` is a zero for a finite `x` and NaN
+/// otherwise, and a sum of them is zero exactly when all are; four running sums, no
+/// branch per entry.
+#[inline]
+pub fn all_finite(v: &[f64]) -> bool {
+    let mut acc = [0.0_f64; 4];
+    let chunks = v.chunks_exact(4);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for i in 0..4 {
+            acc[i] += c[i] * 0.0;
+        }
+    }
+    let mut t = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for x in rest {
+        t += x * 0.0;
+    }
+    t == 0.0
 }
 
 /// 1-norm (largest absolute column sum) of a square matrix.
@@ -85,9 +105,115 @@ pub fn expm_taylor<const S: usize>(m: &SMatrix<f64, S, S>) -> SMatrix<f64, S, S>
     e
 }
 
+/// [`expm_taylor`] of a matrix whose last row is zero (`[[A, b], [0, 0]]`, the
+/// delay observer's augmented system): every power keeps the last row `[0 … 0 1]` of the
+/// identity, so each product computes only the rows above it and skips the terms that
+/// are exact zeros. Bit for bit [`expm_taylor`] on such a matrix (a unit test holds them
+/// equal); `m`'s last row is not read.
+pub fn expm_taylor_affine<const S: usize>(m: &SMatrix<f64, S, S>) -> SMatrix<f64, S, S> {
+    let n = S - 1;
+    let mut m = *m;
+    for j in 0..S {
+        m[(n, j)] = 0.0;
+    }
+    let mut nrm = norm1(&m);
+    let mut s = 0_i32;
+    while nrm > TAYLOR_THETA && s < 64 {
+        nrm *= 0.5;
+        s += 1;
+    }
+    let ms = m * 0.5_f64.powi(s);
+    let eye = SMatrix::<f64, S, S>::identity();
+    let mut e = eye;
+    let mut prod = eye;
+    for k in (1..=TAYLOR_DEGREE).rev() {
+        // ms's last row is zero: (ms e)'s is too, and e keeps the identity's.
+        affine_top_mul(&ms, &e, &mut prod);
+        let kf = k as f64;
+        for j in 0..S {
+            for i in 0..n {
+                let one = if i == j { 1.0 } else { 0.0 };
+                e[(i, j)] = one + prod[(i, j)] / kf;
+            }
+        }
+    }
+    for _ in 0..s {
+        affine_top_mul(&e, &e, &mut prod);
+        for j in 0..S {
+            for i in 0..n {
+                e[(i, j)] = prod[(i, j)];
+            }
+        }
+    }
+    e
+}
+
+/// `a · b` of two matrices whose last rows are `[0 … 0 1]` (that of `a` not read): the
+/// rows above it into `out`, the terms that are exact zeros skipped.
+#[inline(always)]
+fn affine_top_mul<const S: usize>(
+    a: &SMatrix<f64, S, S>,
+    b: &SMatrix<f64, S, S>,
+    out: &mut SMatrix<f64, S, S>,
+) {
+    let a = a.as_slice();
+    let b = b.as_slice();
+    let o = out.as_mut_slice();
+    // Column-major: entry (i, j) at i + S·j.
+    for j in 0..S {
+        for i in 0..S - 1 {
+            let mut v = a[i] * b[S * j];
+            for k in 1..S - 1 {
+                v += a[i + S * k] * b[k + S * j];
+            }
+            if j == S - 1 {
+                v += a[i + S * (S - 1)];
+            }
+            o[i + S * j] = v;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn affine_exponential_is_the_taylor_exponential_bit_for_bit() {
+        for (t, scale) in [(0.3, 0.01), (1.7, 0.2), (2.9, 3.0), (4.1, 40.0)] {
+            let mut m =
+                SMatrix::<f64, 4, 4>::from_fn(|i, j| ((i * 4 + j) as f64 * t).sin() * scale);
+            for j in 0..4 {
+                m[(3, j)] = 0.0;
+            }
+            let a = expm_taylor(&m);
+            let b = expm_taylor_affine(&m);
+            assert!(
+                a.iter()
+                    .zip(b.iter())
+                    .all(|(x, y)| x.to_bits() == y.to_bits() || (*x == 0.0 && *y == 0.0)),
+                "{a} {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn all_finite_finds_nan_and_infinities() {
+        assert!(all_finite(&[0.0, -0.0, 1e308, -5e-324, f64::MAX]));
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(!all_finite(&[1.0, bad, 2.0]));
+        }
+        assert!(all_finite(&[]));
+        for n in 1..12 {
+            for at in 0..n {
+                let mut v = vec![1.5; n];
+                v[at] = f64::INFINITY;
+                assert!(!all_finite(&v), "{n} {at}");
+                v[at] = -f64::MAX;
+                assert!(all_finite(&v), "{n} {at}");
+            }
+        }
+    }
 
     #[test]
     fn positive_definiteness_agrees_with_nalgebras_cholesky() {

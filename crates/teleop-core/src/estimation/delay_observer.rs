@@ -34,7 +34,7 @@ use crate::estimation::health::{self, HealthFault, HEALTH_GROWTH};
 use crate::estimation::kalman::{joseph_update, symmetrize};
 use crate::estimation::pade::{pade_ss, Realization, MAX_ORDER};
 use crate::estimation::{plausible, SIGNAL_MAX};
-use crate::linalg::expm_taylor;
+use crate::linalg::expm_taylor_affine;
 use crate::{validate, Error, Result};
 
 /// Most models in the re-acquisition bank ([`DelayObserverSettings::bank_size`]); as
@@ -331,7 +331,7 @@ impl<const S: usize> DelayObserver<S> {
         for i in 0..n {
             m[(i, n)] = self.b1[i] * h;
         }
-        expm_taylor(&m)
+        expm_taylor_affine(&m)
     }
 
     /// One tick: fuse the echo `y` received now, then propagate with the position `u` sent

@@ -43,10 +43,8 @@ impl HealthFault {
 /// Whether a value of `x` or `p` is not finite.
 #[inline]
 pub fn non_finite<const S: usize>(x: &SVector<f64, S>, p: &SMatrix<f64, S, S>) -> bool {
-    // Any non-finite entry makes the sum non-finite (one pass, no branch per entry); a
-    // sum that overflows is looked at entry by entry.
-    let sum: f64 = x.iter().sum::<f64>() + p.iter().sum::<f64>();
-    !sum.is_finite() && x.iter().chain(p.iter()).any(|v| !v.is_finite())
+    // One pass over the exponent bits, no branch per entry.
+    !(crate::linalg::all_finite(x.as_slice()) && crate::linalg::all_finite(p.as_slice()))
 }
 
 /// For a finite `p`: [`HealthFault::Asymmetric`] beyond [`HEALTH_ASYMMETRY`] relative to

@@ -1080,7 +1080,7 @@ fn check_u<const N: usize>(u: &SVector<f64, N>) -> Result<()> {
 }
 
 fn check_finite<const S: usize>(x: &SVector<f64, S>, p: &SMatrix<f64, S, S>) -> Result<()> {
-    if x.iter().chain(p.iter()).any(|v| !v.is_finite()) {
+    if !(crate::linalg::all_finite(x.as_slice()) && crate::linalg::all_finite(p.as_slice())) {
         return Err(Error::numerical("propagation produced a non-finite value"));
     }
     Ok(())

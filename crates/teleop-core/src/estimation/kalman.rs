@@ -5,6 +5,7 @@
 
 use nalgebra::{SMatrix, SVector};
 
+use crate::linalg::all_finite;
 use crate::{Error, Result};
 
 /// Replace `p` by its symmetric part `(P + Pᵀ)/2`, in place.
@@ -73,10 +74,7 @@ pub fn joseph_update_partial<const S: usize, const M: usize>(
     let mut p_new = a - (a * h.transpose()) * k.transpose() + k * r * k.transpose();
     symmetrize(&mut p_new);
     let x_new = *x + k * innovation;
-    if !nis.is_finite()
-        || x_new.iter().any(|v| !v.is_finite())
-        || p_new.iter().any(|v| !v.is_finite())
-    {
+    if !nis.is_finite() || !all_finite(x_new.as_slice()) || !all_finite(p_new.as_slice()) {
         return Err(Error::numerical(
             "measurement update produced a non-finite value",
         ));
@@ -152,10 +150,7 @@ pub fn joseph_update_selector<const S: usize, const M: usize>(
     }
     symmetrize(&mut p_new);
     let x_new = *x + k * innovation;
-    if !nis.is_finite()
-        || x_new.iter().any(|v| !v.is_finite())
-        || p_new.iter().any(|v| !v.is_finite())
-    {
+    if !nis.is_finite() || !all_finite(x_new.as_slice()) || !all_finite(p_new.as_slice()) {
         return Err(Error::numerical(
             "measurement update produced a non-finite value",
         ));
