@@ -25,6 +25,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 
 from teleop_asp import _core, monte_carlo, scenarios
 
@@ -50,12 +51,12 @@ def main() -> None:
     out: dict[str, float] = {}
     for th in (1, 2):
         out[f"sim_{th}_s"] = median_time(
-            lambda th=th: _core.simulate_many(configs, th, columns=[]), a.tries
+            partial(_core.simulate_many, configs, th, columns=[]), a.tries
         )
         out[f"scored_{th}_s"] = median_time(
-            lambda th=th: _core.score_many(configs, th, record=False), a.tries
+            partial(_core.score_many, configs, th, record=False), a.tries
         )
-        out[f"mc_{th}_s"] = median_time(lambda th=th: monte_carlo(base, seeds, threads=th), a.tries)
+        out[f"mc_{th}_s"] = median_time(partial(monte_carlo, base, seeds, threads=th), a.tries)
     out["sim_speedup"] = out["sim_1_s"] / out["sim_2_s"]
     out["scoring_cost"] = out["scored_2_s"] / out["sim_2_s"]
     out["mc_speedup"] = out["mc_1_s"] / out["mc_2_s"]

@@ -247,12 +247,17 @@ def _monte_carlo(
     runs is scored."""
     n_threads, size = plan
     # Checked before any run: what Run.metrics would refuse (an unknown option: TypeError).
-    check_options(**metrics_options)
+    settings = check_options(**metrics_options)
+    # Validated once: the runs differ only in their seed (each checked by `replace`), so
+    # each run's settings are the scenario's with that seed (what `to_dict` would give).
+    scenario.validate()
+    base = scenario.to_dict()
     out: list[dict[str, Any]] = []
     for start in range(0, len(seeds), size):
-        batch = [scenario.replace(seed=s) for s in seeds[start : start + size]]
-        for s, m in zip(batch, score_runs(batch, n_threads, **metrics_options), strict=True):
-            m["seed"] = s.seed
+        batch = [scenario.replace(seed=s).seed for s in seeds[start : start + size]]
+        configs = [dict(base, seed=s) for s in batch]
+        for s, m in zip(batch, _score_configs(configs, n_threads, settings), strict=True):
+            m["seed"] = s
             out.append(m)
         done(len(batch))
     return out
@@ -282,8 +287,14 @@ def score_runs(
     settings = check_options(**options)
     for s in scenarios:
         _scenario(s, "scenarios").validate()
-    scored = score_many([s.to_dict() for s in scenarios], _threads(threads), record=False,
-                        **settings)  # fmt: skip
+    return _score_configs([s.to_dict() for s in scenarios], _threads(threads), settings)
+
+
+def _score_configs(
+    configs: list[dict[str, Any]], threads: int, settings: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """:func:`score_runs` of validated scenarios' dicts, with checked scoring settings."""
+    scored = score_many(configs, threads, record=False, **settings)
     out = []
     for scores, _arrays, counters, fault, _events in scored:
         m = dict(scores)
