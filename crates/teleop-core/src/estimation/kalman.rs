@@ -52,7 +52,23 @@ pub fn joseph_update_partial<const S: usize, const M: usize>(
     update: &[bool; S],
 ) -> Result<f64> {
     let pht = *p * h.transpose();
-    let s = h * pht + r;
+    let (k, nis) = gain(h * pht + r, &pht, innovation, update)?;
+    // The Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, with I − KH the identity less a
+    // rank-M matrix: A = P − K (H P), then A (I − KH)ᵀ = A − (A Hᵀ) Kᵀ. The same product,
+    // in O(M S²) instead of O(S³).
+    let a = *p - k * (h * *p);
+    let p_new = a - (a * h.transpose()) * k.transpose() + k * r * k.transpose();
+    commit(x, p, k, innovation, p_new, nis)
+}
+
+/// The gain `K = P Hᵀ S⁻¹` (its rows zeroed where `update` is false) and the normalised
+/// innovation squared, from `S = H P Hᵀ + R` and `P Hᵀ`: the first half of both updates.
+fn gain<const S: usize, const M: usize>(
+    s: SMatrix<f64, M, M>,
+    pht: &SMatrix<f64, S, M>,
+    innovation: &SVector<f64, M>,
+    update: &[bool; S],
+) -> Result<(SMatrix<f64, S, M>, f64)> {
     let chol = s
         .cholesky()
         .ok_or_else(|| Error::numerical("innovation covariance is not positive definite"))?;
@@ -66,12 +82,19 @@ pub fn joseph_update_partial<const S: usize, const M: usize>(
         .l_dirty()
         .solve_lower_triangular(innovation)
         .ok_or_else(|| Error::numerical("singular Cholesky factor"))?;
-    let nis = z.norm_squared();
-    // The Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, with I − KH the identity less a
-    // rank-M matrix: A = P − K (H P), then A (I − KH)ᵀ = A − (A Hᵀ) Kᵀ. The same product,
-    // in O(M S²) instead of O(S³).
-    let a = *p - k * (h * *p);
-    let mut p_new = a - (a * h.transpose()) * k.transpose() + k * r * k.transpose();
+    Ok((k, z.norm_squared()))
+}
+
+/// The last step of both updates: `P` symmetrised, `x + K·innovation`, both kept only if
+/// every value (and the NIS) is finite.
+fn commit<const S: usize, const M: usize>(
+    x: &mut SVector<f64, S>,
+    p: &mut SMatrix<f64, S, S>,
+    k: SMatrix<f64, S, M>,
+    innovation: &SVector<f64, M>,
+    mut p_new: SMatrix<f64, S, S>,
+    nis: f64,
+) -> Result<f64> {
     symmetrize(&mut p_new);
     let x_new = *x + k * innovation;
     if !nis.is_finite() || !all_finite(x_new.as_slice()) || !all_finite(p_new.as_slice()) {
@@ -98,21 +121,7 @@ pub fn joseph_update_selector<const S: usize, const M: usize>(
 ) -> Result<f64> {
     // P Hᵀ: the first M columns of P; S = H P Hᵀ + R.
     let pht: SMatrix<f64, S, M> = p.fixed_columns::<M>(0).into_owned();
-    let s = pht.fixed_rows::<M>(0) + r;
-    let chol = s
-        .cholesky()
-        .ok_or_else(|| Error::numerical("innovation covariance is not positive definite"))?;
-    let mut k = chol.solve(&pht.transpose()).transpose();
-    for (i, &u) in update.iter().enumerate() {
-        if !u {
-            k.row_mut(i).fill(0.0);
-        }
-    }
-    let z = chol
-        .l_dirty()
-        .solve_lower_triangular(innovation)
-        .ok_or_else(|| Error::numerical("singular Cholesky factor"))?;
-    let nis = z.norm_squared();
+    let (k, nis) = gain(pht.fixed_rows::<M>(0) + r, &pht, innovation, update)?;
     // A = P − K (H P), H P the first M rows of P.
     let mut a = *p;
     for j in 0..S {
@@ -148,16 +157,7 @@ pub fn joseph_update_selector<const S: usize, const M: usize>(
             p_new[(i, j)] = a[(i, j)] - ak + rk;
         }
     }
-    symmetrize(&mut p_new);
-    let x_new = *x + k * innovation;
-    if !nis.is_finite() || !all_finite(x_new.as_slice()) || !all_finite(p_new.as_slice()) {
-        return Err(Error::numerical(
-            "measurement update produced a non-finite value",
-        ));
-    }
-    *x = x_new;
-    *p = p_new;
-    Ok(nis)
+    commit(x, p, k, innovation, p_new, nis)
 }
 
 #[cfg(test)]
