@@ -24,7 +24,7 @@ from .metrics import check_options
 from .run import Run
 from .scenario import SEED_MAX, Scenario
 
-__all__ = ["TASK_SEEDS", "map_runs", "monte_carlo", "runs", "score_runs"]
+__all__ = ["MC_RUNS_PER_THREAD", "TASK_SEEDS", "map_runs", "monte_carlo", "runs", "score_runs"]
 
 
 def _threads(threads: int | None) -> int:
@@ -92,7 +92,7 @@ def map_runs(
     list
         ``fn``'s results, in the order of ``scenarios``.
     """
-    n_threads, size = _plan(threads, None)
+    n_threads, size = _plan(threads, None, per_thread=4)
     out: list[T] = []
     for start in range(0, len(scenarios), size):
         out.extend(fn(r) for r in runs(scenarios[start : start + size], n_threads))
@@ -120,9 +120,9 @@ def monte_carlo(
     threads : int or None, optional
         Worker threads of the core (default: the machine's cores).
     chunk : int or None, optional
-        Runs simulated at once (default ``4 × threads``; with an executor, the seeds of one
-        task, default :data:`TASK_SEEDS`); none keeps its arrays, each is scored by the
-        core as it runs.
+        Runs simulated at once (default :data:`MC_RUNS_PER_THREAD` × ``threads``; with an
+        executor, the seeds of one task, default :data:`TASK_SEEDS`); none keeps its
+        arrays, each is scored by the core as it runs.
     progress : bool, optional
         Show ``done/total`` on standard error as chunks finish (a bar on a terminal, whole
         lines elsewhere).
@@ -227,10 +227,18 @@ def _distributed(
     return out
 
 
-def _plan(threads: int | None, chunk: int | None) -> tuple[int, int]:
-    """Threads and runs per chunk of a Monte-Carlo, checked."""
+#: Runs per thread in a chunk of a :func:`monte_carlo` (``chunk=None``). Its runs keep no
+#: column, so a chunk holds a few kB of scores a run, and a large chunk wastes less at its
+#: end, where the threads that have run out of runs wait for the last.
+MC_RUNS_PER_THREAD = 32
+
+
+def _plan(
+    threads: int | None, chunk: int | None, per_thread: int = MC_RUNS_PER_THREAD
+) -> tuple[int, int]:
+    """Threads and runs per chunk, checked: ``chunk`` runs, default ``per_thread × threads``."""
     n_threads = _threads(threads)
-    size = 4 * n_threads if chunk is None else chunk
+    size = per_thread * n_threads if chunk is None else chunk
     if isinstance(size, bool) or not isinstance(size, int) or size < 1:
         raise InputError(f"chunk must be an integer >= 1, got {chunk!r}", field="chunk")
     return n_threads, size
@@ -248,13 +256,15 @@ def _monte_carlo(
     n_threads, size = plan
     # Checked before any run: what Run.metrics would refuse (an unknown option: TypeError).
     settings = check_options(**metrics_options)
-    # Validated once: the runs differ only in their seed (each checked by `replace`), so
-    # each run's settings are the scenario's with that seed (what `to_dict` would give).
+    # Validated once: the runs differ only in their seed, so each run's settings are the
+    # scenario's with that seed (what `replace(seed=s).to_dict()` gives, without the 2 ms
+    # a run of copying and validating the whole scenario again).
     scenario.validate()
     base = scenario.to_dict()
+    checked = [_seed(s) for s in seeds]
     out: list[dict[str, Any]] = []
-    for start in range(0, len(seeds), size):
-        batch = [scenario.replace(seed=s).seed for s in seeds[start : start + size]]
+    for start in range(0, len(checked), size):
+        batch = checked[start : start + size]
         configs = [dict(base, seed=s) for s in batch]
         for s, m in zip(batch, _score_configs(configs, n_threads, settings), strict=True):
             m["seed"] = s

@@ -30,6 +30,7 @@
 
 use nalgebra::{DMatrix, SMatrix, SVector};
 
+use crate::estimation::bank::Bank;
 use crate::estimation::health::{self, HealthFault, HEALTH_GROWTH};
 use crate::estimation::kalman::{joseph_update, symmetrize};
 use crate::estimation::pade::{pade_ss, Realization, MAX_ORDER};
@@ -230,11 +231,8 @@ pub struct DelayObserver<const S: usize> {
     recoveries: u64,
     spacing: f64,
     grid: Vec<f64>,
-    /// Per bank model: the exponential of `[[A₁, B₁], [0, 0]]·dt/τ_j`.
-    bank_e: Vec<SMatrix<f64, S, S>>,
-    /// Per bank model: `[w_j; u]` (the last entry is overwritten with `u` each tick).
-    bank_z: Vec<SVector<f64, S>>,
-    bank_j: Vec<f64>,
+    /// The re-acquisition bank: one model per `grid` delay.
+    bank: Bank,
 }
 
 impl<const S: usize> DelayObserver<S> {
@@ -311,14 +309,10 @@ impl<const S: usize> DelayObserver<S> {
             recoveries: 0,
             spacing,
             grid: Vec::new(),
-            bank_e: Vec::with_capacity(k),
-            bank_z: vec![SVector::<f64, S>::zeros(); k],
-            bank_j: vec![0.0; k],
+            bank: Bank::new::<S>(&[]),
         };
-        for &tau in &grid {
-            let e = me.exponential(tau);
-            me.bank_e.push(e);
-        }
+        let exps: Vec<SMatrix<f64, S, S>> = grid.iter().map(|&tau| me.exponential(tau)).collect();
+        me.bank = Bank::new(&exps);
         me.grid = grid;
         Ok(me)
     }
@@ -353,10 +347,8 @@ impl<const S: usize> DelayObserver<S> {
         let n = S - 1;
         if plausible(y) {
             if self.settings.reacquire {
-                for (z, jc) in self.bank_z.iter().zip(self.bank_j.iter_mut()) {
-                    let e = y - (self.c1.dot(z) + self.d * u);
-                    *jc = (1.0 - self.beta) * *jc + self.beta * (e * e);
-                }
+                let c1: [f64; S] = self.c1.into();
+                self.bank.score::<S>(&c1, self.d, u, y, self.beta);
             }
             let h = self.c1.transpose();
             let nu = SVector::<f64, 1>::new(y - (self.c1.dot(&self.x) + self.d * u));
@@ -381,10 +373,7 @@ impl<const S: usize> DelayObserver<S> {
         }
         self.x[n] = self.x[n].clamp(self.settings.tau_min, self.settings.tau_max);
         if self.settings.reacquire {
-            for (z, e) in self.bank_z.iter_mut().zip(self.bank_e.iter()) {
-                z[n] = u;
-                *z = e * *z;
-            }
+            self.bank.advance::<S>(u);
         }
         self.predict(u);
         self.check_health(u);
@@ -436,10 +425,10 @@ impl<const S: usize> DelayObserver<S> {
         let last = self.grid.len() - 1;
         // `as` saturates; the index is within the grid for any finite τ̂ in its clamp.
         let j = (((tau - lo) / self.spacing).round() as usize).min(last);
-        let bank = self.settings.reacquire && self.bank_z[j].iter().all(|v| v.is_finite());
+        let bank = self.settings.reacquire && self.bank.finite(j);
         for i in 0..n {
             self.x[i] = if bank {
-                self.bank_z[j][i]
+                self.bank.state(j, i)
             } else {
                 self.w_ss[i] * u
             };
@@ -447,16 +436,14 @@ impl<const S: usize> DelayObserver<S> {
         self.x[n] = tau;
         self.p = self.p0;
         self.nis_avg = 1.0;
-        if self.bank_j.iter().any(|v| !v.is_finite()) {
-            self.bank_j.iter_mut().for_each(|v| *v = 0.0);
-        }
+        self.bank.clear_non_finite_costs();
         self.recoveries += 1;
     }
 
     /// Re-acquire `τ` from the bank: best model, parabola through its neighbours' costs.
     fn reacquire_now(&mut self) {
         let n = S - 1;
-        let jc = &self.bank_j;
+        let jc = self.bank.costs();
         let mut j = 0;
         for i in 1..jc.len() {
             if jc[i] < jc[j] {
@@ -472,7 +459,7 @@ impl<const S: usize> DelayObserver<S> {
             }
         }
         for i in 0..n {
-            self.x[i] = self.bank_z[j][i];
+            self.x[i] = self.bank.state(j, i);
         }
         self.x[n] = tau;
         self.p = SMatrix::<f64, S, S>::zeros();

@@ -1,6 +1,7 @@
 //! Estimators: the Padé delay model (16–18), the delay observer (19–20) and the IEAOB
 //! (13, 21–23), and the health check they share.
 
+mod bank;
 pub mod delay_observer;
 pub mod health;
 pub mod ieaob;
