@@ -9,22 +9,28 @@ pub const TAYLOR_DEGREE: usize = 12;
 pub const TAYLOR_THETA: f64 = 0.25;
 
 /// Whether the symmetric matrix `p` (its lower triangle is read) is positive definite:
-/// a Cholesky factorisation on a stack copy that stops at the first pivot that is not
+/// a Cholesky factorisation on the stack that stops at the first pivot that is not
 /// positive (or not a number). `S³/6` multiply–adds, `S` square roots; no allocation
 /// (nalgebra's factorisation, for `S > 8`).
+///
+/// Every loop runs over all `S` indices and skips the ones outside the triangle: with
+/// fixed trip counts the compiler unrolls the loops whole and the skips vanish, where the
+/// triangular loops (`for k in 0..j`) stayed loops and cost twice the instructions.
 pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
     if S > 8 {
         return p.cholesky().is_some();
     }
     // Column-major storage: entry (i, j) at i + S·j. The factor overwrites the copy's
-    // lower triangle, column by column (a fixed-size copy: the loops unroll).
+    // lower triangle, column by column.
     let mut m = *p;
     let a = m.as_mut_slice();
     for j in 0..S {
         let mut d = a[j + S * j];
-        for k in 0..j {
-            let l = a[j + S * k];
-            d -= l * l;
+        for k in 0..S {
+            if k < j {
+                let l = a[j + S * k];
+                d -= l * l;
+            }
         }
         // Refuses a NaN pivot too.
         if d.is_nan() || d <= 0.0 {
@@ -33,12 +39,16 @@ pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
         let ljj = d.sqrt();
         a[j + S * j] = ljj;
         let inv = 1.0 / ljj;
-        for i in (j + 1)..S {
-            let mut v = a[i + S * j];
-            for k in 0..j {
-                v -= a[i + S * k] * a[j + S * k];
+        for i in 0..S {
+            if i > j {
+                let mut v = a[i + S * j];
+                for k in 0..S {
+                    if k < j {
+                        v -= a[i + S * k] * a[j + S * k];
+                    }
+                }
+                a[i + S * j] = v * inv;
             }
-            a[i + S * j] = v * inv;
         }
     }
     true

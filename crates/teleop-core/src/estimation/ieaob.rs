@@ -585,12 +585,21 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             ));
         }
         let y = y.map(|v| if plausible(v) { v } else { f64::NAN });
-        let fused = self.fuse(&y, false)?;
-        let (x_new, p_new) = self.predict_in(&fused.x, &fused.p, u, fused.holding, self.dt)?;
-        check_finite(&x_new, &p_new)?;
-        self.commit(fused);
-        self.st.x = x_new;
-        self.st.p = p_new;
+        let before = self.st;
+        self.fuse(&y, false)?;
+        let predicted = self
+            .predict_in(&self.st.x, &self.st.p, u, self.st.holding, self.dt)
+            .and_then(|(x, p)| check_finite(&x, &p).map(|()| (x, p)));
+        match predicted {
+            Ok((x_new, p_new)) => {
+                self.st.x = x_new;
+                self.st.p = p_new;
+            }
+            Err(e) => {
+                self.st = before;
+                return Err(e);
+            }
+        }
         self.check_health();
         Ok(&self.st.x)
     }
@@ -613,8 +622,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         y: &SVector<f64, N>,
         hold_parameters: bool,
     ) -> Result<&SVector<f64, S>> {
-        let fused = self.fuse(y, hold_parameters)?;
-        self.commit(fused);
+        self.fuse(y, hold_parameters)?;
         Ok(&self.st.x)
     }
 
@@ -646,15 +654,16 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         Ok(self.dynamics(&self.st.x, u)?.a)
     }
 
-    fn fuse(&self, y: &SVector<f64, N>, hold_parameters: bool) -> Result<FilterState<N, S>> {
-        let mut st = FilterState {
-            // A skipped measurement keeps the regime it was in.
-            holding: self.st.holding || hold_parameters,
-            ..self.st
-        };
+    /// Fuse `y` into the filter state, in place: every check that can fail comes first
+    /// (the update itself leaves `x` and `P` as they were when it fails), so on error the
+    /// observer is left as it was.
+    fn fuse(&mut self, y: &SVector<f64, N>, hold_parameters: bool) -> Result<()> {
+        // A skipped measurement keeps the regime it was in.
+        let mut holding = self.st.holding || hold_parameters;
         let fused = y.iter().all(|v| v.is_finite());
         let mut e = SVector::<f64, N>::zeros();
         if fused {
+            let st = &self.st;
             let nu = y - self.h * st.x;
             for j in 0..N {
                 e[j] = nu[j] / (st.p[(j, j)] + self.r[(j, j)]).sqrt();
@@ -673,23 +682,26 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
                 || self.learn_gate.is_some_and(|g| {
                     (0..N).any(|j| st.x[Self::TEXT + j].abs() >= g || st.hold[j] > 0 || fires(j))
                 });
-            st.holding = hold;
-            st.nis = if hold {
-                st.held += 1;
-                let mut upd = [true; S];
+            let mut upd = [true; S];
+            if hold {
                 for u in upd.iter_mut().take(Self::TEXT).skip(Self::THETA) {
                     *u = false;
                 }
-                joseph_update_selector(&mut st.x, &mut st.p, &nu, &self.r, &upd)?
-            } else {
-                joseph_update_selector(&mut st.x, &mut st.p, &nu, &self.r, &[true; S])?
-            };
+            }
+            let st = &mut self.st;
+            st.nis = joseph_update_selector(&mut st.x, &mut st.p, &nu, &self.r, &upd)?;
+            holding = hold;
+            if hold {
+                st.held += 1;
+            }
             let mut th: SVector<f64, P> = st.x.fixed_rows::<P>(Self::THETA).into_owned();
             self.model.project(&mut th);
             st.x.fixed_rows_mut::<P>(Self::THETA).copy_from(&th);
         } else {
-            st.skipped += 1;
+            self.st.skipped += 1;
         }
+        let st = &mut self.st;
+        st.holding = holding;
 
         if let Some(js) = &self.jump {
             for j in 0..N {
@@ -712,11 +724,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
                 }
             }
         }
-        Ok(st)
-    }
-
-    fn commit(&mut self, st: FilterState<N, S>) {
-        self.st = st;
+        Ok(())
     }
 
     /// Check the estimator's health: `X̂` and `P` finite, `P` symmetric (to
@@ -1057,7 +1065,7 @@ fn congruence_top<const N: usize, const S: usize>(
 }
 
 /// What an observer's ticks change: the estimate, its covariance, the jump detector and the
-/// counts; `fuse` builds the next one, which `commit` makes the observer's.
+/// counts (`fuse` updates it in place; `step` keeps a copy to put back if it fails).
 #[derive(Debug, Clone, Copy)]
 struct FilterState<const N: usize, const S: usize> {
     x: SVector<f64, S>,

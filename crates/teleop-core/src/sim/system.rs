@@ -450,6 +450,9 @@ pub struct System {
     master_dev: Device,
     slave_dev: Device,
     operator: Operator,
+    /// The waypoint segment the operator's intent was last evaluated in
+    /// ([`Intent::state_near`](crate::sim::world::Intent::state_near)).
+    intent_hint: usize,
     wall: Wall,
     forward: Channel<ForwardPacket>,
     feedback: Channel<FeedbackPacket>,
@@ -493,6 +496,7 @@ impl System {
                 "slave_device",
             )?,
             operator: s.operator.clone(),
+            intent_hint: 0,
             wall: s.wall,
             forward: Channel::new(
                 &s.forward,
@@ -559,13 +563,14 @@ impl System {
             }
         };
 
-        let t_h = self.operator.torque(t, q_m, qd_m);
+        let hint = &mut self.intent_hint;
+        let t_h = self.operator.torque_near(t, q_m, qd_m, hint);
         let t_e = self.wall.torque(q_s, qd_s);
         let op = &self.operator;
         let wall = &self.wall;
-        let t_m = self
-            .master_dev
-            .step(t, self.dt, t_m_cmd, |ts, q, qd| op.torque(ts, q, qd));
+        let t_m = self.master_dev.step(t, self.dt, t_m_cmd, |ts, q, qd| {
+            op.torque_near(ts, q, qd, hint)
+        });
         let t_s = self
             .slave_dev
             .step(t, self.dt, t_s_cmd, |_, q, qd| -wall.torque(q, qd));

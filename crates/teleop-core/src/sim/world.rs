@@ -90,8 +90,18 @@ impl Intent {
     /// `(position, velocity)` at `t`, as [`Intent::position`] and [`Intent::velocity`] with
     /// one search of the waypoints (the operator evaluates both at every substep).
     pub fn state(&self, t: f64) -> (f64, f64) {
+        self.state_near(t, &mut 0)
+    }
+
+    /// [`Intent::state`], the waypoints searched from the segment `*hint` on, which is left
+    /// at the segment `t` fell in: for times that move forward a little at a time, as a
+    /// run's substeps do, one or two comparisons instead of a binary search. The segment
+    /// is the same whatever the hint (the times increase strictly), and so are the values.
+    pub fn state_near(&self, t: f64, hint: &mut usize) -> (f64, f64) {
         match self {
-            Intent::Waypoints { times, positions } => waypoint_state(times, positions, t),
+            Intent::Waypoints { times, positions } => {
+                waypoint_at(times, positions, t, waypoint_segment_near(times, t, hint))
+            }
             _ => (self.position(t), self.velocity(t)),
         }
     }
@@ -160,7 +170,11 @@ impl Intent {
 /// smoothstep between neighbouring waypoints, held before the first and after the last
 /// (`NaN` for an empty, invalid intent).
 fn waypoint_state(times: &[f64], positions: &[f64], t: f64) -> (f64, f64) {
-    match waypoint_segment(times, t) {
+    waypoint_at(times, positions, t, waypoint_segment(times, t))
+}
+
+fn waypoint_at(times: &[f64], positions: &[f64], t: f64, segment: Segment) -> (f64, f64) {
+    match segment {
         Segment::Before => (positions.first().copied().unwrap_or(f64::NAN), 0.0),
         Segment::After => (positions.last().copied().unwrap_or(f64::NAN), 0.0),
         Segment::Inside(i) => {
@@ -204,6 +218,26 @@ fn waypoint_segment(times: &[f64], t: f64) -> Segment {
         }
         _ => Segment::Before,
     }
+}
+
+/// [`waypoint_segment`], trying the segment `*hint` and the next before a binary search,
+/// and leaving in `*hint` the segment found.
+fn waypoint_segment_near(times: &[f64], t: f64, hint: &mut usize) -> Segment {
+    let first = times.first().copied().unwrap_or(f64::NAN);
+    for j in [*hint, hint.saturating_add(1)] {
+        if let (Some(&a), Some(&b)) = (times.get(j), times.get(j.saturating_add(1))) {
+            // Then `times[0] < t < times[last]`, as `waypoint_segment` has for `Inside`.
+            if first < t && a <= t && t < b {
+                *hint = j;
+                return Segment::Inside(j);
+            }
+        }
+    }
+    let segment = waypoint_segment(times, t);
+    if let Segment::Inside(j) = segment {
+        *hint = j;
+    }
+    segment
 }
 
 /// Where `t` falls in a trace of `n` samples every `dt`.
@@ -250,10 +284,15 @@ impl Operator {
     /// The torque the hand applies to the master at time `t` and state `(q, q̇)`, N·m:
     /// zero from `release_at` on.
     pub fn torque(&self, t: f64, q: f64, qd: f64) -> f64 {
+        self.torque_near(t, q, qd, &mut 0)
+    }
+
+    /// [`Operator::torque`], the intent evaluated by [`Intent::state_near`] with `hint`.
+    pub fn torque_near(&self, t: f64, q: f64, qd: f64, hint: &mut usize) -> f64 {
         if self.release_at.is_some_and(|r| t >= r) {
             return 0.0;
         }
-        let (q_i, qd_i) = self.intent.state(t);
+        let (q_i, qd_i) = self.intent.state_near(t, hint);
         self.k_h * (q_i - q) + self.b_h * (qd_i - qd)
     }
 
@@ -556,9 +595,27 @@ mod tests {
     fn state_is_position_and_velocity() {
         let i = Intent::fig4();
         let mut t = -0.5;
+        let mut hint = 0;
         while t < 19.0 {
             assert_eq!(i.state(t), (i.position(t), i.velocity(t)), "t {t}");
+            assert_eq!(i.state_near(t, &mut hint), i.state(t), "t {t}");
             t += 0.0137;
+        }
+        // Any hint, backwards in time, exactly at the waypoints.
+        for (k, &t) in [17.1, 0.65, 5.4, 18.0, 0.0, 12.0, 3.0, -1.0, f64::NAN]
+            .iter()
+            .enumerate()
+        {
+            for start in [0, 3, 12, 13, 40, usize::MAX] {
+                let mut hint = start;
+                let (a, b) = i.state_near(t, &mut hint);
+                let (c, d) = i.state(t);
+                assert_eq!(
+                    (a.to_bits(), b.to_bits()),
+                    (c.to_bits(), d.to_bits()),
+                    "{k}"
+                );
+            }
         }
     }
 
