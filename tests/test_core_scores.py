@@ -13,24 +13,15 @@ the devices for the rest of the run), runs too short for a window, and other opt
 
 from __future__ import annotations
 
-import importlib.util
 import math
 from collections.abc import Iterator, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from faults_bench import bench, both, sensor
 from teleop_asp import Run, Scenario, Teleop, _core, batch, metrics, scenarios
-
-_spec = importlib.util.spec_from_file_location(
-    "faults_bench", Path(__file__).resolve().parents[1] / "benches" / "faults.py"
-)
-assert _spec is not None and _spec.loader is not None
-_bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_bench)
-both, sensor = _bench.both, _bench.sensor
 
 REL = 1e-9
 PE_FLOOR = 1e-13
@@ -74,8 +65,8 @@ CASES.update(
             ),
             {},
         ),
-        "bursts": (scenarios.paper_tuned(seed=4).replace(**both(**_bench.GE)), {}),
-        "delay spike": (scenarios.paper_tuned(seed=5).replace(**both(**_bench.SPIKE)), {}),
+        "bursts": (scenarios.paper_tuned(seed=4).replace(**both(**bench.GE)), {}),
+        "delay spike": (scenarios.paper_tuned(seed=5).replace(**both(**bench.SPIKE)), {}),
         "slave NaN readings": (
             scenarios.paper_tuned(seed=0).replace(**sensor("slave", "nan", 7.0, 7.5)),
             {},

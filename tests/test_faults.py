@@ -9,24 +9,13 @@ be, and the torques stayed within the device limit on every tick.
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from faults_bench import bench, both, sensor
 from teleop_asp import Run, Scenario, Teleop, batch, scenarios
-
-# The faults as benches/faults.py, which measures the table, writes them: both(), sensor(),
-# and GE and SPIKE (the Gilbert–Elliott bursts and the delay spike).
-_spec = importlib.util.spec_from_file_location(
-    "faults_bench", Path(__file__).resolve().parents[1] / "benches" / "faults.py"
-)
-assert _spec is not None and _spec.loader is not None
-bench = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(bench)
-both, sensor = bench.both, bench.sensor
 
 SEEDS = range(5)
 LIMIT = 0.5  # the Phantom's torque limit, N·m

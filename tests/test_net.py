@@ -12,7 +12,7 @@ import socket
 import subprocess
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +45,7 @@ class Pair:
         path = tmp / "scenario.toml"
         s.save(path)
         pm, ps = net.free_ports(2)
+        self.scenario = s
         self.addr = {"master": ("127.0.0.1", pm), "slave": ("127.0.0.1", ps)}
         text = {k: f"{h}:{p}" for k, (h, p) in self.addr.items()}
         self.dir = {side: tmp / side for side in ("master", "slave")}
@@ -70,9 +71,17 @@ class Pair:
 
 
 @pytest.fixture
-def pairs() -> Iterator[list[Pair]]:
+def start_pair(tmp_path: Path) -> Iterator[Callable[..., Pair]]:
+    """``start_pair(duration, keys=(None, None))``: a :class:`Pair` of ``paper_tuned(0)``
+    lasting ``duration`` s, started in ``tmp_path`` and closed when the test ends."""
     made: list[Pair] = []
-    yield made
+
+    def start(duration: float, keys: tuple[Path | None, Path | None] = (None, None)) -> Pair:
+        pair = Pair(tmp_path, scenarios.paper_tuned(0).replace(duration=duration), keys)
+        made.append(pair)
+        return pair
+
+    yield start
     for p in made:
         p.close()
 
@@ -102,11 +111,10 @@ def test_a_loopback_run_is_stable_and_reports_its_timing(tmp_path: Path) -> None
 
 
 def test_a_killed_slave_puts_the_master_in_its_safe_state_and_sigterm_stops_it(
-    tmp_path: Path, pairs: list[Pair]
+    start_pair: Callable[..., Pair],
 ) -> None:
-    s = scenarios.paper_tuned(0).replace(duration=4.0)
-    pair = Pair(tmp_path, s, (None, None))
-    pairs.append(pair)
+    pair = start_pair(4.0)
+    s = pair.scenario
     time.sleep(max(0.0, pair.epoch + 1.5 - time.monotonic()))
     pair.procs["slave"].kill()
     t_kill = time.monotonic() - pair.epoch
@@ -131,16 +139,15 @@ def test_a_killed_slave_puts_the_master_in_its_safe_state_and_sigterm_stops_it(
 
 
 def test_different_keys_exchange_nothing_and_both_go_safe(
-    tmp_path: Path, pairs: list[Pair]
+    tmp_path: Path, start_pair: Callable[..., Pair]
 ) -> None:
     keys = []
     for name in ("a.key", "b.key"):
         k = tmp_path / name
         k.write_bytes(os.urandom(32))
         keys.append(k)
-    s = scenarios.paper_tuned(0).replace(duration=1.0)
-    pair = Pair(tmp_path, s, (keys[0], keys[1]))
-    pairs.append(pair)
+    pair = start_pair(1.0, (keys[0], keys[1]))
+    s = pair.scenario
     assert pair.wait() == {"master": 0, "slave": 0}
     for side in ("master", "slave"):
         rt = _realtime(pair.dir[side])
@@ -157,11 +164,10 @@ def test_different_keys_exchange_nothing_and_both_go_safe(
 
 
 def test_a_garbage_flood_is_rejected_and_counted_and_the_run_stays_stable(
-    tmp_path: Path, pairs: list[Pair]
+    start_pair: Callable[..., Pair],
 ) -> None:
-    s = scenarios.paper_tuned(0).replace(duration=3.0)
-    pair = Pair(tmp_path, s, (None, None))
-    pairs.append(pair)
+    pair = start_pair(3.0)
+    s = pair.scenario
     rng = np.random.default_rng(7)
     sent = {"master": 0, "slave": 0}
     time.sleep(max(0.0, pair.epoch + 0.5 - time.monotonic()))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from teleop_asp import ablation, benchmark, scenarios
+from teleop_asp import Scenario, ablation, benchmark, scenarios
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
@@ -54,6 +54,19 @@ def _ablation_rows(name: str = "ablation.csv") -> list[dict[str, object]]:
     return benchmark.read_csv(RESULTS / name)
 
 
+def _assert_recomputed(rows: list[dict[str, object]], cond: str, s: Scenario) -> None:
+    """The committed ablation ``rows`` of condition ``cond`` on the seeds RECOMPUTED are
+    what :func:`teleop_asp.ablation.ablate` computes of ``s``."""
+    committed = {(r["variant"], r["seed"]): r for r in rows
+                 if r["condition"] == cond and r["seed"] in RECOMPUTED}  # fmt: skip
+    fresh = ablation.ablate(s, seeds=RECOMPUTED)
+    assert len(fresh) == len(committed)
+    for r in fresh:
+        c = dict(committed[(r["variant"], r["seed"])])
+        del c["condition"]
+        assert _same(r, c), (r["variant"], r["seed"])
+
+
 def test_the_readme_shows_the_committed_ablation() -> None:
     rows = _ablation_rows()
     for cond in ablation.CONDITIONS:
@@ -64,15 +77,8 @@ def test_the_readme_shows_the_committed_ablation() -> None:
 
 @pytest.mark.parametrize("cond", ablation.CONDITIONS[:1])
 def test_the_committed_ablation_is_what_the_code_computes(cond: str) -> None:
-    committed = {(r["variant"], r["seed"]): r for r in _ablation_rows()
-                 if r["condition"] == cond and r["seed"] in RECOMPUTED}  # fmt: skip
     s = ablation.conditions(scenarios.paper_tuned())[cond]
-    fresh = ablation.ablate(s, seeds=RECOMPUTED)
-    assert len(fresh) == len(committed)
-    for r in fresh:
-        c = dict(committed[(r["variant"], r["seed"])])
-        del c["condition"]
-        assert _same(r, c), (r["variant"], r["seed"])
+    _assert_recomputed(_ablation_rows(), cond, s)
 
 
 def test_the_readme_shows_the_ablation_of_the_tuned_a1() -> None:
@@ -81,15 +87,7 @@ def test_the_readme_shows_the_ablation_of_the_tuned_a1() -> None:
         mine = [r for r in rows if r["condition"] == cond]
         assert ablation.ablation_table(mine) in README, cond
     # and the committed rows are what the code computes, on two seeds at the paper's wall
-    wall = ablation.CONDITIONS[0]
-    committed = {(r["variant"], r["seed"]): r for r in rows
-                 if r["condition"] == wall and r["seed"] in RECOMPUTED}  # fmt: skip
-    fresh = ablation.ablate(scenarios.tuned("a1"), seeds=RECOMPUTED)
-    assert len(fresh) == len(committed)
-    for r in fresh:
-        c = dict(committed[(r["variant"], r["seed"])])
-        del c["condition"]
-        assert _same(r, c), (r["variant"], r["seed"])
+    _assert_recomputed(rows, ablation.CONDITIONS[0], scenarios.tuned("a1"))
 
 
 def test_the_readme_shows_the_committed_pareto_search() -> None:
