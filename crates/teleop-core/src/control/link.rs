@@ -140,6 +140,22 @@ impl LinkEnd<SlaveSide> {
     }
 }
 
+/// [`Controller::link`] and [`Controller::link_mut`] of a controller that keeps its
+/// [`LinkEnd<$side>`](LinkEnd) in a field `link`: every one but the dispatchers, written
+/// once here (inside the `impl Controller<$side> for ...` block).
+macro_rules! link_in_field {
+    ($side:ty) => {
+        fn link(&self) -> &$crate::control::link::LinkEnd<$side> {
+            &self.link
+        }
+
+        fn link_mut(&mut self) -> &mut $crate::control::link::LinkEnd<$side> {
+            &mut self.link
+        }
+    };
+}
+pub(crate) use link_in_field;
+
 /// A controller of side `S` (a master, [`MasterSide`], or a slave, [`SlaveSide`]): what a
 /// loop (the simulated system, or a real 1 kHz loop) calls.
 pub trait Controller<S: Side> {

@@ -29,7 +29,7 @@
 use nalgebra::Vector1;
 
 use crate::control::asp::{smith_feedback, DelayLine};
-use crate::control::link::{Controller, LinkEnd, MasterSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide};
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
@@ -434,13 +434,7 @@ impl Controller<MasterSide> for Master {
         Ok((torque, ForwardPacket { link_up, ..out }))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 
     /// The held packet forgotten ([`Controller::new_session`]), and the VIM's last slave
     /// packet ([`Vim::new_session`]): the restarted slave's numbering and impulse start

@@ -15,7 +15,7 @@
 
 use nalgebra::Vector1;
 
-use crate::control::link::{Controller, LinkEnd, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, SlaveSide};
 use crate::control::master::propagate_recovering;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
@@ -219,13 +219,7 @@ impl Controller<SlaveSide> for Slave {
         Ok((torque, FeedbackPacket { link_up, ..out }))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }
 
 #[cfg(test)]

@@ -32,7 +32,7 @@
 //! filter is discretised by backward Euler. Nothing allocates per tick.
 
 use crate::control::baselines::{Common, SideModel};
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
@@ -521,13 +521,7 @@ impl Controller<MasterSide> for CdobMaster {
         Ok((torque, self.link.send_forward(q, v, [t_h, q_s, v_s, d_q])))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave of A2: the slave half of the four-channel law.
@@ -597,13 +591,7 @@ impl Controller<SlaveSide> for CdobSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }
 
 const _: () = assert!(AUX == 4, "the aux layout above assumes four slots");

@@ -42,7 +42,7 @@
 //! weight norm (after it). Nothing allocates per tick.
 
 use crate::control::baselines::{Common, SideModel};
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
@@ -581,13 +581,7 @@ impl Controller<MasterSide> for RbfnnMaster {
         Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave side of A3: the law tracking the master position as received.
@@ -674,11 +668,5 @@ impl Controller<SlaveSide> for RbfnnSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }

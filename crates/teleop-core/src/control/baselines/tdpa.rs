@@ -45,7 +45,7 @@ use crate::control::baselines::Common;
 use crate::control::filters::{
     drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
 };
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
@@ -233,13 +233,7 @@ impl Controller<MasterSide> for TdpaMaster {
         Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave side.
@@ -330,11 +324,5 @@ impl Controller<SlaveSide> for TdpaSlave {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }

@@ -31,7 +31,7 @@ use crate::control::baselines::{Common, SideModel};
 use crate::control::filters::{
     drift_gain_for_tick, JointObserver, ObservedJoint, ObserverSettings,
 };
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket};
 use crate::control::slave::SlaveOutputs;
@@ -427,13 +427,7 @@ impl Controller<MasterSide> for WaveMaster {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave end of the wave-variable baseline.
@@ -497,11 +491,5 @@ impl Controller<SlaveSide> for WaveSlave {
         Ok((torque, pkt))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }
