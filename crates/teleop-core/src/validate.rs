@@ -11,6 +11,21 @@ use crate::error::{Error, Result};
 /// max |a_kl|`.
 pub const SYMMETRY_RTOL: f64 = 1e-12;
 
+/// `[("a", s.a), ("b", s.b), ...]`: fields of `s` paired with their names as spelt, for a
+/// loop that checks (or exports) several fields alike without stating each name twice.
+///
+/// ```
+/// struct Gains { k_p: f64, k_v: f64 }
+/// let g = Gains { k_p: 0.5, k_v: 5.0 };
+/// assert_eq!(teleop_core::named_fields!(g, k_p, k_v), [("k_p", 0.5), ("k_v", 5.0)]);
+/// ```
+#[macro_export]
+macro_rules! named_fields {
+    ($s:expr, $($field:ident),+ $(,)?) => {
+        [$((stringify!($field), $s.$field)),+]
+    };
+}
+
 /// `"{prefix}.{name}"`, or `name` alone when the prefix is empty: the name of a field
 /// of the table at `prefix`.
 pub fn join(prefix: &str, name: &str) -> String {

@@ -269,15 +269,16 @@ fn log_to_py<'py>(
     match &s.channel {
         Some(c) => {
             let ch = PyDict::new(py);
-            for (k, v) in [
-                ("sent", c.sent),
-                ("lost", c.lost),
-                ("duplicated", c.duplicated),
-                ("delivered", c.delivered),
-                ("stale", c.stale),
-                ("outage_lost", c.outage_lost),
-                ("corrupted", c.corrupted),
-            ] {
+            for (k, v) in teleop_core::named_fields!(
+                c,
+                sent,
+                lost,
+                duplicated,
+                delivered,
+                stale,
+                outage_lost,
+                corrupted
+            ) {
                 ch.set_item(k, v)?;
             }
             d.set_item("channel", ch)?;

@@ -322,18 +322,19 @@ fn scores_to_py<'py>(py: Python<'py>, s: &Scores) -> PyResult<Bound<'py, PyDict>
     let three = |keys: [&str; 3], v: [f64; 3]| keys.into_iter().zip(v).into_py_dict(py);
     let params = ["M", "v_v", "v_c"];
     let obs = ["m", "s", "v"];
-    for (k, v) in [
-        ("pos_rmse", s.pos_rmse),
-        ("pos_rmse_free", s.pos_rmse_free),
-        ("pos_rmse_contact", s.pos_rmse_contact),
-        ("force_rmse_contact", s.force_rmse_contact),
-        ("force_rmse_contact_rel", s.force_rmse_contact_rel),
-        ("drag_free", s.drag_free),
-        ("t_h_est_rmse", s.t_h_est_rmse),
-        ("t_e_est_rmse", s.t_e_est_rmse),
-        ("tau_bias", s.tau_bias),
-        ("tau_abs_err_mean", s.tau_abs_err_mean),
-    ] {
+    for (k, v) in teleop_core::named_fields!(
+        s,
+        pos_rmse,
+        pos_rmse_free,
+        pos_rmse_contact,
+        force_rmse_contact,
+        force_rmse_contact_rel,
+        drag_free,
+        t_h_est_rmse,
+        t_e_est_rmse,
+        tau_bias,
+        tau_abs_err_mean
+    ) {
         d.set_item(k, v)?;
     }
     d.set_item(
@@ -342,17 +343,18 @@ fn scores_to_py<'py>(py: Python<'py>, s: &Scores) -> PyResult<Bound<'py, PyDict>
     )?;
     d.set_item("slave_param_rel_err", three(params, s.slave_param_rel_err)?)?;
     d.set_item("vim_param_rel_err", three(params, s.vim_param_rel_err)?)?;
-    for (k, v) in [
-        ("effort_m", s.effort_m),
-        ("effort_s", s.effort_s),
-        ("effort", s.effort),
-        ("chattering_m", s.chattering_m),
-        ("chattering_s", s.chattering_s),
-        ("chattering", s.chattering),
-        ("max_abs_q", s.max_abs_q),
-        ("excursion", s.excursion),
-        ("osc_rms", s.osc_rms),
-    ] {
+    for (k, v) in teleop_core::named_fields!(
+        s,
+        effort_m,
+        effort_s,
+        effort,
+        chattering_m,
+        chattering_s,
+        chattering,
+        max_abs_q,
+        excursion,
+        osc_rms
+    ) {
         d.set_item(k, v)?;
     }
     d.set_item("finite", s.finite)?;

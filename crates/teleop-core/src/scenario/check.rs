@@ -166,13 +166,9 @@ impl Delay {
 impl Loss {
     /// Every probability, the model in use or not.
     fn check(&self, at: &str) -> Result<()> {
-        for (name, v) in [
-            ("p", self.p),
-            ("p_good_to_bad", self.p_good_to_bad),
-            ("p_bad_to_good", self.p_bad_to_good),
-            ("loss_good", self.loss_good),
-            ("loss_bad", self.loss_bad),
-        ] {
+        for (name, v) in
+            crate::named_fields!(self, p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad)
+        {
             probability(&join(at, name), v)?;
         }
         Ok(())

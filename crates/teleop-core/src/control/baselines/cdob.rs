@@ -107,13 +107,7 @@ impl CdobSettings {
 
     /// Check the values; errors name `"{prefix}.g_d"`, `"{prefix}.j_f"` and so on.
     pub fn validate(&self, prefix: &str) -> Result<()> {
-        for (name, v) in [
-            ("g_d", self.g_d),
-            ("g_reac", self.g_reac),
-            ("g_c", self.g_c),
-            ("g_v", self.g_v),
-            ("friction_eps", self.friction_eps),
-        ] {
+        for (name, v) in crate::named_fields!(self, g_d, g_reac, g_c, g_v, friction_eps) {
             validate::positive(&format!("{prefix}.{name}"), v)?;
         }
         if let Some(j) = self.j_f {

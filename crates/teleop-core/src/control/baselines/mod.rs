@@ -104,18 +104,10 @@ impl Common {
         self.gains.validate(&format!("{prefix}.gains"))?;
         validate::positive(&format!("{prefix}.master_inertia"), self.master_inertia)?;
         validate::positive(&format!("{prefix}.slave_inertia"), self.slave_inertia)?;
-        for (name, v) in [
-            ("master_vv", self.master_vv),
-            ("master_vc", self.master_vc),
-            ("slave_vv", self.slave_vv),
-            ("slave_vc", self.slave_vc),
-        ] {
+        for (name, v) in crate::named_fields!(self, master_vv, master_vc, slave_vv, slave_vc) {
             validate::finite(&format!("{prefix}.{name}"), v)?;
         }
-        for (name, v) in [
-            ("master_torque_limit", self.master_torque_limit),
-            ("slave_torque_limit", self.slave_torque_limit),
-        ] {
+        for (name, v) in crate::named_fields!(self, master_torque_limit, slave_torque_limit) {
             validate::torque_limit(&format!("{prefix}.{name}"), v)?;
         }
         Ok(())

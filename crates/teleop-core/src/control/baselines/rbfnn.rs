@@ -135,12 +135,7 @@ impl RbfnnSettings {
     /// Check every value; errors name `"{prefix}.lambda_"` (the key in a scenario file: `lambda` is a Python keyword), `"{prefix}.centres[i][j]"`, ...
     pub fn validate(&self, prefix: &str) -> Result<()> {
         validate::positive(&format!("{prefix}.lambda_"), self.lambda)?;
-        for (name, v) in [
-            ("k_v", self.k_v),
-            ("gamma_n", self.gamma_n),
-            ("gamma", self.gamma),
-            ("kappa", self.kappa),
-        ] {
+        for (name, v) in crate::named_fields!(self, k_v, gamma_n, gamma, kappa) {
             validate::nonnegative(&format!("{prefix}.{name}"), v)?;
         }
         validate::positive(&format!("{prefix}.width"), self.width)?;
@@ -149,15 +144,16 @@ impl RbfnnSettings {
                 validate::finite(&format!("{prefix}.centres[{i}][{j}]"), c)?;
             }
         }
-        for (name, v) in [("d_d", self.d_d), ("c_d", self.c_d), ("g_d", self.g_d)] {
+        for (name, v) in crate::named_fields!(self, d_d, c_d, g_d) {
             validate::finite(&format!("{prefix}.{name}"), v)?;
         }
-        for (name, v) in [
-            ("velocity_cutoff", self.velocity_cutoff),
-            ("reference_cutoff", self.reference_cutoff),
-            ("observer_cutoff", self.observer_cutoff),
-            ("friction_eps", self.friction_eps),
-        ] {
+        for (name, v) in crate::named_fields!(
+            self,
+            velocity_cutoff,
+            reference_cutoff,
+            observer_cutoff,
+            friction_eps
+        ) {
             validate::positive(&format!("{prefix}.{name}"), v)?;
         }
         validate::nonnegative(
