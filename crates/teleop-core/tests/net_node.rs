@@ -3,9 +3,11 @@
 //! follows the master; under different keys nothing passes and both go to their safe
 //! states.
 
+mod common;
+
 use std::sync::atomic::AtomicBool;
 
-use teleop_core::control::link::{MasterSide, SlaveSide};
+use teleop_core::control::link::SlaveSide;
 use teleop_core::net::backend::SimJoint;
 use teleop_core::net::node::{loop_settings, Node, NodeLog, NodeSettings};
 use teleop_core::net::rt::monotonic;
@@ -20,13 +22,9 @@ fn column<'a>(log: &'a NodeLog, name: &str) -> &'a [f64] {
 
 /// Both sides of `s` on threads from a common epoch, under `keys` (master's, slave's).
 fn pair(s: &SystemSettings, keys: (Option<Key>, Option<Key>)) -> (NodeLog, NodeLog) {
-    let local = "127.0.0.1:0".parse().unwrap();
-    let mut node = NodeSettings::new(local, local);
+    let mut node = common::loopback();
     node.start_at = Some(monotonic() + 0.05);
-    let mut m = Node::<MasterSide, _>::new(s, &node, keys.0, SimJoint::master(s).unwrap()).unwrap();
-    let mut sl = Node::<SlaveSide, _>::new(s, &node, keys.1, SimJoint::slave(s).unwrap()).unwrap();
-    m.set_peer(sl.local_addr().unwrap()).unwrap();
-    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    let (m, sl) = common::connected_nodes(s, &node, keys);
     let ls = loop_settings(s, &node);
     let never = AtomicBool::new(false);
     std::thread::scope(|scope| {
@@ -105,12 +103,7 @@ fn nodes_in_lockstep_are_the_simulated_system_with_a_tick_more_feedback_delay() 
     use teleop_core::sim::system::simulate;
     let mut s = paper_tuned(0);
     s.duration = 5.0;
-    let local = "127.0.0.1:0".parse().unwrap();
-    let node = NodeSettings::new(local, local);
-    let mut m = Node::<MasterSide, _>::new(&s, &node, None, SimJoint::master(&s).unwrap()).unwrap();
-    let mut sl = Node::<SlaveSide, _>::new(&s, &node, None, SimJoint::slave(&s).unwrap()).unwrap();
-    m.set_peer(sl.local_addr().unwrap()).unwrap();
-    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    let (mut m, mut sl) = common::connected_nodes(&s, &common::loopback(), (None, None));
     for k in 0..m.max_ticks() {
         let now = k as f64 * s.dt;
         let a = m.tick(k, now, false);
@@ -160,13 +153,8 @@ fn a_restarted_slave_is_taken_at_once_and_tracking_resumes() {
     use teleop_core::net::rt::{Flow, LoopStats};
     let mut s = paper_tuned(0);
     s.duration = 2.5;
-    let local = "127.0.0.1:0".parse().unwrap();
-    let node = NodeSettings::new(local, local);
-    let mut m = Node::<MasterSide, _>::new(&s, &node, None, SimJoint::master(&s).unwrap()).unwrap();
-    let mut sl = Node::<SlaveSide, _>::new(&s, &node, None, SimJoint::slave(&s).unwrap()).unwrap();
+    let (mut m, sl) = common::connected_nodes(&s, &common::loopback(), (None, None));
     let slave_addr = sl.local_addr().unwrap();
-    m.set_peer(slave_addr).unwrap();
-    sl.set_peer(m.local_addr().unwrap()).unwrap();
     let (stop_at, restart_at) = (100u64, 650u64);
     let mut first = Some(sl);
     let mut first_log = None;

@@ -337,16 +337,9 @@ fn every_wire_reason_is_refused_and_counted() {
 
     let s = rx.stats();
     let expect = |r: Reject| cases.iter().filter(|(_, w)| *w == r).count() as u64;
-    for r in [
-        Reject::Size,
-        Reject::Magic,
-        Reject::Version,
-        Reject::Kind,
-        Reject::Checksum,
-        Reject::Malformed,
-        Reject::Invalid,
-        Reject::Mac,
-    ] {
+    // The reasons of the cases: every one a datagram gives on its own (`Size` to `Mac`).
+    let mac = Reject::ALL.iter().position(|r| *r == Reject::Mac).unwrap();
+    for r in Reject::ALL[..=mac].iter().copied() {
         assert_eq!(s.rejected.get(r), expect(r), "{r}");
         assert!(s.rejected.get(r) > 0, "{r}");
     }

@@ -7,6 +7,8 @@
 //! (`net::auth::seal/open`, `net::link::Receiver`, `Link::send/poll` on 127.0.0.1). Each is
 //! warmed up, the counter read, 10⁴ ticks run, and the counter must not have moved.
 
+mod common;
+
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -440,24 +442,14 @@ fn per_tick_calls_do_not_allocate() {
 
 #[test]
 fn net_nodes_and_the_real_time_loop_do_not_allocate_per_tick() {
-    use teleop_core::control::link::{MasterSide, SlaveSide};
-    use teleop_core::net::backend::SimJoint;
-    use teleop_core::net::node::{Node, NodeSettings};
     use teleop_core::net::rt::{Flow, LoopSettings, RtLoop};
     // A master and a slave over a keyed link on 127.0.0.1, emulation on, stepped in this
     // thread as fast as they go (the loop's sleeping is apart, below).
     let mut s = paper_tuned(0);
     s.duration = 10.2;
-    let local = "127.0.0.1:0".parse().unwrap();
-    let node = NodeSettings::new(local, local);
     let key = teleop_core::net::Key::new(&[3u8; 32]).unwrap();
-    let mut m =
-        Node::<MasterSide, _>::new(&s, &node, Some(key.clone()), SimJoint::master(&s).unwrap())
-            .unwrap();
-    let mut sl =
-        Node::<SlaveSide, _>::new(&s, &node, Some(key), SimJoint::slave(&s).unwrap()).unwrap();
-    m.set_peer(sl.local_addr().unwrap()).unwrap();
-    sl.set_peer(m.local_addr().unwrap()).unwrap();
+    let (mut m, mut sl) =
+        common::connected_nodes(&s, &common::loopback(), (Some(key.clone()), Some(key)));
     let n = allocations_of(100, |k| {
         let now = k as f64 * 1e-3;
         assert_eq!(m.tick(k, now, false), Flow::Continue);

@@ -154,27 +154,25 @@ mod tests {
 
     #[test]
     fn what_is_refused_names_its_path() {
-        assert_eq!(field("[wall]\nk_ee = 1.0\n"), "wall.k_ee");
-        assert_eq!(field("nme = 1\n"), "nme");
-        assert_eq!(field("[wall]\nk_e = true\n"), "wall.k_e");
-        assert_eq!(field("[gains]\nk_p = \"stiff\"\n"), "gains.k_p");
-        assert_eq!(
-            field("[operator.intent]\nkind = \"square\"\n"),
-            "operator.intent.kind"
-        );
-        assert_eq!(field("[ieaob_s]\nq = [1, 2, 3]\n"), "ieaob_s.q");
-        assert_eq!(
-            field("[ieaob_s]\nq = [1, 2, 3, 4, 5, true]\n"),
-            "ieaob_s.q[5]"
-        );
-        assert_eq!(field("seed = -1\n"), "seed");
-        assert_eq!(field("[vim]\nsubsteps = 1.5\n"), "vim.substeps");
-        assert_eq!(field("wall = 3\n"), "wall");
-        assert_eq!(
-            field("[ieaob_s]\nlearn_gate = true\n"),
-            "ieaob_s.learn_gate"
-        );
-        assert_eq!(field("a = [[["), "scenario");
+        for (text, path) in [
+            ("[wall]\nk_ee = 1.0\n", "wall.k_ee"),
+            ("nme = 1\n", "nme"),
+            ("[wall]\nk_e = true\n", "wall.k_e"),
+            ("[gains]\nk_p = \"stiff\"\n", "gains.k_p"),
+            (
+                "[operator.intent]\nkind = \"square\"\n",
+                "operator.intent.kind",
+            ),
+            ("[ieaob_s]\nq = [1, 2, 3]\n", "ieaob_s.q"),
+            ("[ieaob_s]\nq = [1, 2, 3, 4, 5, true]\n", "ieaob_s.q[5]"),
+            ("seed = -1\n", "seed"),
+            ("[vim]\nsubsteps = 1.5\n", "vim.substeps"),
+            ("wall = 3\n", "wall"),
+            ("[ieaob_s]\nlearn_gate = true\n", "ieaob_s.learn_gate"),
+            ("a = [[[", "scenario"),
+        ] {
+            assert_eq!(field(text), path, "{text:?}");
+        }
         match Scenario::from_toml("[wall]\nk_e = true\n") {
             Err(Error::Config { value, reason, .. }) => {
                 assert_eq!(value, "true");

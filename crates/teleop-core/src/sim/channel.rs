@@ -1201,15 +1201,20 @@ mod tests {
 
     #[test]
     fn random_walk_stays_in_range_and_diffuses_as_defined() {
+        let walk = |initial, sigma, low, high| {
+            channel(
+                &settings(DelayProcess::RandomWalk {
+                    initial,
+                    sigma,
+                    low,
+                    high,
+                }),
+                4,
+            )
+        };
         // Wide bounds: reflection is rare, increments are N(0, σ²dt).
         let sigma = 0.01;
-        let s = settings(DelayProcess::RandomWalk {
-            initial: 0.5,
-            sigma,
-            low: 0.0,
-            high: 1.0,
-        });
-        let mut ch = channel(&s, 4);
+        let mut ch = walk(0.5, sigma, 0.0, 1.0);
         let n = 20_000u64;
         let mut prev = 0.5;
         let (mut s1, mut s2) = (0.0, 0.0);
@@ -1231,13 +1236,7 @@ mod tests {
         );
 
         // Strong diffusion in a narrow band: always reflected back inside.
-        let s = settings(DelayProcess::RandomWalk {
-            initial: 0.05,
-            sigma: 5.0,
-            low: 0.04,
-            high: 0.2,
-        });
-        let mut ch = channel(&s, 4);
+        let mut ch = walk(0.05, 5.0, 0.04, 0.2);
         let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
         for tick in 0..20_000u64 {
             ch.send(tick, pkt(tick));
@@ -1250,13 +1249,7 @@ mod tests {
         assert!(lo < 0.045 && hi > 0.195);
 
         // A degenerate band is a constant.
-        let s = settings(DelayProcess::RandomWalk {
-            initial: 0.03,
-            sigma: 1.0,
-            low: 0.03,
-            high: 0.03,
-        });
-        let mut ch = channel(&s, 4);
+        let mut ch = walk(0.03, 1.0, 0.03, 0.03);
         ch.send(0, pkt(0));
         assert_eq!(ch.last_true_delay(), 0.03);
     }
