@@ -13,7 +13,7 @@
 //! the simulated system, so that two processes on a real clock reproduce the simulated
 //! experiment. Another backend (a real device's SDK) implements the four methods.
 
-use crate::sim::device::Device;
+use crate::sim::device::{Device, DeviceSettings};
 use crate::sim::rng::{Rng, STREAM_MASTER_ENCODER, STREAM_SLAVE_ENCODER};
 use crate::sim::system::SystemSettings;
 use crate::sim::world::{Operator, Wall};
@@ -82,28 +82,41 @@ impl SimJoint {
     /// encoder stream of `s.seed`, as in the simulated system).
     pub fn master(s: &SystemSettings) -> Result<Self> {
         s.operator.validate("operator")?;
-        Ok(Self {
-            device: Device::new(
-                s.master_device,
-                Rng::new(s.seed, STREAM_MASTER_ENCODER),
-                "master_device",
-            )?,
-            around: Surroundings::Hand(s.operator.clone()),
-            dt: s.dt,
-            released: false,
-        })
+        let around = Surroundings::Hand(s.operator.clone());
+        Self::new(
+            s,
+            s.master_device,
+            STREAM_MASTER_ENCODER,
+            "master_device",
+            around,
+        )
     }
 
     /// The slave's joint of `s` against its wall.
     pub fn slave(s: &SystemSettings) -> Result<Self> {
         s.wall.validate("wall")?;
+        let around = Surroundings::Wall(s.wall);
+        Self::new(
+            s,
+            s.slave_device,
+            STREAM_SLAVE_ENCODER,
+            "slave_device",
+            around,
+        )
+    }
+
+    /// The joint `device` of `s` (its errors named under `field`), its encoder noise from
+    /// the stream `stream` of `s.seed`, in `around`.
+    fn new(
+        s: &SystemSettings,
+        device: DeviceSettings,
+        stream: u64,
+        field: &str,
+        around: Surroundings,
+    ) -> Result<Self> {
         Ok(Self {
-            device: Device::new(
-                s.slave_device,
-                Rng::new(s.seed, STREAM_SLAVE_ENCODER),
-                "slave_device",
-            )?,
-            around: Surroundings::Wall(s.wall),
+            device: Device::new(device, Rng::new(s.seed, stream), field)?,
+            around,
             dt: s.dt,
             released: false,
         })
