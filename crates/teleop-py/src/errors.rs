@@ -118,6 +118,16 @@ pub fn caught<T>(work: impl FnOnce() -> teleop_core::Result<T>) -> teleop_core::
     })
 }
 
+/// The `InputError` for argument `field` given what was got instead of `expected`:
+/// `"{expected}, got {got}"` (`got` as [`what`] says it, or `"shape (2, 3)"`).
+fn expected_got<'a>(
+    py: Python<'a>,
+    field: &'a str,
+    expected: String,
+) -> impl Fn(String) -> PyErr + 'a {
+    move |got| input_err(py, field, format!("{expected}, got {got}"))
+}
+
 /// An `InputError` for argument `field`.
 pub fn input_err(py: Python<'_>, field: &str, reason: impl Into<String>) -> PyErr {
     core_err(py, Error::input(field, reason))
@@ -304,14 +314,12 @@ pub fn read_covariance(
     definite: bool,
 ) -> PyResult<nalgebra::DMatrix<f64>> {
     let py = obj.py();
-    let shape_err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected numbers of shape ({n},) or ({n}, {n}), got {got}"),
-        )
-    };
-    let arr = numeric_array(obj)?.map_err(shape_err)?;
+    let shape_err = expected_got(
+        py,
+        field,
+        format!("expected numbers of shape ({n},) or ({n}, {n})"),
+    );
+    let arr = numeric_array(obj)?.map_err(&shape_err)?;
     let view = arr.as_array();
     match *arr.shape() {
         [len] if len == n => {
@@ -336,14 +344,8 @@ pub fn read_covariance(
 pub fn read_series(obj: &Bound<'_, PyAny>, field: &str, column: bool) -> PyResult<Vec<f64>> {
     let py = obj.py();
     let shapes = if column { "(T,) or (T, 1)" } else { "(T,)" };
-    let err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected numbers of shape {shapes}, got {got}"),
-        )
-    };
-    let arr = numeric_array(obj)?.map_err(err)?;
+    let err = expected_got(py, field, format!("expected numbers of shape {shapes}"));
+    let arr = numeric_array(obj)?.map_err(&err)?;
     match *arr.shape() {
         [_] => Ok(arr.as_array().iter().copied().collect()),
         [_, 1] if column => Ok(arr.as_array().iter().copied().collect()),
@@ -508,14 +510,12 @@ pub fn read_scalar(
     if not_a_number(obj, false)?.is_none() {
         return read_arg(obj, field);
     }
-    let err = |got: String| {
-        input_err(
-            py,
-            field,
-            format!("expected {REAL} or an array of shape {shapes_text}, got {got}"),
-        )
-    };
-    let arr = numeric_array(obj)?.map_err(err)?;
+    let err = expected_got(
+        py,
+        field,
+        format!("expected {REAL} or an array of shape {shapes_text}"),
+    );
+    let arr = numeric_array(obj)?.map_err(&err)?;
     if !shapes.contains(&arr.shape()) {
         return Err(err(format!("shape {}", shape_text(arr.shape()))));
     }
