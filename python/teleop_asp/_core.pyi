@@ -2,7 +2,7 @@
 
 import os
 from collections.abc import Mapping, Sequence
-from typing import Any, Protocol, final
+from typing import Any, Generic, Protocol, TypeVar, final
 
 import numpy as np
 import numpy.typing as npt
@@ -151,19 +151,10 @@ def simulate(
 ) -> _RunTuple:
     """Run one scenario (Scenario.to_dict()) in the core: (arrays, counters, fault, events)."""
 
-@final
-class ForwardPacket:
-    """A master -> slave packet."""
+class _Packet:
+    """What ForwardPacket and FeedbackPacket share (a stub-only base: at runtime each is
+    its own class): the sender's tick, send time, position and velocity, aux and link_up."""
 
-    def __new__(
-        cls,
-        seq: int,
-        sent: float,
-        q: float,
-        qd: float,
-        aux: Sequence[float] | None = None,
-        link_up: bool = True,
-    ) -> ForwardPacket: ...
     @property
     def link_up(self) -> bool: ...
     @property
@@ -179,7 +170,21 @@ class ForwardPacket:
     def qd(self) -> float: ...
 
 @final
-class FeedbackPacket:
+class ForwardPacket(_Packet):
+    """A master -> slave packet."""
+
+    def __new__(
+        cls,
+        seq: int,
+        sent: float,
+        q: float,
+        qd: float,
+        aux: Sequence[float] | None = None,
+        link_up: bool = True,
+    ) -> ForwardPacket: ...
+
+@final
+class FeedbackPacket(_Packet):
     """A slave -> master packet, with the echo of the freshest master packet held."""
 
     def __new__(
@@ -198,19 +203,6 @@ class FeedbackPacket:
         link_up: bool = True,
     ) -> FeedbackPacket: ...
     @property
-    def link_up(self) -> bool: ...
-    @property
-    def aux(self) -> tuple[float, float, float, float]: ...
-    def __eq__(self, value: object, /) -> bool: ...
-    @property
-    def seq(self) -> int: ...
-    @property
-    def sent(self) -> float: ...
-    @property
-    def q(self) -> float: ...
-    @property
-    def qd(self) -> float: ...
-    @property
     def t_e(self) -> float: ...
     @property
     def torque(self) -> float: ...
@@ -223,41 +215,35 @@ class FeedbackPacket:
     @property
     def echo_q(self) -> float | None: ...
 
+_Rx = TypeVar("_Rx")
+_Tx = TypeVar("_Tx")
+
+class _Controller(Generic[_Rx, _Tx]):
+    """What Master and Slave share (a stub-only base: at runtime each is its own class):
+    one side's controller, receiving ``_Rx`` packets and sending ``_Tx`` ones."""
+
+    def step(self, y: float, packet: _Rx | None = None) -> tuple[float, _Tx]: ...
+    def outputs(self) -> dict[str, float]: ...
+    def hold(self, y: float) -> float: ...
+    @property
+    def stopped(self) -> str | None: ...
+    def counters(self) -> dict[str, int]: ...
+    @property
+    def x(self) -> npt.NDArray[np.float64] | None: ...
+    @property
+    def tick(self) -> int: ...
+
 @final
-class Master:
+class Master(_Controller[FeedbackPacket, ForwardPacket]):
     """The master controller of a scenario: (24a) with the Smith predictor and SMC."""
 
     def __new__(cls, scenario: Mapping[str, Any] | _HasToDict | str) -> Master: ...
-    def step(
-        self, y: float, packet: FeedbackPacket | None = None
-    ) -> tuple[float, ForwardPacket]: ...
-    def outputs(self) -> dict[str, float]: ...
-    def hold(self, y: float) -> float: ...
-    @property
-    def stopped(self) -> str | None: ...
-    def counters(self) -> dict[str, int]: ...
-    @property
-    def x(self) -> npt.NDArray[np.float64] | None: ...
-    @property
-    def tick(self) -> int: ...
 
 @final
-class Slave:
+class Slave(_Controller[ForwardPacket, FeedbackPacket]):
     """The slave controller of a scenario: IEAOB_s and the PD law (24b)."""
 
     def __new__(cls, scenario: Mapping[str, Any] | _HasToDict | str) -> Slave: ...
-    def step(
-        self, y: float, packet: ForwardPacket | None = None
-    ) -> tuple[float, FeedbackPacket]: ...
-    def outputs(self) -> dict[str, float]: ...
-    def hold(self, y: float) -> float: ...
-    @property
-    def stopped(self) -> str | None: ...
-    def counters(self) -> dict[str, int]: ...
-    @property
-    def x(self) -> npt.NDArray[np.float64] | None: ...
-    @property
-    def tick(self) -> int: ...
 
 def simulate_many(
     configs: Sequence[Mapping[str, Any] | _HasToDict | str],
