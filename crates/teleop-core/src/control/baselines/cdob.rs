@@ -32,7 +32,7 @@
 //! filter is discretised by backward Euler. Nothing allocates per tick.
 
 use crate::control::baselines::{Common, SideModel};
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX, PACKET_MAX};
 use crate::control::slave::SlaveOutputs;
@@ -107,13 +107,7 @@ impl CdobSettings {
 
     /// Check the values; errors name `"{prefix}.g_d"`, `"{prefix}.j_f"` and so on.
     pub fn validate(&self, prefix: &str) -> Result<()> {
-        for (name, v) in [
-            ("g_d", self.g_d),
-            ("g_reac", self.g_reac),
-            ("g_c", self.g_c),
-            ("g_v", self.g_v),
-            ("friction_eps", self.friction_eps),
-        ] {
+        for (name, v) in crate::named_fields!(self, g_d, g_reac, g_c, g_v, friction_eps) {
             validate::positive(&format!("{prefix}.{name}"), v)?;
         }
         if let Some(j) = self.j_f {
@@ -521,13 +515,7 @@ impl Controller<MasterSide> for CdobMaster {
         Ok((torque, self.link.send_forward(q, v, [t_h, q_s, v_s, d_q])))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave of A2: the slave half of the four-channel law.
@@ -597,13 +585,7 @@ impl Controller<SlaveSide> for CdobSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }
 
 const _: () = assert!(AUX == 4, "the aux layout above assumes four slots");

@@ -42,7 +42,7 @@
 //! weight norm (after it). Nothing allocates per tick.
 
 use crate::control::baselines::{Common, SideModel};
-use crate::control::link::{Controller, LinkEnd, MasterSide, SlaveSide};
+use crate::control::link::{link_in_field, Controller, LinkEnd, MasterSide, SlaveSide};
 use crate::control::master::MasterOutputs;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, Receipt};
 use crate::control::slave::SlaveOutputs;
@@ -135,12 +135,7 @@ impl RbfnnSettings {
     /// Check every value; errors name `"{prefix}.lambda_"` (the key in a scenario file: `lambda` is a Python keyword), `"{prefix}.centres[i][j]"`, ...
     pub fn validate(&self, prefix: &str) -> Result<()> {
         validate::positive(&format!("{prefix}.lambda_"), self.lambda)?;
-        for (name, v) in [
-            ("k_v", self.k_v),
-            ("gamma_n", self.gamma_n),
-            ("gamma", self.gamma),
-            ("kappa", self.kappa),
-        ] {
+        for (name, v) in crate::named_fields!(self, k_v, gamma_n, gamma, kappa) {
             validate::nonnegative(&format!("{prefix}.{name}"), v)?;
         }
         validate::positive(&format!("{prefix}.width"), self.width)?;
@@ -149,15 +144,16 @@ impl RbfnnSettings {
                 validate::finite(&format!("{prefix}.centres[{i}][{j}]"), c)?;
             }
         }
-        for (name, v) in [("d_d", self.d_d), ("c_d", self.c_d), ("g_d", self.g_d)] {
+        for (name, v) in crate::named_fields!(self, d_d, c_d, g_d) {
             validate::finite(&format!("{prefix}.{name}"), v)?;
         }
-        for (name, v) in [
-            ("velocity_cutoff", self.velocity_cutoff),
-            ("reference_cutoff", self.reference_cutoff),
-            ("observer_cutoff", self.observer_cutoff),
-            ("friction_eps", self.friction_eps),
-        ] {
+        for (name, v) in crate::named_fields!(
+            self,
+            velocity_cutoff,
+            reference_cutoff,
+            observer_cutoff,
+            friction_eps
+        ) {
             validate::positive(&format!("{prefix}.{name}"), v)?;
         }
         validate::nonnegative(
@@ -581,13 +577,7 @@ impl Controller<MasterSide> for RbfnnMaster {
         Ok((torque, self.link.send_forward(q, qd, aux)))
     }
 
-    fn link(&self) -> &LinkEnd<MasterSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<MasterSide> {
-        &mut self.link
-    }
+    link_in_field!(MasterSide);
 }
 
 /// The slave side of A3: the law tracking the master position as received.
@@ -674,11 +664,5 @@ impl Controller<SlaveSide> for RbfnnSlave {
         Ok((torque, out))
     }
 
-    fn link(&self) -> &LinkEnd<SlaveSide> {
-        &self.link
-    }
-
-    fn link_mut(&mut self) -> &mut LinkEnd<SlaveSide> {
-        &mut self.link
-    }
+    link_in_field!(SlaveSide);
 }
