@@ -60,11 +60,10 @@ def runs(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Run]
     list of Run
         In the order of ``scenarios``.
     """
-    for s in scenarios:
-        _scenario(s, "scenarios").validate()
-    out = simulate_many([s.to_dict() for s in scenarios], _threads(threads))
+    configs = [_scenario(s, "scenarios")._validated_dict() for s in scenarios]
+    out = simulate_many(configs, _threads(threads))
     return [
-        Run(s, arrays, counters, fault=fault, events=events)
+        Run._simulated(s, arrays, counters, fault=fault, events=events)
         for s, (arrays, counters, fault, events) in zip(scenarios, out, strict=True)
     ]
 
@@ -259,8 +258,7 @@ def _monte_carlo(
     # Validated once: the runs differ only in their seed, so each run's settings are the
     # scenario's with that seed (what `replace(seed=s).to_dict()` gives, without the 2 ms
     # a run of copying and validating the whole scenario again).
-    scenario.validate()
-    base = scenario.to_dict()
+    base = scenario._validated_dict()
     checked = [_seed(s) for s in seeds]
     out: list[dict[str, Any]] = []
     for start in range(0, len(checked), size):
@@ -295,9 +293,8 @@ def score_runs(
         In the order of ``scenarios``, each with ``counters`` and ``fault``.
     """
     settings = check_options(**options)
-    for s in scenarios:
-        _scenario(s, "scenarios").validate()
-    return _score_configs([s.to_dict() for s in scenarios], _threads(threads), settings)
+    configs = [_scenario(s, "scenarios")._validated_dict() for s in scenarios]
+    return _score_configs(configs, _threads(threads), settings)
 
 
 def _score_configs(

@@ -154,6 +154,32 @@ class Run:
                 f"scenario must be a Scenario, not {type(scenario).__name__}", field="scenario"
             )
         scenario.validate()
+        self._init(scenario, arrays, counters, fault, events)
+
+    @classmethod
+    def _simulated(
+        cls,
+        scenario: Scenario,
+        arrays: Mapping[str, npt.ArrayLike],
+        counters: Mapping[str, float] | None = None,
+        *,
+        fault: str | None = None,
+        events: Iterable[tuple[int, str, str]] = (),
+    ) -> Run:
+        """The run the core has just simulated from ``scenario``, which it was validated
+        for: every check of :class:`Run` but validating the scenario again (2–3 ms)."""
+        run = cls.__new__(cls)
+        run._init(scenario, arrays, counters, fault, events)
+        return run
+
+    def _init(
+        self,
+        scenario: Scenario,
+        arrays: Mapping[str, npt.ArrayLike],
+        counters: Mapping[str, float] | None,
+        fault: str | None,
+        events: Iterable[tuple[int, str, str]],
+    ) -> None:
         out: dict[str, FloatArray] = {}
         n: int | None = None
         first = ""
@@ -625,7 +651,6 @@ class Teleop:
         """
         from . import _core
 
-        self._scenario.validate()
         simulate = getattr(_core, "simulate", None)
         if simulate is None:
             raise TeleopError(
@@ -634,11 +659,11 @@ class Teleop:
             )
         scenario = copy.deepcopy(self._scenario)
         # (arrays, counters, fault message or None, events)
-        result = simulate(scenario.to_dict())
+        result = simulate(scenario._validated_dict())
         arrays, counters = result[0], result[1]
         fault = result[2] if len(result) > 2 else None
         events = result[3] if len(result) > 3 else ()
-        return Run(scenario, arrays, counters, fault=fault, events=events)
+        return Run._simulated(scenario, arrays, counters, fault=fault, events=events)
 
     def __repr__(self) -> str:
         s = self._scenario

@@ -1021,10 +1021,17 @@ class Scenario:
             Naming the first invalid setting by its dotted path (``.field``, e.g.
             ``"forward.delay.low"`` or ``"ieaob_s.q[5]"``) and its value (``.value``).
         """
+        self._validated_dict()
+
+    def _validated_dict(self) -> dict[str, Any]:
+        """:meth:`validate`, returning :meth:`to_dict` (one pass over the fields for both)."""
         from . import _core
 
-        _coerce(Scenario, self, "", instances=True)  # the parts as instances of their types
-        _core.validate_scenario(self.to_dict())
+        # The parts as instances of their types, every leaf of its type, as a dict.
+        out = _coerce(Scenario, self, "", plain=True, instances=True)
+        assert isinstance(out, dict)
+        _core.validate_scenario(out)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         """The scenario as a nested dict of builtins, keyed by the field names.
