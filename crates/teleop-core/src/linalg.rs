@@ -88,6 +88,19 @@ pub fn norm1<const S: usize>(m: &SMatrix<f64, S, S>) -> f64 {
     nrm
 }
 
+/// The scaling step of [`expm_taylor`] and [`expm_taylor_affine`]: the number `s` of
+/// halvings (at most 64) that bring `‖m‖₁/2^s` to `TAYLOR_THETA` or below, and `m / 2^s`.
+#[inline(always)]
+fn taylor_scaling<const S: usize>(m: &SMatrix<f64, S, S>) -> (i32, SMatrix<f64, S, S>) {
+    let mut nrm = norm1(m);
+    let mut s = 0_i32;
+    while nrm > TAYLOR_THETA && s < 64 {
+        nrm *= 0.5;
+        s += 1;
+    }
+    (s, m * 0.5_f64.powi(s))
+}
+
 /// Matrix exponential by a degree-[`TAYLOR_DEGREE`] Taylor series with scaling and
 /// squaring: `m` is halved `s` times until `‖m‖₁/2^s ≤ TAYLOR_THETA` (truncation error
 /// below `0.25¹³/13! ≈ 2·10⁻¹⁸` relative), the series is evaluated in Horner form and the
@@ -97,13 +110,7 @@ pub fn norm1<const S: usize>(m: &SMatrix<f64, S, S>) -> f64 {
 /// `[[A₁, B₁], [0, 0]]·dt/τ` has a 1-norm well below 1), where it costs `TAYLOR_DEGREE`
 /// products; [`crate::estimation::pade::expm`] is the general-purpose routine.
 pub fn expm_taylor<const S: usize>(m: &SMatrix<f64, S, S>) -> SMatrix<f64, S, S> {
-    let mut nrm = norm1(m);
-    let mut s = 0_i32;
-    while nrm > TAYLOR_THETA && s < 64 {
-        nrm *= 0.5;
-        s += 1;
-    }
-    let ms = m * 0.5_f64.powi(s);
+    let (s, ms) = taylor_scaling(m);
     let eye = SMatrix::<f64, S, S>::identity();
     let mut e = eye;
     for k in (1..=TAYLOR_DEGREE).rev() {
@@ -126,13 +133,7 @@ pub fn expm_taylor_affine<const S: usize>(m: &SMatrix<f64, S, S>) -> SMatrix<f64
     for j in 0..S {
         m[(n, j)] = 0.0;
     }
-    let mut nrm = norm1(&m);
-    let mut s = 0_i32;
-    while nrm > TAYLOR_THETA && s < 64 {
-        nrm *= 0.5;
-        s += 1;
-    }
-    let ms = m * 0.5_f64.powi(s);
+    let (s, ms) = taylor_scaling(&m);
     let eye = SMatrix::<f64, S, S>::identity();
     let mut e = eye;
     let mut prod = eye;
