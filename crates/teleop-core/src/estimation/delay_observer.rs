@@ -840,30 +840,24 @@ mod tests {
     #[test]
     fn invalid_settings_name_the_field() {
         let field = |s: &DelayObserverSettings| field_of(AnyDelayObserver::new(s));
-        let mut s = DelayObserverSettings::new(11);
-        assert_eq!(field(&s), "order");
-        s = DelayObserverSettings::new(2);
-        s.dt = 0.0;
-        assert_eq!(field(&s), "dt");
-        s = DelayObserverSettings::new(2);
-        s.tau_min = 0.6;
-        assert_eq!(field(&s), "tau_min");
-        s = DelayObserverSettings::new(2);
-        s.q[(1, 1)] = -1.0;
-        assert_eq!(field(&s), "q");
-        s = DelayObserverSettings::new(2);
-        s.p0 = DMatrix::zeros(3, 3);
-        assert_eq!(field(&s), "p0");
-        s = DelayObserverSettings::new(2);
-        s.p0 = DMatrix::identity(2, 2);
-        assert_eq!(field(&s), "p0");
-        s = DelayObserverSettings::new(2);
-        s.r = f64::NAN;
-        assert_eq!(field(&s), "r");
-        s = DelayObserverSettings::new(2);
-        s.tau0 = 1.0;
-        assert_eq!(field(&s), "tau0");
-        s = DelayObserverSettings::new(2);
+        assert_eq!(field(&DelayObserverSettings::new(11)), "order");
+        // Each change to order 2's valid settings, and the field its error names.
+        type Change = fn(&mut DelayObserverSettings);
+        let cases: [(Change, &str); 7] = [
+            (|s| s.dt = 0.0, "dt"),
+            (|s| s.tau_min = 0.6, "tau_min"),
+            (|s| s.q[(1, 1)] = -1.0, "q"),
+            (|s| s.p0 = DMatrix::zeros(3, 3), "p0"),
+            (|s| s.p0 = DMatrix::identity(2, 2), "p0"),
+            (|s| s.r = f64::NAN, "r"),
+            (|s| s.tau0 = 1.0, "tau0"),
+        ];
+        for (change, name) in cases {
+            let mut s = DelayObserverSettings::new(2);
+            change(&mut s);
+            assert_eq!(field(&s), name);
+        }
+        let mut s = DelayObserverSettings::new(2);
         s.bank_size = 2;
         assert_eq!(field(&s), "bank_size");
         s.bank_size = MAX_BANK_SIZE + 1;
