@@ -165,6 +165,26 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix1, Matrix2, Vector1, Vector2};
 
+    /// Whether `a` and `b` hold the same floats, bit for bit.
+    fn same_bits(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(u, v)| u.to_bits() == v.to_bits())
+    }
+
+    /// One scalar state `N(x, p)` updated by the measurement `1` of it (`H = 1`) with
+    /// variance `r`: the estimate and variance after, and what [`joseph_update`] returned.
+    fn scalar_update(x: f64, p: f64, r: f64) -> (f64, f64, Result<f64>) {
+        let mut x = Vector1::new(x);
+        let mut p = Matrix1::new(p);
+        let nis = joseph_update(
+            &mut x,
+            &mut p,
+            &Vector1::new(1.0),
+            &Matrix1::new(1.0),
+            &Matrix1::new(r),
+        );
+        (x[0], p[(0, 0)], nis)
+    }
+
     #[test]
     fn selector_update_is_the_general_update_bit_for_bit() {
         use nalgebra::{Matrix6, Vector6};
@@ -180,14 +200,8 @@ mod tests {
             let a = joseph_update_partial(&mut x1, &mut p1, &nu, &h, &r, &upd).unwrap();
             let b = joseph_update_selector(&mut x2, &mut p2, &nu, &r, &upd).unwrap();
             assert_eq!(a.to_bits(), b.to_bits());
-            assert!(x1
-                .iter()
-                .zip(x2.iter())
-                .all(|(u, v)| u.to_bits() == v.to_bits()));
-            assert!(p1
-                .iter()
-                .zip(p2.iter())
-                .all(|(u, v)| u.to_bits() == v.to_bits()));
+            assert!(same_bits(x1.as_slice(), x2.as_slice()));
+            assert!(same_bits(p1.as_slice(), p2.as_slice()));
         }
         // Two readings.
         let mut h2 = SMatrix::<f64, 2, 6>::zeros();
@@ -199,14 +213,8 @@ mod tests {
         let a = joseph_update_partial(&mut x1, &mut p1, &nu2, &h2, &r2, &[true; 6]).unwrap();
         let b = joseph_update_selector(&mut x2, &mut p2, &nu2, &r2, &[true; 6]).unwrap();
         assert_eq!(a.to_bits(), b.to_bits());
-        assert!(x1
-            .iter()
-            .zip(x2.iter())
-            .all(|(u, v)| u.to_bits() == v.to_bits()));
-        assert!(p1
-            .iter()
-            .zip(p2.iter())
-            .all(|(u, v)| u.to_bits() == v.to_bits()));
+        assert!(same_bits(x1.as_slice(), x2.as_slice()));
+        assert!(same_bits(p1.as_slice(), p2.as_slice()));
     }
 
     #[test]
@@ -232,18 +240,10 @@ mod tests {
     #[test]
     fn scalar_update_matches_textbook() {
         // Prior N(0, 4), measurement 1 with variance 1: posterior mean 0.8, variance 0.8.
-        let mut x = Vector1::new(0.0);
-        let mut p = Matrix1::new(4.0);
-        let nis = joseph_update(
-            &mut x,
-            &mut p,
-            &Vector1::new(1.0),
-            &Matrix1::new(1.0),
-            &Matrix1::new(1.0),
-        )
-        .unwrap();
-        assert!((x[0] - 0.8).abs() < 1e-15);
-        assert!((p[(0, 0)] - 0.8).abs() < 1e-15);
+        let (x, p, nis) = scalar_update(0.0, 4.0, 1.0);
+        let nis = nis.unwrap();
+        assert!((x - 0.8).abs() < 1e-15);
+        assert!((p - 0.8).abs() < 1e-15);
         assert!((nis - 0.2).abs() < 1e-15);
     }
 
@@ -261,17 +261,9 @@ mod tests {
 
     #[test]
     fn indefinite_innovation_covariance_is_an_error_and_leaves_state() {
-        let mut x = Vector1::new(2.0);
-        let mut p = Matrix1::new(1.0);
-        let e = joseph_update(
-            &mut x,
-            &mut p,
-            &Vector1::new(1.0),
-            &Matrix1::new(1.0),
-            &Matrix1::new(-5.0),
-        );
+        let (x, p, e) = scalar_update(2.0, 1.0, -5.0);
         assert!(matches!(e, Err(Error::Numerical { .. })));
-        assert_eq!(x[0], 2.0);
-        assert_eq!(p[(0, 0)], 1.0);
+        assert_eq!(x, 2.0);
+        assert_eq!(p, 1.0);
     }
 }
