@@ -26,7 +26,7 @@ use teleop_core::estimation::delay_observer::{AnyDelayObserver, DelayObserverSet
 use teleop_core::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use teleop_core::model::PhantomJoint1;
 use teleop_core::sim::scenarios::{direct, paper, paper_tuned};
-use teleop_core::sim::system::System as Teleop;
+use teleop_core::sim::system::{System as Teleop, SystemSettings};
 
 const TICKS: u64 = 10_000;
 
@@ -161,11 +161,20 @@ fn slave_tick_does_not_allocate() {
     assert_eq!(n, 0);
 }
 
+/// The systems whose ticks are counted: the tuned A1 and the direct baseline, each long
+/// enough (60 s) for the warm-up and the counted ticks.
+fn long_systems() -> impl Iterator<Item = SystemSettings> {
+    [paper_tuned(0), direct(paper_tuned(0))]
+        .into_iter()
+        .map(|mut s| {
+            s.duration = 60.0;
+            s
+        })
+}
+
 #[test]
 fn system_tick_does_not_allocate() {
-    for settings in [paper_tuned(0), direct(paper_tuned(0))] {
-        let mut s = settings;
-        s.duration = 60.0;
+    for s in long_systems() {
         let mut sys = Teleop::new(&s).unwrap();
         let n = allocations_of(1000, |_| {
             sys.tick().unwrap();
@@ -177,9 +186,7 @@ fn system_tick_does_not_allocate() {
 #[test]
 fn system_tick_with_its_scorer_does_not_allocate() {
     use teleop_core::sim::score::{ScoreSettings, Scorer};
-    for settings in [paper_tuned(0), direct(paper_tuned(0))] {
-        let mut s = settings;
-        s.duration = 60.0;
+    for s in long_systems() {
         let mut sys = Teleop::new(&s).unwrap();
         let mut scorer = Scorer::new(&s, &ScoreSettings::default(), true).unwrap();
         let n = allocations_of(1000, |_| {
