@@ -12,6 +12,8 @@ prints one JSON line, every figure the median of ``--tries`` tries (seconds for 
 - ``mc_1_s``, ``mc_2_s``, ``mc_speedup``: end to end, ``teleop_asp.monte_carlo`` (scenario
   building, the scored batch, the results as dicts) on 1 and 2 threads (target: at least
   1.8);
+- ``mc_chunk8_2_s``: the same on 2 threads in chunks of 8 runs (``chunk=8``, the default
+  before chunks of ``MC_RUNS_PER_THREAD × threads``);
 - ``per_run_ms``: ``mc_2_s`` per run, and ``projected_10000_s``: 10 000 runs at that rate
   (target: at most 120 s on the 2-core development machine);
 - ``threads_available``: the cores the process may use.
@@ -57,6 +59,9 @@ def main() -> None:
             partial(_core.score_many, configs, th, record=False), a.tries
         )
         out[f"mc_{th}_s"] = median_time(partial(monte_carlo, base, seeds, threads=th), a.tries)
+    out["mc_chunk8_2_s"] = median_time(
+        partial(monte_carlo, base, seeds, threads=2, chunk=8), a.tries
+    )
     out["sim_speedup"] = out["sim_1_s"] / out["sim_2_s"]
     out["scoring_cost"] = out["scored_2_s"] / out["sim_2_s"]
     out["mc_speedup"] = out["mc_1_s"] / out["mc_2_s"]

@@ -62,10 +62,7 @@ def runs(scenarios: Sequence[Scenario], threads: int | None = None) -> list[Run]
     """
     configs = [_scenario(s, "scenarios")._validated_dict() for s in scenarios]
     out = simulate_many(configs, _threads(threads))
-    return [
-        Run._simulated(s, arrays, counters, fault=fault, events=events)
-        for s, (arrays, counters, fault, events) in zip(scenarios, out, strict=True)
-    ]
+    return [Run._simulated(s, r) for s, r in zip(scenarios, out, strict=True)]
 
 
 T = TypeVar("T")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import json
 import re
-from collections.abc import Callable, Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -157,19 +157,14 @@ class Run:
         self._init(scenario, arrays, counters, fault, events)
 
     @classmethod
-    def _simulated(
-        cls,
-        scenario: Scenario,
-        arrays: Mapping[str, npt.ArrayLike],
-        counters: Mapping[str, float] | None = None,
-        *,
-        fault: str | None = None,
-        events: Iterable[tuple[int, str, str]] = (),
-    ) -> Run:
+    def _simulated(cls, scenario: Scenario, result: Sequence[Any]) -> Run:
         """The run the core has just simulated from ``scenario``, which it was validated
-        for: every check of :class:`Run` but validating the scenario again (2–3 ms)."""
+        for, from the core's ``(arrays, counters, fault message or None, events)``: every
+        check of :class:`Run` but validating the scenario again (2–3 ms)."""
+        fault = result[2] if len(result) > 2 else None
+        events = result[3] if len(result) > 3 else ()
         run = cls.__new__(cls)
-        run._init(scenario, arrays, counters, fault, events)
+        run._init(scenario, result[0], result[1], fault, events)
         return run
 
     def _init(
@@ -658,12 +653,7 @@ class Teleop:
                 "(pip install -e . or maturin develop)"
             )
         scenario = copy.deepcopy(self._scenario)
-        # (arrays, counters, fault message or None, events)
-        result = simulate(scenario._validated_dict())
-        arrays, counters = result[0], result[1]
-        fault = result[2] if len(result) > 2 else None
-        events = result[3] if len(result) > 3 else ()
-        return Run._simulated(scenario, arrays, counters, fault=fault, events=events)
+        return Run._simulated(scenario, simulate(scenario._validated_dict()))
 
     def __repr__(self) -> str:
         s = self._scenario
