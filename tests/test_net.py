@@ -145,6 +145,7 @@ def test_different_keys_exchange_nothing_and_both_go_safe(
     for name in ("a.key", "b.key"):
         k = tmp_path / name
         k.write_bytes(os.urandom(32))
+        k.chmod(0o600)  # a key others may read is refused
         keys.append(k)
     pair = start_pair(1.0, (keys[0], keys[1]))
     s = pair.scenario
@@ -227,6 +228,14 @@ def test_bad_addresses_and_keys_are_config_errors(tmp_path: Path) -> None:
     with pytest.raises(ConfigError) as e:
         net.run_slave(s, "127.0.0.1:0", "127.0.0.1:9", key_file=tmp_path / "none.key")
     assert e.value.field == "key_file"
+    # A key the group or others may read: refused before it is read, the fix named.
+    shared = tmp_path / "shared.key"
+    shared.write_bytes(os.urandom(32))
+    shared.chmod(0o644)
+    with pytest.raises(ConfigError) as e:
+        net.run_slave(s, "127.0.0.1:0", "127.0.0.1:9", key_file=shared)
+    assert e.value.field == "key_file"
+    assert "mode 644" in str(e.value) and "chmod 600" in str(e.value)
     # Without a key, off loopback: refused unless insecure.
     with pytest.raises(ConfigError) as e:
         net.run_master(s, "0.0.0.0:0", "127.0.0.1:9")

@@ -672,11 +672,22 @@ fn a_new_session_is_taken_only_after_t_max_of_silence() {
     }
 }
 
+/// A key file of `bytes`, its owner's alone (`chmod 600`).
 fn temp_file(name: &str, bytes: &[u8]) -> std::path::PathBuf {
     let p = std::env::temp_dir().join(format!("teleop-net-{}-{name}", std::process::id()));
     std::fs::write(&p, bytes).unwrap();
+    set_mode(&p, 0o600);
     p
 }
+
+#[cfg(unix)]
+fn set_mode(p: &std::path::Path, mode: u32) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(p, std::fs::Permissions::from_mode(mode)).unwrap();
+}
+
+#[cfg(not(unix))]
+fn set_mode(_: &std::path::Path, _: u32) {}
 
 #[test]
 fn key_files() {
@@ -705,6 +716,20 @@ fn key_files() {
     assert!(errs[0].to_string().contains("15 bytes"), "{}", errs[0]);
     let max = temp_file("max", &vec![7u8; KEY_MAX]);
     assert!(load_key(&max).is_ok());
+    // A key the group or others may read or write is refused, the mode named.
+    #[cfg(unix)]
+    for mode in [0o640, 0o604, 0o620, 0o644, 0o666] {
+        set_mode(&p, mode);
+        let e = load_key(&p).unwrap_err();
+        assert!(
+            matches!(&e, Error::Config { field, .. } if field == "key_file"),
+            "{e}"
+        );
+        assert!(e.to_string().contains(&format!("mode {mode:o}")), "{e}");
+        assert!(e.to_string().contains("chmod 600"), "{e}");
+    }
+    set_mode(&p, 0o400);
+    assert!(load_key(&p).is_ok(), "read-only for the owner is fine");
     for f in [p, p16, p15, big, max] {
         let _ = std::fs::remove_file(f);
     }

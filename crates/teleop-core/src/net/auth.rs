@@ -105,14 +105,23 @@ impl Key {
 /// part of the key: both sides must use the same file), [`KEY_MIN`] to [`KEY_MAX`] of
 /// them. An [`Error::Config`] for `"key_file"` naming the path when it cannot be read or
 /// has the wrong length; the key's bytes are never in it, and the buffer read is wiped.
-/// Keep the file readable by its owner only (`chmod 600`).
+///
+/// On Unix the file must be its owner's alone, as `ssh` requires of a private key: a key
+/// that the group or others may read (or write) is refused before a byte is read, with the
+/// mode in the message (`chmod 600` it). Whoever can read the key can command the robot.
 pub fn load_key(path: impl AsRef<Path>) -> Result<Key> {
     let path = path.as_ref();
     let shown = path.display();
     let mut buf = Vec::with_capacity(KEY_MAX + 1);
-    let read = std::fs::File::open(path)
-        .and_then(|f| f.take(KEY_MAX as u64 + 1).read_to_end(&mut buf))
-        .map_err(|e| Error::config("key_file", &shown, format!("cannot be read: {}", e.kind())));
+    let cannot = |e: std::io::Error| {
+        Error::config("key_file", &shown, format!("cannot be read: {}", e.kind()))
+    };
+    let read = std::fs::File::open(path).map_err(cannot).and_then(|f| {
+        owner_only(&f, &shown)?;
+        f.take(KEY_MAX as u64 + 1)
+            .read_to_end(&mut buf)
+            .map_err(cannot)
+    });
     let key = read.and_then(|n| {
         if n < KEY_MIN {
             Err(Error::config(
@@ -132,6 +141,35 @@ pub fn load_key(path: impl AsRef<Path>) -> Result<Key> {
     });
     wipe(&mut buf);
     key
+}
+
+/// Refuse a key file whose permissions let anyone but its owner read or write it.
+#[cfg(unix)]
+fn owner_only(f: &std::fs::File, shown: &std::path::Display<'_>) -> Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    let mode = f
+        .metadata()
+        .map_err(|e| Error::config("key_file", shown, format!("cannot be read: {}", e.kind())))?
+        .permissions()
+        .mode();
+    if mode & 0o077 != 0 {
+        return Err(Error::config(
+            "key_file",
+            shown,
+            format!(
+                "may be read or written by others (mode {:o}); a key must be its owner's \
+                 alone: chmod 600 it",
+                mode & 0o777
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Elsewhere the file's access is the OS's (no Unix mode to check).
+#[cfg(not(unix))]
+fn owner_only(_: &std::fs::File, _: &std::path::Display<'_>) -> Result<()> {
+    Ok(())
 }
 
 /// Overwrite `buf` with zeros in a way the optimiser keeps.
