@@ -177,7 +177,7 @@ def test_a_garbage_flood_is_rejected_and_counted_and_the_run_stays_stable(
         # lengths of the format with random bytes.
         for i in range(1000):
             side = ("master", "slave")[i % 2]
-            n = int(rng.choice([100, 148, int(rng.integers(1, 200))]))
+            n = int(rng.choice([108, 156, int(rng.integers(1, 200))]))
             sock.sendto(rng.bytes(n), pair.addr[side])
             sent[side] += 1
             time.sleep(1e-3)
@@ -185,8 +185,12 @@ def test_a_garbage_flood_is_rejected_and_counted_and_the_run_stays_stable(
     for side in ("master", "slave"):
         rt = _realtime(pair.dir[side])
         _check_fields(rt)
-        rejected = sum(rt["packets_rejected"].values())
+        # the handshake's (the first genuine datagrams, sent before their sender had
+        # heard this side) are refused as "session"; the garbage never gets that far
+        handshake = rt["packets_rejected"]["session"]
+        rejected = sum(rt["packets_rejected"].values()) - handshake
         assert sent[side] * 0.95 <= rejected <= sent[side], (side, rt["packets_rejected"])
+        assert handshake <= 3, rt["packets_rejected"]
         assert rt["packets_accepted"] > 100
     run = net.merge(load(pair.dir["master"] / "run.npz"), load(pair.dir["slave"] / "run.npz"), s)
     assert run.metrics()["stable"]
@@ -287,7 +291,10 @@ def test_a_restarted_slave_is_taken_at_once(tmp_path: Path) -> None:
     # after the restart, within its packets' delay (and a margin for starting a thread on
     # a loaded 2-core machine)
     assert 1.4 < events[k]["t"] < 1.4 + s.feedback.delay.high + 0.6, events
-    assert out["master"].counters["packets_rejected_total"] == 0
+    # refused: only the handshakes' datagrams, sent by each slave before it had heard
+    # the master
+    c = out["master"].counters
+    assert c["packets_rejected_total"] == c["packets_rejected_session"] <= 6, c
 
 
 def test_a_bad_path_argument_is_an_input_error_naming_it() -> None:

@@ -11,7 +11,7 @@ use teleop_core::control::link::SlaveSide;
 use teleop_core::net::backend::SimJoint;
 use teleop_core::net::node::{loop_settings, Node, NodeLog, NodeSettings};
 use teleop_core::net::rt::monotonic;
-use teleop_core::net::Key;
+use teleop_core::net::{Key, Reject};
 use teleop_core::sim::scenarios::paper_tuned;
 use teleop_core::sim::system::SystemSettings;
 
@@ -47,7 +47,11 @@ fn two_nodes_on_the_real_clock_reproduce_the_simulated_run() {
     for log in [&m, &sl] {
         let rx = &log.stats.rx;
         assert!(rx.packets_accepted > 100, "{rx:?}");
-        assert_eq!(rx.packets_rx, rx.packets_accepted);
+        // Only the handshake's: the first datagrams, sent before their sender had heard
+        // this side, are refused as `session` (about a round trip of them).
+        let handshake = rx.rejected.get(Reject::Session);
+        assert_eq!(rx.packets_rx, rx.packets_accepted + handshake, "{rx:?}");
+        assert!(handshake <= 5, "{rx:?}");
         // The run and the ramp after it.
         assert_eq!(log.stats.timing.ticks, 1600);
         assert!(log.stats.timing.period.quantile_us(0.5).unwrap() < 1500.0);

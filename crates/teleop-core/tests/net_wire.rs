@@ -18,10 +18,15 @@ use teleop_core::net::auth::{
 };
 use teleop_core::net::link::{Link, LinkSettings, MasterLink, Receiver, SlaveLink};
 use teleop_core::net::wire::{
-    self, crc32, decode_feedback, decode_forward, encode_feedback, encode_forward, AuthMode,
+    self, crc32, decode_feedback, decode_forward, encode_feedback, encode_forward, AuthMode, Ids,
     Reject, Wire, FEEDBACK_LEN, FORWARD_LEN, MAGIC, MAX_LEN, TAG_LEN, VERSION,
 };
 use teleop_core::Error;
+
+/// The header's ids of a sender of `session` that has heard no peer yet.
+fn ids(session: u64) -> Ids {
+    Ids { session, heard: 0 }
+}
 
 /// xorshift64*: a small deterministic generator for the fuzz loops.
 struct XorShift(u64);
@@ -141,7 +146,7 @@ fn forward_round_trip_is_bit_exact() {
                 };
                 for session in [0, 1, u64::MAX, 0x0123_4567_89AB_CDEF] {
                     let mut buf = [0u8; FORWARD_LEN];
-                    encode_forward(&p, session, AuthMode::None, &mut buf);
+                    encode_forward(&p, ids(session), AuthMode::None, &mut buf);
                     let d = decode_forward(&buf, true).unwrap();
                     assert_eq!(fwd_bits(&d.packet), fwd_bits(&p));
                     assert_eq!((d.session, d.auth), (session, AuthMode::None));
@@ -183,14 +188,14 @@ fn feedback_round_trip_is_bit_exact() {
                     link_up: i % 2 == 1,
                 };
                 let mut buf = [0u8; FEEDBACK_LEN];
-                encode_feedback(&p, u64::MAX - 3, AuthMode::None, &mut buf);
+                encode_feedback(&p, ids(u64::MAX - 3), AuthMode::None, &mut buf);
                 let d = decode_feedback(&buf, true).unwrap();
                 assert_eq!(fb_bits(&d.packet), fb_bits(&p));
                 assert_eq!(d.session, u64::MAX - 3);
                 // Through seal/open, keyed.
                 let k = key(9);
                 let mut b = [0u8; MAX_LEN];
-                let n = seal(&p, 42, Some(&k), &mut b);
+                let n = seal(&p, ids(42), Some(&k), &mut b);
                 let d = open::<FeedbackPacket>(&b[..n], Some(&k), true).unwrap();
                 assert_eq!(fb_bits(&d.packet), fb_bits(&p));
                 assert_eq!((d.session, d.auth), (42, AuthMode::HmacSha256));
@@ -203,27 +208,35 @@ fn feedback_round_trip_is_bit_exact() {
 fn the_layout_is_the_documented_table() {
     let p = fwd(0x1122_3344_5566_7788);
     let mut b = [0u8; FORWARD_LEN];
-    encode_forward(&p, 0xA1A2_A3A4_A5A6_A7A8, AuthMode::None, &mut b);
+    let header = Ids {
+        session: 0xA1A2_A3A4_A5A6_A7A8,
+        heard: 0xB1B2_B3B4_B5B6_B7B8,
+    };
+    encode_forward(&p, header, AuthMode::None, &mut b);
     assert_eq!(b[0..4], MAGIC);
     assert_eq!(&b[0..4], b"TASP");
     assert_eq!(
         (b[4], b[5], b[6], b[7]),
         (VERSION, 1, 1, AuthMode::None as u8)
     );
+    assert_eq!(VERSION, 2);
     assert_eq!(b[8..16], 0xA1A2_A3A4_A5A6_A7A8u64.to_le_bytes());
-    assert_eq!(b[16..24], p.seq.to_le_bytes());
-    assert_eq!(b[24..32], p.sent.to_le_bytes());
-    assert_eq!(b[32..40], p.q.to_le_bytes());
-    assert_eq!(b[40..48], p.qd.to_le_bytes());
+    assert_eq!(b[16..24], 0xB1B2_B3B4_B5B6_B7B8u64.to_le_bytes());
+    assert_eq!(b[24..32], p.seq.to_le_bytes());
+    assert_eq!(b[32..40], p.sent.to_le_bytes());
+    assert_eq!(b[40..48], p.q.to_le_bytes());
+    assert_eq!(b[48..56], p.qd.to_le_bytes());
     for (i, a) in p.aux.iter().enumerate() {
-        assert_eq!(b[48 + 8 * i..56 + 8 * i], a.to_le_bytes());
+        assert_eq!(b[56 + 8 * i..64 + 8 * i], a.to_le_bytes());
     }
-    assert_eq!(b[80..84], crc32(&b[..80]).to_le_bytes());
-    assert_eq!(b[84..100], [0u8; 16]);
+    assert_eq!(b[88..92], crc32(&b[..88]).to_le_bytes());
+    assert_eq!(b[92..108], [0u8; 16]);
+    let d = decode_forward(&b, true).unwrap();
+    assert_eq!((d.session, d.heard), (header.session, header.heard));
 
     let p = fb(1000);
     let mut b = [0u8; FEEDBACK_LEN];
-    encode_feedback(&p, 5, AuthMode::HmacSha256, &mut b);
+    encode_feedback(&p, ids(5), AuthMode::HmacSha256, &mut b);
     assert_eq!((b[5], b[6], b[7]), (2, 0b11, 1));
     let e = p.echo.unwrap();
     let fields = [
@@ -237,19 +250,19 @@ fn the_layout_is_the_documented_table() {
         e.q.to_bits(),
     ];
     for (i, f) in fields.iter().enumerate() {
-        assert_eq!(b[32 + 8 * i..40 + 8 * i], f.to_le_bytes(), "field {i}");
+        assert_eq!(b[40 + 8 * i..48 + 8 * i], f.to_le_bytes(), "field {i}");
     }
     for (i, a) in p.aux.iter().enumerate() {
-        assert_eq!(b[96 + 8 * i..104 + 8 * i], a.to_le_bytes());
+        assert_eq!(b[104 + 8 * i..112 + 8 * i], a.to_le_bytes());
     }
-    assert_eq!(b[128..132], crc32(&b[..128]).to_le_bytes());
-    // Sealed under a key, the tag is HMAC-SHA256 of bytes 0..132, truncated.
+    assert_eq!(b[136..140], crc32(&b[..136]).to_le_bytes());
+    // Sealed under a key, the tag is HMAC-SHA256 of bytes 0..140, truncated.
     let k = key(3);
     let mut s = [0u8; MAX_LEN];
-    let n = seal(&p, 5, Some(&k), &mut s);
-    assert_eq!((n, s[..132] == b[..132]), (FEEDBACK_LEN, true));
-    assert_eq!(s[132..148], k.tag(&b[..132]));
-    assert_eq!((FORWARD_LEN, FEEDBACK_LEN, TAG_LEN), (100, 148, 16));
+    let n = seal(&p, ids(5), Some(&k), &mut s);
+    assert_eq!((n, s[..140] == b[..140]), (FEEDBACK_LEN, true));
+    assert_eq!(s[140..156], k.tag(&b[..140]));
+    assert_eq!((FORWARD_LEN, FEEDBACK_LEN, TAG_LEN), (108, 156, 16));
     assert_eq!(
         (ForwardPacket::LEN, FeedbackPacket::LEN),
         (FORWARD_LEN, FEEDBACK_LEN)
@@ -269,13 +282,13 @@ fn recrc(b: &mut [u8]) {
 
 fn fwd_datagram(p: &ForwardPacket) -> [u8; FORWARD_LEN] {
     let mut b = [0u8; FORWARD_LEN];
-    encode_forward(p, 77, AuthMode::None, &mut b);
+    encode_forward(p, ids(77), AuthMode::None, &mut b);
     b
 }
 
 fn fb_datagram(p: &FeedbackPacket) -> [u8; FEEDBACK_LEN] {
     let mut b = [0u8; FEEDBACK_LEN];
-    encode_feedback(p, 77, AuthMode::None, &mut b);
+    encode_feedback(p, ids(77), AuthMode::None, &mut b);
     b
 }
 
@@ -298,15 +311,15 @@ fn every_wire_reason_is_refused_and_counted() {
         b.to_vec()
     };
     cases.push((edit(&|b| b[0] = b'X', true), Reject::Magic));
-    cases.push((edit(&|b| b[4] = 2, true), Reject::Version));
+    cases.push((edit(&|b| b[4] = 1, true), Reject::Version)); // the format before `heard`
     cases.push((edit(&|b| b[4] = 0, false), Reject::Version));
     cases.push((edit(&|b| b[5] = 2, true), Reject::Kind));
     cases.push((edit(&|b| b[5] = 0xFF, true), Reject::Kind));
     cases.push((edit(&|b| b[40] ^= 0x10, false), Reject::Checksum));
-    cases.push((edit(&|b| b[81] ^= 1, false), Reject::Checksum));
+    cases.push((edit(&|b| b[89] ^= 1, false), Reject::Checksum));
     cases.push((edit(&|b| b[6] |= 0x80, true), Reject::Malformed));
     cases.push((edit(&|b| b[7] = 7, true), Reject::Malformed));
-    cases.push((edit(&|b| b[99] = 1, false), Reject::Malformed));
+    cases.push((edit(&|b| b[107] = 1, false), Reject::Malformed));
     let mut nan = fwd(11);
     nan.q = f64::NAN;
     cases.push((fwd_datagram(&nan).to_vec(), Reject::Invalid));
@@ -321,7 +334,7 @@ fn every_wire_reason_is_refused_and_counted() {
     cases.push((fwd_datagram(&aux).to_vec(), Reject::Invalid));
     // A keyed datagram on a link without a key.
     let mut keyed = [0u8; MAX_LEN];
-    let n = seal(&fwd(15), 77, Some(&key(1)), &mut keyed);
+    let n = seal(&fwd(15), ids(77), Some(&key(1)), &mut keyed);
     cases.push((keyed[..n].to_vec(), Reject::Mac));
 
     // The first good packet is held, then every bad one is refused for its reason.
@@ -446,9 +459,9 @@ fn every_bit_flip_of_a_valid_datagram_is_refused() {
     for keyed in [false, true] {
         let kk = keyed.then_some(&k);
         let mut f = [0u8; MAX_LEN];
-        let nf = seal(&fwd(123), 9, kk, &mut f);
+        let nf = seal(&fwd(123), ids(9), kk, &mut f);
         let mut g = [0u8; MAX_LEN];
-        let ng = seal(&fb(456), 9, kk, &mut g);
+        let ng = seal(&fb(456), ids(9), kk, &mut g);
         assert!(open::<ForwardPacket>(&f[..nf], kk, true).is_ok());
         assert!(open::<FeedbackPacket>(&g[..ng], kk, true).is_ok());
         // Every single-bit flip.
@@ -497,7 +510,7 @@ fn every_bit_flip_of_a_valid_datagram_is_refused() {
 fn wrong_key_and_mode_mismatch_are_refused_as_mac() {
     let (a, b) = (key(1), key(2));
     let mut buf = [0u8; MAX_LEN];
-    let n = seal(&fwd(1), 3, Some(&a), &mut buf);
+    let n = seal(&fwd(1), ids(3), Some(&a), &mut buf);
     assert!(open::<ForwardPacket>(&buf[..n], Some(&a), true).is_ok());
     assert_eq!(
         open::<ForwardPacket>(&buf[..n], Some(&b), true),
@@ -507,7 +520,7 @@ fn wrong_key_and_mode_mismatch_are_refused_as_mac() {
         open::<ForwardPacket>(&buf[..n], None, true),
         Err(Reject::Mac)
     );
-    let n = seal(&fwd(1), 3, None, &mut buf);
+    let n = seal(&fwd(1), ids(3), None, &mut buf);
     assert_eq!(
         open::<ForwardPacket>(&buf[..n], Some(&a), true),
         Err(Reject::Mac)
@@ -529,7 +542,7 @@ fn wrong_key_and_mode_mismatch_are_refused_as_mac() {
     );
     // Keys of different lengths with a common prefix differ.
     let long = Key::new(&[1; 33]).unwrap();
-    let n = seal(&fwd(1), 3, Some(&a), &mut buf);
+    let n = seal(&fwd(1), ids(3), Some(&a), &mut buf);
     assert_eq!(
         open::<ForwardPacket>(&buf[..n], Some(&long), true),
         Err(Reject::Mac)
@@ -538,7 +551,7 @@ fn wrong_key_and_mode_mismatch_are_refused_as_mac() {
 
 fn sealed_fwd(p: &ForwardPacket, session: u64, k: &Key) -> Vec<u8> {
     let mut buf = [0u8; MAX_LEN];
-    let n = seal(p, session, Some(k), &mut buf);
+    let n = seal(p, ids(session), Some(k), &mut buf);
     buf[..n].to_vec()
 }
 
@@ -661,10 +674,10 @@ fn a_new_session_is_taken_only_after_t_max_of_silence() {
 
     // The gate alone: First, Same, New; a NaN clock never takes a new session.
     let mut g = SessionGate::new(t_max, true).unwrap();
-    assert_eq!(g.admit(1, 0, 0.0), Ok(Admitted::First));
-    assert_eq!(g.admit(1, 1, 0.1), Ok(Admitted::Same));
-    assert_eq!(g.admit(2, 0, f64::NAN), Err(Reject::Session));
-    assert_eq!(g.admit(2, 0, 0.7), Ok(Admitted::New));
+    assert_eq!(g.admit(ids(1), 0, 0.0), Ok(Admitted::First));
+    assert_eq!(g.admit(ids(1), 1, 0.1), Ok(Admitted::Same));
+    assert_eq!(g.admit(ids(2), 0, f64::NAN), Err(Reject::Session));
+    assert_eq!(g.admit(ids(2), 0, 0.7), Ok(Admitted::New));
     assert_eq!(g.last_heard(), 0.7);
     for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
         assert!(SessionGate::new(bad, true).is_err());
@@ -777,6 +790,18 @@ fn exchange(m: &mut MasterLink, s: &mut SlaveLink, from: u64, n: u64, t0: Instan
     (fresh_m, fresh_s)
 }
 
+/// The handshake alone: the slave sends until the master has heard it, so that the
+/// master's datagrams carry the slave's session (and are taken from the first).
+fn master_hears(m: &mut MasterLink, s: &mut SlaveLink) {
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while m.receiver().heard_id() != s.session() && Instant::now() < deadline {
+        s.send(&fb(0), 0.0);
+        std::thread::sleep(Duration::from_millis(1));
+        m.poll(0.0);
+    }
+    assert_eq!(m.receiver().heard_id(), s.session());
+}
+
 fn link_sent() -> teleop_core::net::link::Sent {
     teleop_core::net::link::Sent::Sent
 }
@@ -797,10 +822,14 @@ fn two_links_on_loopback_exchange_packets() {
         assert_eq!(fwd_bits(s.held().unwrap()), fwd_bits(&fwd(249)));
         for (rx, tx) in [(m.rx_stats(), s.tx_stats()), (s.rx_stats(), m.tx_stats())] {
             assert_eq!(tx.packets_tx, 250);
-            assert_eq!(rx.rejected.total(), 0, "{rx:?}");
-            assert_eq!(rx.packets_rx, rx.packets_accepted);
+            // Refused: only the handshake's, the first datagrams sent before their sender
+            // had heard this side (one, or a few when a poll comes before they arrive).
+            let handshake = rx.rejected.get(Reject::Session);
+            assert_eq!(rx.rejected.total(), handshake, "{rx:?}");
+            assert!((1..=3).contains(&handshake), "{rx:?}");
+            assert_eq!(rx.packets_rx, rx.packets_accepted + handshake);
             // Loopback loses nothing here; a datagram not read yet would show as fewer.
-            assert_eq!(rx.packets_accepted, 250, "keyed={keyed}");
+            assert_eq!(rx.packets_rx, 250, "keyed={keyed}");
         }
         assert_eq!(m.receiver().gate().current(), Some(s.session()));
         assert_eq!(s.receiver().gate().current(), Some(m.session()));
@@ -860,7 +889,17 @@ fn a_restarted_slave_resumes_after_t_max() {
     )
     .unwrap();
     assert_ne!(s2.session(), first);
+    // The new slave hears the master (its handshake: its datagrams then carry the
+    // master's session).
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while s2.receiver().heard_id() != m.session() && Instant::now() < deadline {
+        m.send(&fwd(100), 0.0);
+        std::thread::sleep(Duration::from_millis(1));
+        s2.poll(0.0);
+    }
+    assert_eq!(s2.receiver().heard_id(), m.session());
     let last = m.receiver().gate().last_heard();
+    let refused = m.rx_stats().rejected.get(Reject::Session);
     let wait = |m: &mut MasterLink, t: f64, n: u64| {
         let deadline = Instant::now() + Duration::from_secs(5);
         while m.rx_stats().packets_rx < n && Instant::now() < deadline {
@@ -871,7 +910,7 @@ fn a_restarted_slave_resumes_after_t_max() {
     let rx0 = m.rx_stats().packets_rx;
     s2.send(&fb(0), 0.0);
     wait(&mut m, last + 0.2, rx0 + 1);
-    assert_eq!(m.rx_stats().rejected.get(Reject::Session), 1);
+    assert_eq!(m.rx_stats().rejected.get(Reject::Session), refused + 1);
     assert_eq!(m.held().map(|p| p.seq), Some(99));
     s2.send(&fb(1), 0.001);
     wait(&mut m, last + 0.6, rx0 + 2);
@@ -886,6 +925,7 @@ fn a_garbage_flood_is_rejected_and_counted() {
     for keyed in [true, false] {
         let kk = keyed.then(|| k.clone());
         let (mut m, mut s) = pair(kk.clone(), kk);
+        master_hears(&mut m, &mut s);
         let flood = UdpSocket::bind(LOCAL).unwrap();
         let target: SocketAddr = s.local_addr().unwrap();
         assert!(target.ip().is_loopback());
@@ -969,6 +1009,7 @@ fn one_poll_reads_at_most_max_per_poll() {
     let mut m = MasterLink::new(&settings(0.5), None).unwrap();
     m.set_peer(s.local_addr().unwrap()).unwrap();
     s.set_peer(m.local_addr().unwrap()).unwrap();
+    master_hears(&mut m, &mut s);
     for k in 0..20 {
         m.send(&fwd(k), 0.0);
     }
@@ -985,3 +1026,52 @@ fn one_poll_reads_at_most_max_per_poll() {
 
 #[allow(dead_code)]
 fn _link_is_generic(_: Link<ForwardPacket, FeedbackPacket>) {}
+
+/// The handshake: a receiver with its own session takes a first or new peer session only
+/// from a datagram that has heard it, so a recording of an earlier run, played to a
+/// receiver that has not heard the genuine peer yet, is refused whole.
+#[test]
+fn a_recording_replayed_to_a_fresh_receiver_is_refused() {
+    let k = key(21);
+    let seal_fwd = |seq: u64, session: u64, heard: u64| {
+        let mut b = [0u8; MAX_LEN];
+        let n = seal(&fwd(seq), Ids { session, heard }, Some(&k), &mut b);
+        b[..n].to_vec()
+    };
+    // Yesterday's run: master session 1 talking to a slave of session 10.
+    let recording: Vec<Vec<u8>> = (0..200).map(|s| seal_fwd(s, 1, 10)).collect();
+    let mut then = Receiver::<ForwardPacket>::new(Some(k.clone()), 0.5, false)
+        .unwrap()
+        .with_own(10);
+    assert_eq!(then.receive(&recording[0], 0.0), Ok(Receipt::Fresh));
+    // Today's slave, session 11, fresh: the recording is refused, every datagram of it,
+    // and however long it plays.
+    let mut now = Receiver::<ForwardPacket>::new(Some(k.clone()), 0.5, false)
+        .unwrap()
+        .with_own(11);
+    for (i, d) in recording.iter().enumerate() {
+        assert_eq!(now.receive(d, 0.01 * i as f64), Err(Reject::Session), "{i}");
+    }
+    assert!(now.held().is_none() && now.gate().current().is_none());
+    // It says what it has heard (the recording's session), which today's master does not
+    // echo: its first datagram, before it has heard this slave, is refused too...
+    assert_eq!(now.heard_id(), 1);
+    assert_eq!(now.receive(&seal_fwd(0, 2, 0), 2.0), Err(Reject::Session));
+    assert_eq!(now.heard_id(), 2);
+    // ... and once it has heard the slave, taken at once, the recording after it still not.
+    assert_eq!(now.receive(&seal_fwd(1, 2, 11), 2.001), Ok(Receipt::Fresh));
+    assert_eq!(now.gate().current(), Some(2));
+    assert_eq!(now.heard_id(), 2);
+    assert_eq!(now.receive(&recording[199], 2.002), Err(Reject::Session));
+    // The current session's datagrams need not echo (they did once): a stale `heard` of
+    // the current session is taken.
+    assert_eq!(now.receive(&seal_fwd(2, 2, 0), 2.003), Ok(Receipt::Fresh));
+    // After more than t_max of silence a new session is taken only if it has heard us.
+    assert_eq!(now.receive(&seal_fwd(0, 3, 10), 3.0), Err(Reject::Session));
+    assert_eq!(now.receive(&seal_fwd(1, 3, 11), 3.001), Ok(Receipt::Fresh));
+    assert_eq!(now.gate().current(), Some(3));
+    assert_eq!(now.gate().changes(), 1);
+    // A receiver without its own session (tested on its own) checks no handshake.
+    let mut bare = Receiver::<ForwardPacket>::new(Some(k.clone()), 0.5, false).unwrap();
+    assert_eq!(bare.receive(&recording[0], 0.0), Ok(Receipt::Fresh));
+}

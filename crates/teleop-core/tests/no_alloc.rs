@@ -255,13 +255,19 @@ fn system_tick_under_faults_does_not_allocate() {
 fn net_encode_mac_decode_and_receive_do_not_allocate() {
     use teleop_core::net::auth::{open, seal, Key};
     use teleop_core::net::link::{LinkSettings, MasterLink, Receiver, SlaveLink};
-    use teleop_core::net::wire::MAX_LEN;
+    use teleop_core::net::wire::{Ids, MAX_LEN};
     let key = Key::new(&[7u8; 32]).unwrap();
     for k in [Some(&key), None] {
-        let mut rx: Receiver<FeedbackPacket> = Receiver::new(k.cloned(), 0.5, true).unwrap();
+        // With the handshake: the datagrams have heard the receiver's own session, 5.
+        let mut rx: Receiver<FeedbackPacket> =
+            Receiver::new(k.cloned(), 0.5, true).unwrap().with_own(5);
+        let ids = Ids {
+            session: 99,
+            heard: 5,
+        };
         let n = allocations_of(100, |t| {
             let mut buf = [0u8; MAX_LEN];
-            let len = seal(&fb(t, 0.01), 99, k, &mut buf);
+            let len = seal(&fb(t, 0.01), ids, k, &mut buf);
             let d = open::<FeedbackPacket>(&buf[..len], k, true).unwrap();
             assert_eq!(d.packet.seq, t);
             rx.receive(&buf[..len], t as f64 * 1e-3).unwrap();

@@ -23,6 +23,16 @@
 //! stream cannot be replayed: its own session's packets fail the window, and an earlier
 //! session is retired or, while the current one talks, refused.
 //!
+//! **Handshake.** Every datagram also carries the receiver's session id as its sender last
+//! heard it (the header's `heard`, 0 before it has heard any). A link's gate knows its own
+//! session ([`SessionGate::with_own`]) and takes a first or new session only from a
+//! datagram that has heard it: proof, under the MAC, that the sender is alive now and
+//! talking to this process. A recording of an earlier run carries an earlier session of
+//! this side and is refused ([`Reject::Session`]), even by a receiver that has not yet
+//! heard the genuine peer. Two fresh sides find each other in about a round trip: each
+//! sends the session of the last authenticated datagram it has heard
+//! (`Receiver::heard_id` in `link.rs`), which the other then sees echoed.
+//!
 //! Without a key the link checks only the CRC (and the session rule), and
 //! [`requires_key`] says where that is allowed: loopback addresses only.
 
@@ -33,7 +43,7 @@ use std::path::Path;
 use hmac::{Hmac, KeyInit, Mac};
 use sha2::Sha256;
 
-use super::wire::{AuthMode, Decoded, Reject, Wire, MAX_LEN, TAG_LEN};
+use super::wire::{AuthMode, Decoded, Ids, Reject, Wire, MAX_LEN, TAG_LEN};
 use crate::{Error, Result};
 
 /// Fewest bytes a key file may hold: 16 (128 bits).
@@ -196,16 +206,16 @@ pub fn session_id() -> Result<u64> {
         .map_err(|e| Error::input("session_id", format!("the OS gave no random bytes: {e}")))
 }
 
-/// The datagram of `p` from `session` into `out`, its tag computed under `key` (the auth
-/// byte set to HMAC-SHA256), or zero without a key; returns its length, [`Wire::LEN`].
-/// Allocates nothing.
-pub fn seal<P: Wire>(p: &P, session: u64, key: Option<&Key>, out: &mut [u8; MAX_LEN]) -> usize {
+/// The datagram of `p` with the header's session ids `ids` into `out`, its tag computed
+/// under `key` (the auth byte set to HMAC-SHA256), or zero without a key; returns its
+/// length, [`Wire::LEN`]. Allocates nothing.
+pub fn seal<P: Wire>(p: &P, ids: Ids, key: Option<&Key>, out: &mut [u8; MAX_LEN]) -> usize {
     let mode = if key.is_some() {
         AuthMode::HmacSha256
     } else {
         AuthMode::None
     };
-    let n = p.write(session, mode, out);
+    let n = p.write(ids, mode, out);
     if let Some(k) = key {
         let tag = k.tag(&out[..n - TAG_LEN]);
         out[n - TAG_LEN..n].copy_from_slice(&tag);
@@ -324,6 +334,9 @@ pub enum Admitted {
 pub struct SessionGate {
     t_max: f64,
     replay: bool,
+    /// This side's own session: a first or new session is taken only from a datagram
+    /// that has heard it. `None`: no handshake (a receiver tested on its own).
+    own: Option<u64>,
     current: Option<u64>,
     last_heard: f64,
     window: ReplayWindow,
@@ -343,6 +356,7 @@ impl SessionGate {
         Ok(Self {
             t_max,
             replay,
+            own: None,
             current: None,
             last_heard: f64::NEG_INFINITY,
             window: ReplayWindow::new(),
@@ -352,17 +366,28 @@ impl SessionGate {
         })
     }
 
-    /// Let through, at `now`, an authenticated datagram of `session` numbered `seq`, or
-    /// refuse it: [`Reject::Session`] for another session than the current one within
-    /// `t_max` of the current one's last datagram taken, or for a retired session;
-    /// [`Reject::Replay`] or [`Reject::Stale`] from the window. Only a datagram let
-    /// through counts as hearing the peer (a replayed one does not keep a session alive).
+    /// This gate, with the handshake: a first or new session is taken only from a
+    /// datagram whose `heard` is `own`, this side's session (see the module's
+    /// documentation).
+    pub fn with_own(mut self, own: u64) -> Self {
+        self.own = Some(own);
+        self
+    }
+
+    /// Let through, at `now`, an authenticated datagram of session `ids.session` numbered
+    /// `seq`, or refuse it: [`Reject::Session`] for another session than the current one
+    /// within `t_max` of the current one's last datagram taken, for a retired session, or
+    /// (with [`SessionGate::with_own`]) for a first or new session whose `ids.heard` is
+    /// not this side's own; [`Reject::Replay`] or [`Reject::Stale`] from the window. Only
+    /// a datagram let through counts as hearing the peer (a replayed one does not keep a
+    /// session alive).
     pub fn admit(
         &mut self,
-        session: u64,
+        ids: Ids,
         seq: u64,
         now: f64,
     ) -> core::result::Result<Admitted, Reject> {
+        let session = ids.session;
         let how = match self.current {
             None => Admitted::First,
             Some(c) if c == session => Admitted::Same,
@@ -373,10 +398,16 @@ impl SessionGate {
                 if retired || !silent {
                     return Err(Reject::Session);
                 }
+                if self.own.is_some_and(|o| o != ids.heard) {
+                    return Err(Reject::Session);
+                }
                 self.retire(c);
                 Admitted::New
             }
         };
+        if how == Admitted::First && self.own.is_some_and(|o| o != ids.heard) {
+            return Err(Reject::Session);
+        }
         if how != Admitted::Same {
             self.current = Some(session);
             self.window = ReplayWindow::new();

@@ -13,7 +13,7 @@ use std::marker::PhantomData;
 use std::net::{SocketAddr, UdpSocket};
 
 use super::auth::{open, requires_key, seal, session_id, Admitted, Key, SessionGate};
-use super::wire::{Reject, RejectCounts, Wire, MAX_LEN};
+use super::wire::{Ids, Reject, RejectCounts, Wire, MAX_LEN};
 use crate::control::packet::{FeedbackPacket, ForwardPacket, Held, Receipt};
 use crate::{Error, Result};
 
@@ -38,6 +38,9 @@ pub struct Receiver<P> {
     gate: SessionGate,
     held: Held<P>,
     stats: RxStats,
+    /// The session of the last datagram that was authenticated and well formed, taken or
+    /// not: what this side says it has heard until it has a current session.
+    seen: Option<u64>,
 }
 
 impl<P: Wire> Receiver<P> {
@@ -53,7 +56,23 @@ impl<P: Wire> Receiver<P> {
             gate,
             held: Held::new(),
             stats: RxStats::default(),
+            seen: None,
         })
+    }
+
+    /// This receiver, with the handshake: it takes a first or new peer session only from
+    /// a datagram that has heard `own`, this side's session ([`SessionGate::with_own`]).
+    /// A [`Link`]'s receiver always has it.
+    pub fn with_own(mut self, own: u64) -> Self {
+        self.gate = self.gate.with_own(own);
+        self
+    }
+
+    /// The peer's session as this side has heard it, for the `heard` of the datagrams it
+    /// sends: the current session, else the last one authenticated (taken or not), else
+    /// 0.
+    pub fn heard_id(&self) -> u64 {
+        self.gate.current().or(self.seen).unwrap_or(0)
     }
 
     /// Take datagram `bytes`, received at `now` (s, monotonic): counted, then
@@ -72,7 +91,12 @@ impl<P: Wire> Receiver<P> {
 
     fn take(&mut self, bytes: &[u8], now: f64) -> core::result::Result<Receipt, Reject> {
         let d = open::<P>(bytes, self.key.as_ref(), self.aux)?;
-        if self.gate.admit(d.session, d.packet.seq(), now)? == Admitted::New {
+        self.seen = Some(d.session);
+        let ids = Ids {
+            session: d.session,
+            heard: d.heard,
+        };
+        if self.gate.admit(ids, d.packet.seq(), now)? == Admitted::New {
             // A restarted peer numbers from scratch: its stream replaces the one held.
             self.held = Held::new();
         }
@@ -196,8 +220,8 @@ impl<Tx: Wire, Rx: Wire> Link<Tx, Rx> {
         if s.max_per_poll == 0 {
             return Err(Error::config("max_per_poll", 0, "must be ≥ 1"));
         }
-        let rx = Receiver::new(key.clone(), s.t_max, s.aux)?;
         let session = session_id()?;
+        let rx = Receiver::new(key.clone(), s.t_max, s.aux)?.with_own(session);
         let socket = UdpSocket::bind(s.bind)
             .and_then(|sock| sock.set_nonblocking(true).map(|()| sock))
             .map_err(|e| Error::config("bind", s.bind, e.to_string()))?;
@@ -222,7 +246,11 @@ impl<Tx: Wire, Rx: Wire> Link<Tx, Rx> {
     /// allocates; a failure is counted and returned, not an error: the link is lossy.
     pub fn send(&mut self, packet: &Tx, now: f64) -> Sent {
         let mut buf = [0u8; MAX_LEN];
-        let n = seal(packet, self.session, self.key.as_ref(), &mut buf);
+        let ids = Ids {
+            session: self.session,
+            heard: self.rx.heard_id(),
+        };
+        let n = seal(packet, ids, self.key.as_ref(), &mut buf);
         match self.socket.send_to(&buf[..n], self.peer) {
             Ok(_) => {
                 self.tx.packets_tx = self.tx.packets_tx.saturating_add(1);

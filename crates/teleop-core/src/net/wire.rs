@@ -1,24 +1,27 @@
 //! The wire format of the UDP link: a fixed-size, little-endian datagram per packet.
 //!
-//! Every datagram is a 32-byte header, the packet's payload, a CRC-32 of all that, and a
+//! Every datagram is a 40-byte header, the packet's payload, a CRC-32 of all that, and a
 //! 16-byte tag (the truncated HMAC of [`super::auth`], zero on a link without a key):
 //!
 //! | offset | size | field | meaning |
 //! |---:|---:|---|---|
 //! | 0 | 4 | magic | `b"TASP"` ([`MAGIC`]) |
-//! | 4 | 1 | version | [`VERSION`] (1) |
+//! | 4 | 1 | version | [`VERSION`] (2) |
 //! | 5 | 1 | kind | [`Kind::Forward`] (1) or [`Kind::Feedback`] (2) |
 //! | 6 | 1 | flags | bit 0 `link_up`; bit 1 (feedback) an echo is present; others 0 |
 //! | 7 | 1 | auth | [`AuthMode`]: 0 none, 1 HMAC-SHA256 truncated to 16 bytes |
 //! | 8 | 8 | session | the sender's session id (u64) |
-//! | 16 | 8 | seq | the packet's sequence number (u64) |
-//! | 24 | 8 | sent | its send time on the sender's clock, s (f64) |
+//! | 16 | 8 | heard | the receiver's session id as the sender last heard it (u64; 0: none) |
+//! | 24 | 8 | seq | the packet's sequence number (u64) |
+//! | 32 | 8 | sent | its send time on the sender's clock, s (f64) |
 //!
 //! then the payload ([`ForwardPacket`]: `q`, `qd`, `aux[4]`, 48 bytes; [`FeedbackPacket`]:
 //! `q`, `qd`, `t_e`, `torque`, `impulse`, the echo's `seq` (u64), `sent` and `q`, `aux[4]`,
 //! 96 bytes; each f64 as its IEEE-754 bits), the CRC-32/IEEE (u32) of every byte before
-//! it, and the tag. A forward datagram is [`FORWARD_LEN`] = 100 bytes, a feedback one
-//! [`FEEDBACK_LEN`] = 148. `docs/realtime.md` has the full tables.
+//! it, and the tag. A forward datagram is [`FORWARD_LEN`] = 108 bytes, a feedback one
+//! [`FEEDBACK_LEN`] = 156. `docs/realtime.md` has the full tables. `heard` is the
+//! handshake that keeps a recorded session from being replayed to a fresh receiver
+//! ([`super::auth::SessionGate`]).
 //!
 //! Decoding ([`decode_forward`], [`decode_feedback`], [`Wire::read`]) checks, in this
 //! order, the size, magic, version, kind, checksum and reserved bits, and then that the
@@ -31,11 +34,11 @@ use crate::control::packet::{Echo, FeedbackPacket, ForwardPacket, Sequenced, AUX
 /// The first four bytes of every datagram.
 pub const MAGIC: [u8; 4] = *b"TASP";
 
-/// The version of the wire format this code writes and reads.
-pub const VERSION: u8 = 1;
+/// The version of the wire format this code writes and reads (2: the header's `heard`).
+pub const VERSION: u8 = 2;
 
 /// Bytes of the header common to both kinds.
-pub const HEADER_LEN: usize = 32;
+pub const HEADER_LEN: usize = 40;
 
 /// Bytes of the checksum (CRC-32/IEEE, little-endian).
 pub const CRC_LEN: usize = 4;
@@ -104,7 +107,9 @@ pub enum Reject {
     /// A sequence number older than the anti-replay window.
     Stale,
     /// A session other than the peer's current one, before `t_max` of silence from it, or
-    /// one of the peer's earlier sessions.
+    /// one of the peer's earlier sessions; or, on a link's receiver, a new session whose
+    /// datagram has not heard the receiver's own (the handshake of
+    /// [`super::auth::SessionGate`]).
     Session,
     /// Too far from the stream held ([`crate::control::packet::Held`]: behind by more than
     /// `SEQ_BEHIND` or ahead by more than `SEQ_AHEAD`) and not yet a run to resync on.
@@ -196,10 +201,21 @@ impl RejectCounts {
 pub struct Decoded<P> {
     /// The sender's session id.
     pub session: u64,
+    /// The receiver's session id as the sender last heard it (0: none yet).
+    pub heard: u64,
     /// How the sender authenticated it (checked by [`super::auth::open`]).
     pub auth: AuthMode,
     /// The packet, plausible ([`Sequenced::valid`]).
     pub packet: P,
+}
+
+/// The two session ids of a datagram's header.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Ids {
+    /// The sender's own session id.
+    pub session: u64,
+    /// The receiver's session id as the sender last heard it (0: none yet).
+    pub heard: u64,
 }
 
 /// A packet with a wire encoding: [`ForwardPacket`] and [`FeedbackPacket`].
@@ -209,10 +225,10 @@ pub trait Wire: Sequenced {
     /// The length of its datagrams, bytes.
     const LEN: usize;
 
-    /// Write its datagram, from `session` and with the `auth` byte, into the first
-    /// [`Wire::LEN`] bytes of `out`, tag zero (the checksum covers every byte before it);
-    /// returns [`Wire::LEN`].
-    fn write(&self, session: u64, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize;
+    /// Write its datagram, with the header's session ids `ids` and the `auth` byte, into
+    /// the first [`Wire::LEN`] bytes of `out`, tag zero (the checksum covers every byte
+    /// before it); returns [`Wire::LEN`].
+    fn write(&self, ids: Ids, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize;
 
     /// Decode a datagram of this kind (see the module's documentation for the checks;
     /// with `aux`, the controller-specific values are checked for plausibility too).
@@ -296,14 +312,15 @@ fn header<'a>(
     kind: Kind,
     flags: u8,
     auth: AuthMode,
-    session: u64,
+    ids: Ids,
     seq: u64,
     sent: f64,
 ) -> Writer<'a> {
     let mut w = Writer { buf, at: 0 };
     w.bytes(&MAGIC);
     w.bytes(&[VERSION, kind as u8, flags, auth as u8]);
-    w.u64(session);
+    w.u64(ids.session);
+    w.u64(ids.heard);
     w.u64(seq);
     w.f64(sent);
     w
@@ -324,7 +341,7 @@ fn seal_crc(w: Writer<'_>) {
 struct Checked<'a> {
     flags: u8,
     auth: AuthMode,
-    session: u64,
+    ids: Ids,
     seq: u64,
     sent: f64,
     payload: Reader<'a>,
@@ -358,20 +375,24 @@ fn check(bytes: &[u8], kind: Kind, len: usize) -> Result<Checked<'_>, Reject> {
         return Err(Reject::Malformed);
     }
     let mut r = Reader { buf: bytes, at: 8 };
-    let (session, seq, sent) = (r.u64(), r.u64(), r.f64());
+    let ids = Ids {
+        session: r.u64(),
+        heard: r.u64(),
+    };
+    let (seq, sent) = (r.u64(), r.f64());
     Ok(Checked {
         flags: bytes[6],
         auth,
-        session,
+        ids,
         seq,
         sent,
         payload: r,
     })
 }
 
-fn write_forward(p: &ForwardPacket, session: u64, auth: AuthMode, buf: &mut [u8]) {
+fn write_forward(p: &ForwardPacket, ids: Ids, auth: AuthMode, buf: &mut [u8]) {
     let flags = if p.link_up { FLAG_LINK_UP } else { 0 };
-    let mut w = header(buf, Kind::Forward, flags, auth, session, p.seq, p.sent);
+    let mut w = header(buf, Kind::Forward, flags, auth, ids, p.seq, p.sent);
     w.f64(p.q);
     w.f64(p.qd);
     p.aux.iter().for_each(|&a| w.f64(a));
@@ -395,13 +416,13 @@ fn read_forward(bytes: &[u8], aux: bool) -> Result<Decoded<ForwardPacket>, Rejec
         aux: a,
         link_up: c.flags & FLAG_LINK_UP != 0,
     };
-    plausible(packet, c.session, c.auth, aux)
+    plausible(packet, c.ids, c.auth, aux)
 }
 
-fn write_feedback(p: &FeedbackPacket, session: u64, auth: AuthMode, buf: &mut [u8]) {
+fn write_feedback(p: &FeedbackPacket, ids: Ids, auth: AuthMode, buf: &mut [u8]) {
     let flags =
         if p.link_up { FLAG_LINK_UP } else { 0 } | if p.echo.is_some() { FLAG_ECHO } else { 0 };
-    let mut w = header(buf, Kind::Feedback, flags, auth, session, p.seq, p.sent);
+    let mut w = header(buf, Kind::Feedback, flags, auth, ids, p.seq, p.sent);
     for v in [p.q, p.qd, p.t_e, p.torque, p.impulse] {
         w.f64(v);
     }
@@ -451,18 +472,19 @@ fn read_feedback(bytes: &[u8], aux: bool) -> Result<Decoded<FeedbackPacket>, Rej
         aux: a,
         link_up: c.flags & FLAG_LINK_UP != 0,
     };
-    plausible(packet, c.session, c.auth, aux)
+    plausible(packet, c.ids, c.auth, aux)
 }
 
 fn plausible<P: Sequenced>(
     packet: P,
-    session: u64,
+    ids: Ids,
     auth: AuthMode,
     aux: bool,
 ) -> Result<Decoded<P>, Reject> {
     if packet.valid(aux) {
         Ok(Decoded {
-            session,
+            session: ids.session,
+            heard: ids.heard,
             auth,
             packet,
         })
@@ -471,15 +493,10 @@ fn plausible<P: Sequenced>(
     }
 }
 
-/// Encode `p` from `session` with the `auth` byte into `out`, tag zero ([`super::auth::seal`]
-/// fills it in on a keyed link).
-pub fn encode_forward(
-    p: &ForwardPacket,
-    session: u64,
-    auth: AuthMode,
-    out: &mut [u8; FORWARD_LEN],
-) {
-    write_forward(p, session, auth, out);
+/// Encode `p` with the header's session ids `ids` and the `auth` byte into `out`, tag
+/// zero ([`super::auth::seal`] fills it in on a keyed link).
+pub fn encode_forward(p: &ForwardPacket, ids: Ids, auth: AuthMode, out: &mut [u8; FORWARD_LEN]) {
+    write_forward(p, ids, auth, out);
 }
 
 /// Decode a forward datagram (the tag is not checked here: [`super::auth::open`] does);
@@ -488,14 +505,9 @@ pub fn decode_forward(bytes: &[u8], aux: bool) -> Result<Decoded<ForwardPacket>,
     read_forward(bytes, aux)
 }
 
-/// Encode `p` from `session` with the `auth` byte into `out`, tag zero.
-pub fn encode_feedback(
-    p: &FeedbackPacket,
-    session: u64,
-    auth: AuthMode,
-    out: &mut [u8; FEEDBACK_LEN],
-) {
-    write_feedback(p, session, auth, out);
+/// Encode `p` with the header's session ids `ids` and the `auth` byte into `out`, tag zero.
+pub fn encode_feedback(p: &FeedbackPacket, ids: Ids, auth: AuthMode, out: &mut [u8; FEEDBACK_LEN]) {
+    write_feedback(p, ids, auth, out);
 }
 
 /// Decode a feedback datagram (the tag is not checked here); with `aux`, the `aux` values
@@ -508,8 +520,8 @@ impl Wire for ForwardPacket {
     const KIND: Kind = Kind::Forward;
     const LEN: usize = FORWARD_LEN;
 
-    fn write(&self, session: u64, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize {
-        write_forward(self, session, auth, &mut out[..FORWARD_LEN]);
+    fn write(&self, ids: Ids, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize {
+        write_forward(self, ids, auth, &mut out[..FORWARD_LEN]);
         FORWARD_LEN
     }
 
@@ -522,8 +534,8 @@ impl Wire for FeedbackPacket {
     const KIND: Kind = Kind::Feedback;
     const LEN: usize = FEEDBACK_LEN;
 
-    fn write(&self, session: u64, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize {
-        write_feedback(self, session, auth, &mut out[..FEEDBACK_LEN]);
+    fn write(&self, ids: Ids, auth: AuthMode, out: &mut [u8; MAX_LEN]) -> usize {
+        write_feedback(self, ids, auth, &mut out[..FEEDBACK_LEN]);
         FEEDBACK_LEN
     }
 
@@ -548,7 +560,7 @@ mod tests {
 
     #[test]
     fn sizes() {
-        assert_eq!((FORWARD_LEN, FEEDBACK_LEN, MAX_LEN), (100, 148, 148));
+        assert_eq!((FORWARD_LEN, FEEDBACK_LEN, MAX_LEN), (108, 156, 156));
     }
 
     #[test]
