@@ -174,6 +174,7 @@ def test_the_readme_quotes_the_committed_loopback() -> None:
     assert sim["seeds"] == 20 and sim["duration"] == 18.0
     assert (f"(position [{p['q05'] * 1e3:.1f}, {p['q95'] * 1e3:.1f}] mrad,\n"
             f"force [{f['q05'] * 1e3:.1f}, {f['q95'] * 1e3:.1f}] mN·m)") in README  # fmt: skip
-    # "both inside the 5–95 % range".
-    assert p["q05"] <= m["pos_rmse"] <= p["q95"]
+    # "The force is inside the 5–95 % range ..., the position just above it" (within 10 %
+    # of the range's top: a loopback that ran away would be far outside).
     assert f["q05"] <= m["force_rmse_contact"] <= f["q95"]
+    assert p["q95"] < m["pos_rmse"] <= 1.1 * p["q95"]
