@@ -15,7 +15,8 @@ pub const TAYLOR_THETA: f64 = 0.25;
 ///
 /// Every loop runs over all `S` indices and skips the ones outside the triangle: with
 /// fixed trip counts the compiler unrolls the loops whole and the skips vanish, where the
-/// triangular loops (`for k in 0..j`) stayed loops and cost twice the instructions.
+/// triangular loops (`for k in 0..j`) stayed loops and cost about three times the
+/// instructions (`docs/performance.md`).
 pub fn is_positive_definite<const S: usize>(p: &SMatrix<f64, S, S>) -> bool {
     if S > 8 {
         return p.cholesky().is_some();

@@ -123,7 +123,8 @@ impl Bank {
 /// `Σᵢ p(i)` over `i < S − 1`, summed as nalgebra sums the dot product of two `S`-vectors
 /// (a special case for `S ≤ 4`, eight accumulators from 8 on) whose last products are
 /// zero: `C₁`'s last entry is 0, and adding a zero changes no sum but for the sign of a
-/// zero, which the squared error does not see.
+/// zero, which the squared error does not see. For `S ≤ 15` (one pass of the eight
+/// accumulators); the delay observer's orders go to 10 (`S = 11`).
 #[inline(always)]
 fn dot_without_last<const S: usize>(p: impl Fn(usize) -> f64) -> f64 {
     let n = S - 1;
