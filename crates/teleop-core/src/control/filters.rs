@@ -71,7 +71,7 @@ pub fn plausible_reading(y: f64) -> bool {
 /// A fixed-gain observer of `[q, q̇, d]` on the model joint *\[inferred\]*: the baselines
 /// have no IEAOB (A1's contribution), so they get the textbook estimator of position,
 /// velocity and external torque (a disturbance observer) on the model that
-/// [`Common`] gives them.
+/// [`Common`](crate::control::baselines::Common) gives them.
 ///
 /// The model is `M q̈ + T_f(q̇) = u + d`: `d` is the external torque as it enters (37),
 /// `+T_h` at the master and `−T_e` at the slave, constant over a tick; `T_f` is (23) with

@@ -4,7 +4,7 @@
 //! `X = [q (N), q̇ (N), θ (P), v_v (N), v_c (N), T_ext (N)]`, `S = 5N + P`, for any
 //! [`RobotModel`], with the measurement `Y = q + η` (3b). Per tick ([`Ieaob::step`]):
 //!
-//! 1. measurement update in Joseph form ([`joseph_update`]), the innovation covariance
+//! 1. measurement update in Joseph form ([`joseph_update`](crate::estimation::kalman::joseph_update)), the innovation covariance
 //!    Cholesky-factored; then `θ` is projected back into its valid set (inertia floor);
 //! 2. (beyond the paper) a two-sided CUSUM test on each joint's normalised innovation;
 //!    when it fires, an unexplained force has appeared: the variances of that joint's

@@ -2,7 +2,7 @@
 //! its default, and the named presets (`docs/architecture.md`).
 //!
 //! [`Scenario`] is the tree a scenario file holds (TOML, behind the `serde` feature:
-//! [`Scenario::from_toml`], [`Scenario::to_toml`]), the Python `teleop_asp.Scenario`
+//! `Scenario::from_toml`, `Scenario::to_toml`), the Python `teleop_asp.Scenario`
 //! mirrors it field for field, and [`Scenario::to_system`] fans it out into the settings
 //! the simulation and the controllers take ([`SystemSettings`]): the tick to every part
 //! that needs it, the gains to both sides and the comparison controllers, each device's

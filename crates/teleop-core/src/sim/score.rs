@@ -55,7 +55,7 @@ impl Default for ScoreSettings {
 }
 
 impl ScoreSettings {
-    /// Every setting finite and `> 0` (an [`Error::Config`] naming it).
+    /// Every setting finite and `> 0` (an [`Error::Config`](crate::Error::Config) naming it).
     pub fn validate(&self) -> Result<()> {
         validate::positive("osc_threshold", self.osc_threshold)?;
         validate::positive("pe_window", self.pe_window)?;
@@ -572,7 +572,7 @@ impl Scorer {
     /// A scorer for a run of `system` (validated by `System::new`), `a1` when its
     /// controller is A1 or direct force reflection (which have the columns of
     /// [`crate::sim::system::Recorded::A1`]). An invalid `settings` is an
-    /// [`Error::Config`] naming it.
+    /// [`Error::Config`](crate::Error::Config) naming it.
     pub fn new(system: &SystemSettings, settings: &ScoreSettings, a1: bool) -> Result<Self> {
         let n = crate::sim::system::run_ticks(system.dt, system.duration)? as u64;
         Self::with_ticks(system, settings, a1, n)
