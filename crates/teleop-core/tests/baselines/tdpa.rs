@@ -136,6 +136,49 @@ fn the_slave_tracks_the_master_sample_and_reports_its_energies() {
     assert_eq!(p1.aux, [0.0, 0.0, 0.0, 0.0]);
     assert_eq!(s.drift(), 0.0);
 }
+/// A restarted peer (the UDP link's new session) counts its energies from zero: both
+/// sides start their accounts again, and the new stream is taken from its first packet.
+#[test]
+fn a_new_session_starts_the_energy_accounts_again() {
+    let mut m = TdpaMaster::new(&TdpaSettings::paper(), &Common::paper()).unwrap();
+    // The master moves against the slave's force: energy leaves the network at the
+    // master's port, more than the slave says it put in.
+    for k in 1..200u64 {
+        m.step(1e-3 * k as f64, Some(&fb(k, 0.3, 1e-6))).unwrap();
+    }
+    assert!(
+        m.port().e_out > 0.0 && m.port().e_remote_in > 0.0,
+        "{:?}",
+        m.port()
+    );
+    m.new_session();
+    assert_eq!(*m.port(), PortEnergy::default());
+    assert!(m.held().is_none());
+    // The new slave's first packet, numbered from 0, is taken and read against zeros.
+    m.step(0.2, Some(&fb(0, 0.0, 2e-7))).unwrap();
+    assert_eq!(m.held().map(|p| p.seq), Some(0));
+    assert_eq!(m.port().e_remote_in, 2e-7);
+
+    let mut s = TdpaSlave::new(&TdpaSettings::paper(), &Common::paper()).unwrap();
+    for k in 1..200u64 {
+        let fw = ForwardPacket {
+            q: 1e-3 * k as f64,
+            qd: 1.0,
+            aux: [1e-5 * k as f64, 0.0, 0.0, 0.0],
+            ..forward(k)
+        };
+        s.step(0.0, Some(&fw)).unwrap();
+    }
+    assert!(s.port().e_remote_in > 0.0, "{:?}", s.port());
+    let drift = s.drift();
+    s.new_session();
+    assert_eq!(*s.port(), PortEnergy::default());
+    assert!(s.held().is_none());
+    assert_eq!(s.drift(), drift);
+    let (_, p) = s.step(0.0, Some(&forward(0))).unwrap();
+    assert_eq!(p.echo.map(|e| e.seq), Some(0));
+}
+
 /// The TDPA sides of `sys`.
 fn sides(sys: &System) -> (&TdpaMaster, &TdpaSlave) {
     match (sys.master().controller(), sys.slave().controller()) {

@@ -234,6 +234,23 @@ impl Controller<MasterSide> for TdpaMaster {
     }
 
     link_in_field!(MasterSide);
+
+    /// The held packet forgotten ([`Controller::new_session`]) and the port's energy
+    /// accounts started again from zero ([`restart_port`]).
+    fn new_session(&mut self) {
+        self.link.held.restart();
+        restart_port(&mut self.port);
+    }
+}
+
+/// A restarted peer counts its port's energies from zero, so this side's accounts of the
+/// old stream start again from zero too. Kept, the old totals would set the observer
+/// against the new peer: here `E_in,remote` (the new peer's, small) below `E_out` (the
+/// old stream's, large), so the controller would dissipate all it renders until the new
+/// totals caught up; at the peer, this side's old `E_in` would be a budget of energy it
+/// never received, and its controller would not act when it should.
+fn restart_port(port: &mut PortEnergy) {
+    *port = PortEnergy::default();
 }
 
 /// The slave side.
@@ -325,4 +342,12 @@ impl Controller<SlaveSide> for TdpaSlave {
     }
 
     link_in_field!(SlaveSide);
+
+    /// The held packet forgotten ([`Controller::new_session`]) and the port's energy
+    /// accounts started again from zero ([`restart_port`]); the drift `δ` is the slave's
+    /// own and is kept.
+    fn new_session(&mut self) {
+        self.link.held.restart();
+        restart_port(&mut self.port);
+    }
 }
