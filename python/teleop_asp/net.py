@@ -209,8 +209,9 @@ def run_master(
     bind, peer : str
         ``HOST:PORT`` of this side and of the slave.
     key_file : str or path-like or None, optional
-        The pre-shared key (``head -c 32 /dev/urandom > link.key``), the same file on
-        both sides; ``None``: no key, loopback addresses only unless ``insecure``.
+        The pre-shared key (``head -c 32 /dev/urandom > link.key; chmod 600 link.key``:
+        a key file that others may read is refused), the same file on both sides;
+        ``None``: no key, loopback addresses only unless ``insecure``.
     duration : float or None, optional
         Overrides the scenario's (s).
     emulate : bool, optional
