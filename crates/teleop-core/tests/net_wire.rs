@@ -790,16 +790,21 @@ fn exchange(m: &mut MasterLink, s: &mut SlaveLink, from: u64, n: u64, t0: Instan
     (fresh_m, fresh_s)
 }
 
-/// The handshake alone: the slave sends until the master has heard it, so that the
-/// master's datagrams carry the slave's session (and are taken from the first).
-fn master_hears(m: &mut MasterLink, s: &mut SlaveLink) {
+/// The handshake alone: `talker` sends `packet` until `listener` has heard it, so that
+/// the listener's datagrams carry the talker's session (and are taken from the first).
+fn hears<Tx: Wire, Rx: Wire>(listener: &mut Link<Tx, Rx>, talker: &mut Link<Rx, Tx>, packet: &Rx) {
     let deadline = Instant::now() + Duration::from_secs(5);
-    while m.receiver().heard_id() != s.session() && Instant::now() < deadline {
-        s.send(&fb(0), 0.0);
+    while listener.receiver().heard_id() != talker.session() && Instant::now() < deadline {
+        talker.send(packet, 0.0);
         std::thread::sleep(Duration::from_millis(1));
-        m.poll(0.0);
+        listener.poll(0.0);
     }
-    assert_eq!(m.receiver().heard_id(), s.session());
+    assert_eq!(listener.receiver().heard_id(), talker.session());
+}
+
+/// [`hears`]: the master hears the slave.
+fn master_hears(m: &mut MasterLink, s: &mut SlaveLink) {
+    hears(m, s, &fb(0));
 }
 
 fn link_sent() -> teleop_core::net::link::Sent {
@@ -891,13 +896,7 @@ fn a_restarted_slave_resumes_after_t_max() {
     assert_ne!(s2.session(), first);
     // The new slave hears the master (its handshake: its datagrams then carry the
     // master's session).
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while s2.receiver().heard_id() != m.session() && Instant::now() < deadline {
-        m.send(&fwd(100), 0.0);
-        std::thread::sleep(Duration::from_millis(1));
-        s2.poll(0.0);
-    }
-    assert_eq!(s2.receiver().heard_id(), m.session());
+    hears(&mut s2, &mut m, &fwd(100));
     let last = m.receiver().gate().last_heard();
     let refused = m.rx_stats().rejected.get(Reject::Session);
     let wait = |m: &mut MasterLink, t: f64, n: u64| {
