@@ -123,9 +123,7 @@ pub fn load_key(path: impl AsRef<Path>) -> Result<Key> {
     let path = path.as_ref();
     let shown = path.display();
     let mut buf = Vec::with_capacity(KEY_MAX + 1);
-    let cannot = |e: std::io::Error| {
-        Error::config("key_file", &shown, format!("cannot be read: {}", e.kind()))
-    };
+    let cannot = |e: std::io::Error| unreadable(&shown, &e);
     let read = std::fs::File::open(path).map_err(cannot).and_then(|f| {
         owner_only(&f, &shown)?;
         f.take(KEY_MAX as u64 + 1)
@@ -153,13 +151,19 @@ pub fn load_key(path: impl AsRef<Path>) -> Result<Key> {
     key
 }
 
+/// The error for a key file that cannot be opened, inspected or read (the I/O error's kind
+/// only: no bytes of the file).
+fn unreadable(shown: &std::path::Display<'_>, e: &std::io::Error) -> Error {
+    Error::config("key_file", shown, format!("cannot be read: {}", e.kind()))
+}
+
 /// Refuse a key file whose permissions let anyone but its owner read or write it.
 #[cfg(unix)]
 fn owner_only(f: &std::fs::File, shown: &std::path::Display<'_>) -> Result<()> {
     use std::os::unix::fs::PermissionsExt;
     let mode = f
         .metadata()
-        .map_err(|e| Error::config("key_file", shown, format!("cannot be read: {}", e.kind())))?
+        .map_err(|e| unreadable(shown, &e))?
         .permissions()
         .mode();
     if mode & 0o077 != 0 {
