@@ -286,7 +286,11 @@ impl<const S: usize> DelayObserver<S> {
                 }
             })
             .collect();
-        let mut me = Self {
+        let exps: Vec<SMatrix<f64, S, S>> = grid
+            .iter()
+            .map(|&tau| affine_exponential(&a1, &b1, settings.dt, tau))
+            .collect();
+        Ok(Self {
             settings: settings.clone(),
             a1,
             b1,
@@ -308,24 +312,14 @@ impl<const S: usize> DelayObserver<S> {
             reacquisitions: 0,
             recoveries: 0,
             spacing,
-            grid: Vec::new(),
-            bank: Bank::new::<S>(&[]),
-        };
-        let exps: Vec<SMatrix<f64, S, S>> = grid.iter().map(|&tau| me.exponential(tau)).collect();
-        me.bank = Bank::new(&exps);
-        me.grid = grid;
-        Ok(me)
+            grid,
+            bank: Bank::new(&exps),
+        })
     }
 
     /// `exp([[A₁, B₁], [0, 0]]·dt/τ)`: `A_d` top-left, `B_d` in the last column.
     fn exponential(&self, tau: f64) -> SMatrix<f64, S, S> {
-        let h = self.settings.dt / tau;
-        let mut m = self.a1 * h;
-        let n = S - 1;
-        for i in 0..n {
-            m[(i, n)] = self.b1[i] * h;
-        }
-        expm_taylor_affine(&m)
+        affine_exponential(&self.a1, &self.b1, self.settings.dt, tau)
     }
 
     /// One tick: fuse the echo `y` received now, then propagate with the position `u` sent
@@ -529,6 +523,23 @@ impl<const S: usize> DelayObserver<S> {
     pub fn nis_avg(&self) -> f64 {
         self.nis_avg
     }
+}
+
+/// `exp([[A₁, B₁], [0, 0]]·dt/τ)` (`A₁` top-left, `B₁` in the last column, zeros below):
+/// `A_d` top-left and `B_d` in the last column of the result.
+fn affine_exponential<const S: usize>(
+    a1: &SMatrix<f64, S, S>,
+    b1: &SVector<f64, S>,
+    dt: f64,
+    tau: f64,
+) -> SMatrix<f64, S, S> {
+    let h = dt / tau;
+    let mut m = a1 * h;
+    let n = S - 1;
+    for i in 0..n {
+        m[(i, n)] = b1[i] * h;
+    }
+    expm_taylor_affine(&m)
 }
 
 /// A [`DelayObserver`] whose order is chosen at run time (1 to 10).
