@@ -218,25 +218,33 @@ struct History {
 }
 
 impl History {
+    /// Room for `capacity` ticks, rounded up to a power of two (at least 16), so that an
+    /// index wraps by a mask, not a division.
     fn new(capacity: usize) -> Self {
         Self {
-            buf: vec![(0.0, 0.0); capacity.max(16)],
+            buf: vec![(0.0, 0.0); capacity.max(16).next_power_of_two()],
             head: 0,
             len: 0,
             start: 0,
         }
     }
 
-    /// Append tick `start + len`, growing the ring when full.
+    /// The slot of the `i`-th kept tick (the ring's length is a power of two).
+    #[inline]
+    fn slot(&self, i: usize) -> usize {
+        (self.head + i) & (self.buf.len() - 1)
+    }
+
+    /// Append tick `start + len`, doubling the ring when full.
     fn push(&mut self, v: (f64, f64)) {
         if self.len == self.buf.len() {
             let mut grown = Vec::with_capacity(2 * self.buf.len());
-            grown.extend((0..self.len).map(|i| self.buf[(self.head + i) % self.buf.len()]));
+            grown.extend((0..self.len).map(|i| self.buf[self.slot(i)]));
             grown.resize(2 * self.buf.len(), (0.0, 0.0));
             self.buf = grown;
             self.head = 0;
         }
-        let i = (self.head + self.len) % self.buf.len();
+        let i = self.slot(self.len);
         self.buf[i] = v;
         self.len += 1;
     }
@@ -244,7 +252,7 @@ impl History {
     /// Forget the ticks before `tick`.
     fn keep_from(&mut self, tick: u64) {
         while self.start < tick && self.len > 0 {
-            self.head = (self.head + 1) % self.buf.len();
+            self.head = self.slot(1);
             self.len -= 1;
             self.start += 1;
         }
@@ -256,7 +264,7 @@ impl History {
     /// The values of `tick`, if still kept.
     fn get(&self, tick: u64) -> Option<(f64, f64)> {
         let off = tick.checked_sub(self.start)? as usize;
-        (off < self.len).then(|| self.buf[(self.head + off) % self.buf.len()])
+        (off < self.len).then(|| self.buf[self.slot(off)])
     }
 }
 
@@ -270,6 +278,8 @@ struct Oscillation {
     c: Vec<f64>,
     /// `x[i]` at `i mod len`.
     x: Vec<f64>,
+    /// `j mod len` of the next tick `j` pushed (ticks come in order from 0).
+    at: usize,
     cum: f64,
     sq: Sum,
 }
@@ -289,24 +299,33 @@ impl Oscillation {
             first: if len == 1 { u64::MAX } else { first },
             c,
             x: vec![0.0; len],
+            at: 0,
             cum: 0.0,
             sq: Sum::default(),
         }
     }
 
-    /// Tick `j`'s value.
+    /// Tick `j`'s value (ticks in order from 0). The ring's slots follow `j` by a counter,
+    /// not a division each tick.
     #[inline]
     fn push(&mut self, j: u64, v: f64) {
-        let len = self.c.len() as u64;
-        self.x[(j % len) as usize] = v;
+        let len = self.c.len();
+        let at = self.at;
+        debug_assert_eq!(j % len as u64, at as u64);
+        self.x[at] = v;
         self.cum += v;
-        self.c[((j + 1) % len) as usize] = self.cum;
+        let next = if at + 1 == len { 0 } else { at + 1 };
+        self.c[next] = self.cum;
+        self.at = next;
         // Tick k = j − h has its whole window now: c[k + h + 1] − c[k − h].
         if let Some(k) = j.checked_sub(self.h) {
             if k >= self.first {
-                let lo = self.c[((k - self.h) % len) as usize];
+                // The slots of k = j − h and of k − h = j − 2h (2h < len here).
+                let back = |d: usize| if at >= d { at - d } else { at + len - d };
+                let h = self.h as usize;
+                let lo = self.c[back(2 * h)];
                 let mean = (self.cum - lo) / (2 * self.h + 1) as f64;
-                let e = self.x[(k % len) as usize] - mean;
+                let e = self.x[back(h)] - mean;
                 self.sq.add(e * e);
             }
         }
@@ -335,6 +354,8 @@ struct Excitation {
     partial: Tri,
     /// The last `q` complete hops.
     blocks: VecDeque<Tri>,
+    /// `k mod hop` of the next tick `k` pushed (ticks come in order from 0).
+    off: u64,
     windows: u64,
     excited: u64,
     min_eig: f64,
@@ -417,6 +438,7 @@ impl Excitation {
             cur: [0.0; 10],
             partial: [0.0; 10],
             blocks: VecDeque::with_capacity((q + 1).min(1 << 16)),
+            off: 0,
             windows: 0,
             excited: 0,
             min_eig: f64::INFINITY,
@@ -425,7 +447,8 @@ impl Excitation {
         }
     }
 
-    /// Tick `k`'s row from `M̂`, `q̈̂` and `q̇̂`.
+    /// Tick `k`'s row from `M̂`, `q̈̂` and `q̇̂` (ticks in order from 0; the place in the
+    /// hop follows `k` by a counter, not a division each tick).
     #[inline]
     fn push(&mut self, k: u64, m_hat: f64, qdd_hat: f64, qd_hat: f64) {
         let inv = 1.0 / m_hat;
@@ -442,7 +465,11 @@ impl Excitation {
                 i += 1;
             }
         }
-        let off = k % self.hop;
+        let off = self.off;
+        debug_assert_eq!(off, k % self.hop);
+        // `(k + 1) mod hop`.
+        let next = if off + 1 == self.hop { 0 } else { off + 1 };
+        self.off = next;
         if off + 1 == self.r {
             self.partial = self.cur;
         }
@@ -455,9 +482,9 @@ impl Excitation {
             }
             self.cur = [0.0; 10];
         }
-        // Window j = [j hop, j hop + w) ends with this tick.
-        let end = k + 1;
-        if end >= self.w && (end - self.w).is_multiple_of(self.hop) {
+        // Window j = [j hop, j hop + w) ends with this tick: `k + 1 ≥ w` and
+        // `k + 1 − w ≡ 0 (mod hop)`, that is `(k + 1) mod hop = w mod hop = r`.
+        if k + 1 >= self.w && next == self.r {
             self.window();
         }
     }
@@ -513,12 +540,32 @@ impl Excitation {
 
 const N_FIELDS: usize = TickRecord::NAMES.len();
 
-/// How `finite` looks at a field: not at all, NaN allowed, or neither NaN nor ±∞.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Check {
-    Skip,
-    NoInf,
-    Finite,
+/// Which fields `finite` looks at, and how: those that must be neither NaN nor ±∞ by a
+/// mask, those that may be NaN but not ±∞ by index (a few); the sensor readings not at all.
+#[derive(Debug, Clone, Copy)]
+struct Checks {
+    /// All bits but the sign for a field that must be finite, else 0.
+    finite: [u64; N_FIELDS],
+    /// The fields that may be NaN but not ±∞: the first `n_no_inf`.
+    no_inf: [usize; N_FIELDS],
+    n_no_inf: usize,
+}
+
+impl Checks {
+    /// Whether some value of `values` fails its check. `x · 0` is `±0` for a finite `x`
+    /// and NaN otherwise, so that the must-be-finite fields are tested together without a
+    /// branch (in vector lanes): the scorer asks this every tick.
+    #[inline]
+    fn any_bad(&self, values: &[f64; N_FIELDS]) -> bool {
+        let mut nan = 0u64;
+        for (v, m) in values.iter().zip(&self.finite) {
+            nan |= (v * 0.0).to_bits() & m;
+        }
+        nan != 0
+            || self.no_inf[..self.n_no_inf]
+                .iter()
+                .any(|&i| values[i].is_infinite())
+    }
 }
 
 /// The streaming scorer of one run: [`Scorer::push`] each tick's record, then
@@ -533,7 +580,7 @@ pub struct Scorer {
     settings: ScoreSettings,
     truths: [[f64; 3]; 3],
     limits: (f64, f64),
-    checks: [Check; N_FIELDS],
+    checks: Checks,
     finite: bool,
     // tracking
     history: History,
@@ -589,16 +636,22 @@ impl Scorer {
         settings.validate()?;
         let dt = system.dt;
         let keep = TickRecord::recorded_by(a1);
-        let mut checks = [Check::Skip; N_FIELDS];
+        let mut checks = Checks {
+            finite: [0; N_FIELDS],
+            no_inf: [0; N_FIELDS],
+            n_no_inf: 0,
+        };
         for i in keep {
             let name = TickRecord::NAMES[i];
-            checks[i] = if READINGS.contains(&name) {
-                Check::Skip
-            } else if NAN_BY_DESIGN.contains(&name) {
-                Check::NoInf
+            if READINGS.contains(&name) {
+                continue;
+            }
+            if NAN_BY_DESIGN.contains(&name) {
+                checks.no_inf[checks.n_no_inf] = i;
+                checks.n_no_inf += 1;
             } else {
-                Check::Finite
-            };
+                checks.finite[i] = !(1 << 63);
+            }
         }
         let truth = |d: &crate::sim::device::DeviceSettings| [d.m, d.v_v, d.v_c];
         let h = rint(OSC_WINDOW / (2.0 * dt)) as u64;
@@ -677,19 +730,8 @@ impl Scorer {
         let n = self.n;
 
         // finite
-        if self.finite {
-            let values = r.values();
-            for (v, c) in values.iter().zip(&self.checks) {
-                let bad = match c {
-                    Check::Skip => false,
-                    Check::NoInf => v.is_infinite(),
-                    Check::Finite => !v.is_finite(),
-                };
-                if bad {
-                    self.finite = false;
-                    break;
-                }
-            }
+        if self.finite && self.checks.any_bad(&r.values()) {
+            self.finite = false;
         }
 
         // tracking against the master as the slave held it
@@ -904,6 +946,44 @@ mod tests {
     use super::*;
     use crate::sim::scenarios::paper_tuned;
     use crate::sim::system::{run_with, RunOptions};
+
+    /// Every field of every kind against every kind of value: `any_bad` is the plain test
+    /// (`!finite` for the must-be-finite fields, `±∞` for the NaN-by-design ones, the
+    /// readings ignored), for A1's fields and a comparison controller's.
+    #[test]
+    fn the_finite_check_flags_exactly_the_bad_values() {
+        let specials = [
+            0.0,
+            -0.0,
+            1.5,
+            -f64::MAX,
+            f64::MIN_POSITIVE / 4.0,
+            f64::NAN,
+            -f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let s = paper_tuned(0);
+        for a1 in [true, false] {
+            let sc = Scorer::new(&s, &ScoreSettings::default(), a1).unwrap();
+            let kept = TickRecord::recorded_by(a1);
+            for i in 0..N_FIELDS {
+                let name = TickRecord::NAMES[i];
+                for &x in &specials {
+                    let mut values = [1.0; N_FIELDS];
+                    values[i] = x;
+                    let want = kept.contains(&i)
+                        && !READINGS.contains(&name)
+                        && if NAN_BY_DESIGN.contains(&name) {
+                            x.is_infinite()
+                        } else {
+                            !x.is_finite()
+                        };
+                    assert_eq!(sc.checks.any_bad(&values), want, "{name} = {x} (a1 {a1})");
+                }
+            }
+        }
+    }
 
     #[test]
     fn the_named_columns_are_columns() {
