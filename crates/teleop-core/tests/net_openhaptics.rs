@@ -10,11 +10,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use teleop_core::control::link::MasterSide;
+use teleop_core::control::link::{MasterSide, SlaveSide};
 use teleop_core::error::Safety;
 use teleop_core::net::node::{NodeLog, NodeSettings};
 use teleop_core::net::openhaptics::{run_side_hd, HdSettings};
 use teleop_core::sim::scenarios::paper_tuned;
+use teleop_core::sim::system::{SensorFault, SensorFaultKind};
 use teleop_core::Error;
 
 fn compiler() -> Option<String> {
@@ -252,6 +253,21 @@ fn a_device_or_library_that_cannot_be_opened_is_a_config_error() {
     };
     match run_side_hd::<MasterSide>(&s, &node, None, &hd, &never) {
         Err(Error::Config { field, .. }) => assert_eq!(field, "dt"),
+        other => panic!("{other:?}"),
+    }
+    // A sensor fault, which only a simulated joint injects: refused, not dropped (before
+    // the library is opened).
+    let mut s = paper_tuned(0);
+    s.slave_sensor = vec![SensorFault {
+        start: 1.0,
+        end: 2.0,
+        kind: SensorFaultKind::Nan,
+    }];
+    match run_side_hd::<SlaveSide>(&s, &node, None, &hd, &never) {
+        Err(Error::Config { field, reason, .. }) => {
+            assert_eq!(field, "slave_device.fault");
+            assert!(reason.contains("simulated device"), "{reason}");
+        }
         other => panic!("{other:?}"),
     }
 }

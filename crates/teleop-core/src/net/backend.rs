@@ -15,7 +15,7 @@
 
 use crate::sim::device::{Device, DeviceSettings};
 use crate::sim::rng::{Rng, STREAM_MASTER_ENCODER, STREAM_SLAVE_ENCODER};
-use crate::sim::system::SystemSettings;
+use crate::sim::system::{Sensor, SensorFault, SystemSettings};
 use crate::sim::world::{Operator, Wall};
 use crate::Result;
 
@@ -72,6 +72,8 @@ enum Surroundings {
 #[derive(Debug, Clone)]
 pub struct SimJoint {
     device: Device,
+    /// The encoder read through the scenario's sensor faults, as in the simulated system.
+    sensor: Sensor,
     around: Surroundings,
     dt: f64,
     released: bool,
@@ -79,15 +81,16 @@ pub struct SimJoint {
 
 impl SimJoint {
     /// The master's joint of `s` with its operator (the encoder noise from the master's
-    /// encoder stream of `s.seed`, as in the simulated system).
+    /// encoder stream of `s.seed`, and the faults of `s.master_sensor`, as in the
+    /// simulated system).
     pub fn master(s: &SystemSettings) -> Result<Self> {
         s.operator.validate("operator")?;
         let around = Surroundings::Hand(s.operator.clone());
         Self::new(
             s,
-            s.master_device,
+            (s.master_device, "master_device"),
+            (&s.master_sensor, "master_sensor"),
             STREAM_MASTER_ENCODER,
-            "master_device",
             around,
         )
     }
@@ -98,24 +101,27 @@ impl SimJoint {
         let around = Surroundings::Wall(s.wall);
         Self::new(
             s,
-            s.slave_device,
+            (s.slave_device, "slave_device"),
+            (&s.slave_sensor, "slave_sensor"),
             STREAM_SLAVE_ENCODER,
-            "slave_device",
             around,
         )
     }
 
-    /// The joint `device` of `s` (its errors named under `field`), its encoder noise from
-    /// the stream `stream` of `s.seed`, in `around`.
+    /// The joint `device` of `s` read through the sensor faults `sensor` (each with the
+    /// field its errors are named under), its encoder noise from the stream `stream` of
+    /// `s.seed`, in `around`.
     fn new(
         s: &SystemSettings,
-        device: DeviceSettings,
+        device: (DeviceSettings, &str),
+        sensor: (&[SensorFault], &str),
         stream: u64,
-        field: &str,
         around: Surroundings,
     ) -> Result<Self> {
+        let sensor = Sensor::new(sensor.0, sensor.1)?;
         Ok(Self {
-            device: Device::new(device, Rng::new(s.seed, stream), field)?,
+            device: Device::new(device.0, Rng::new(s.seed, stream), device.1)?,
+            sensor,
             around,
             dt: s.dt,
             released: false,
@@ -129,8 +135,9 @@ impl SimJoint {
 }
 
 impl Backend for SimJoint {
-    fn read(&mut self, _t: f64) -> f64 {
-        self.device.measure()
+    fn read(&mut self, t: f64) -> f64 {
+        let y = self.device.measure();
+        self.sensor.read(t, y)
     }
 
     fn write(&mut self, t: f64, torque: f64) -> f64 {
@@ -168,5 +175,63 @@ impl Backend for SimJoint {
 
     fn name(&self) -> &'static str {
         "sim"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::scenarios::paper_tuned;
+    use crate::sim::system::SensorFaultKind;
+
+    /// The simulated joint reads through the scenario's sensor faults as the simulated
+    /// system does: beside a joint without them (the same seed, the same torques), an
+    /// offset adds, a frozen sensor holds the last good reading, NaN and `+∞` replace it,
+    /// and outside the faults the readings are the same.
+    #[test]
+    fn the_sim_joint_injects_the_sensor_faults() {
+        let fault = |start: f64, kind| SensorFault {
+            start,
+            end: start + 0.01,
+            kind,
+        };
+        let clean = paper_tuned(0);
+        let mut s = clean.clone();
+        s.master_sensor = vec![
+            fault(0.010, SensorFaultKind::Offset(0.5)),
+            fault(0.030, SensorFaultKind::Frozen),
+            fault(0.050, SensorFaultKind::Nan),
+            fault(0.065, SensorFaultKind::Infinite),
+        ];
+        let (mut a, mut b) = (
+            SimJoint::master(&clean).unwrap(),
+            SimJoint::master(&s).unwrap(),
+        );
+        let mut last_good = f64::NAN;
+        for k in 0..100 {
+            let t = k as f64 * s.dt;
+            let (want, got) = (a.read(t), b.read(t));
+            let in_fault = |start: f64| start <= t && t < start + 0.01;
+            if in_fault(0.010) {
+                assert_eq!(got, want + 0.5, "tick {k}");
+            } else if in_fault(0.030) {
+                assert_eq!(got, last_good, "tick {k}");
+            } else if in_fault(0.050) {
+                assert!(got.is_nan(), "tick {k}");
+            } else if in_fault(0.065) {
+                assert_eq!(got, f64::INFINITY, "tick {k}");
+            } else {
+                assert_eq!(got, want, "tick {k}");
+                last_good = want;
+            }
+            a.write(t, 0.01);
+            b.write(t, 0.01);
+        }
+        // A bad fault is refused, named as the simulated system names it.
+        s.master_sensor[1].end = 0.0;
+        match SimJoint::master(&s) {
+            Err(crate::Error::Config { field, .. }) => assert_eq!(field, "master_sensor[1].end"),
+            other => panic!("{other:?}"),
+        }
     }
 }

@@ -54,7 +54,9 @@ use crate::control::slave::SlaveOutputs;
 use crate::sim::channel::{Channel, ChannelSettings};
 use crate::sim::memory;
 use crate::sim::rng::{Rng, STREAM_FEEDBACK, STREAM_FORWARD};
-use crate::sim::system::{run_ticks, safe_event, Event, System, SystemSettings, TickRecord};
+use crate::sim::system::{
+    run_ticks, safe_event, Event, SensorFault, System, SystemSettings, TickRecord,
+};
 use crate::{validate, Error, Result};
 
 /// The columns of [`TickRecord`] the master records (the rest are the slave's).
@@ -274,6 +276,8 @@ pub trait NodeSide: Side {
     fn controller(s: &SystemSettings) -> Result<Limited<Self::Ctl>>;
     /// Its simulated joint from the settings.
     fn joint(s: &SystemSettings) -> Result<SimJoint>;
+    /// The sensor faults injected into its encoder (the simulated joint's).
+    fn sensor(s: &SystemSettings) -> &[SensorFault];
     /// The channel of the packets it sends.
     fn outgoing(s: &SystemSettings) -> &ChannelSettings;
     /// The record of a tick: its columns set, the others NaN.
@@ -305,6 +309,10 @@ impl NodeSide for MasterSide {
 
     fn joint(s: &SystemSettings) -> Result<SimJoint> {
         SimJoint::master(s)
+    }
+
+    fn sensor(s: &SystemSettings) -> &[SensorFault] {
+        &s.master_sensor
     }
 
     fn outgoing(s: &SystemSettings) -> &ChannelSettings {
@@ -352,6 +360,10 @@ impl NodeSide for SlaveSide {
 
     fn joint(s: &SystemSettings) -> Result<SimJoint> {
         SimJoint::slave(s)
+    }
+
+    fn sensor(s: &SystemSettings) -> &[SensorFault] {
+        &s.slave_sensor
     }
 
     fn outgoing(s: &SystemSettings) -> &ChannelSettings {

@@ -488,6 +488,15 @@ where
         ));
     }
     crate::validate::positive("grace", hd_settings.grace)?;
+    if !S::sensor(s).is_empty() {
+        // Injected faults are the simulated joint's: refused, not silently dropped.
+        return Err(Error::config(
+            format!("{}_device.fault", S::NAME),
+            "set",
+            "a sensor fault is injected only into the simulated device (device = sim); \
+             the openhaptics backend reads the real encoder",
+        ));
+    }
     loop_settings(s, node).validate()?;
     let api = std::sync::Arc::new(HdApi::load(&hd_settings.library)?);
     let device_error = |what: &str, e: Option<HdErrorInfo>| {

@@ -109,20 +109,43 @@ impl SensorFault {
     }
 }
 
-/// The reading the controller sees at `t`: `y` unless a fault of `faults` is active;
-/// `frozen` holds the last reading before a fault (updated here).
-fn faulty_reading(faults: &[SensorFault], t: f64, y: f64, frozen: &mut f64) -> f64 {
-    match faults.iter().find(|f| f.start <= t && t < f.end) {
-        None => {
-            *frozen = y;
-            y
+/// One device's encoder as its controller reads it: the reading, unless one of its sensor
+/// faults is active. The simulated system and a node's simulated joint
+/// ([`crate::net::backend::SimJoint`]) read through it alike.
+#[derive(Debug, Clone)]
+pub(crate) struct Sensor {
+    faults: Vec<SensorFault>,
+    /// The last reading before a fault.
+    frozen: f64,
+}
+
+impl Sensor {
+    /// A sensor with `faults`, each checked (errors name `"{field}[i].start"`, ...).
+    pub(crate) fn new(faults: &[SensorFault], field: &str) -> Result<Self> {
+        for (i, f) in faults.iter().enumerate() {
+            f.validate(&format!("{field}[{i}]"))?;
         }
-        Some(f) => match f.kind {
-            SensorFaultKind::Nan => f64::NAN,
-            SensorFaultKind::Infinite => f64::INFINITY,
-            SensorFaultKind::Frozen => *frozen,
-            SensorFaultKind::Offset(v) => y + v,
-        },
+        Ok(Self {
+            faults: faults.to_vec(),
+            frozen: 0.0,
+        })
+    }
+
+    /// What the controller reads at `t` of the encoder's reading `y`: `y` unless a fault
+    /// is active (the first one of the list active at `t`). Allocates nothing.
+    pub(crate) fn read(&mut self, t: f64, y: f64) -> f64 {
+        match self.faults.iter().find(|f| f.start <= t && t < f.end) {
+            None => {
+                self.frozen = y;
+                y
+            }
+            Some(f) => match f.kind {
+                SensorFaultKind::Nan => f64::NAN,
+                SensorFaultKind::Infinite => f64::INFINITY,
+                SensorFaultKind::Frozen => self.frozen,
+                SensorFaultKind::Offset(v) => y + v,
+            },
+        }
     }
 }
 
@@ -458,9 +481,8 @@ pub struct System {
     feedback: Channel<FeedbackPacket>,
     master: AnyMaster,
     slave: AnySlave,
-    master_sensor: Vec<SensorFault>,
-    slave_sensor: Vec<SensorFault>,
-    frozen: (f64, f64),
+    master_sensor: Sensor,
+    slave_sensor: Sensor,
     /// The tick and error that stopped the controllers: from then on both devices are
     /// held (`AnyMaster::hold`, `AnySlave::hold`).
     fault: Option<(u64, Error)>,
@@ -475,12 +497,8 @@ impl System {
         let ticks = run_ticks(s.dt, s.duration)?;
         s.operator.validate("operator")?;
         s.wall.validate("wall")?;
-        for (i, f) in s.master_sensor.iter().enumerate() {
-            f.validate(&format!("master_sensor[{i}]"))?;
-        }
-        for (i, f) in s.slave_sensor.iter().enumerate() {
-            f.validate(&format!("slave_sensor[{i}]"))?;
-        }
+        let master_sensor = Sensor::new(&s.master_sensor, "master_sensor")?;
+        let slave_sensor = Sensor::new(&s.slave_sensor, "slave_sensor")?;
         let sys = Self {
             dt: s.dt,
             ticks: ticks as u64,
@@ -512,9 +530,8 @@ impl System {
             )?,
             master: AnyMaster::new(s.master.clone(), s.baseline.as_ref())?,
             slave: AnySlave::new(s.slave.clone(), s.baseline.as_ref())?,
-            master_sensor: s.master_sensor.clone(),
-            slave_sensor: s.slave_sensor.clone(),
-            frozen: (0.0, 0.0),
+            master_sensor,
+            slave_sensor,
             fault: None,
             #[cfg(test)]
             inject_fault_at: None,
@@ -536,18 +553,8 @@ impl System {
         let t = k as f64 * self.dt;
         let (q_m, qd_m) = (self.master_dev.q(), self.master_dev.qd());
         let (q_s, qd_s) = (self.slave_dev.q(), self.slave_dev.qd());
-        let y_m = faulty_reading(
-            &self.master_sensor,
-            t,
-            self.master_dev.measure(),
-            &mut self.frozen.0,
-        );
-        let y_s = faulty_reading(
-            &self.slave_sensor,
-            t,
-            self.slave_dev.measure(),
-            &mut self.frozen.1,
-        );
+        let y_m = self.master_sensor.read(t, self.master_dev.measure());
+        let y_s = self.slave_sensor.read(t, self.slave_dev.measure());
 
         let fb_in = self.feedback.receive(k);
         let (t_m_cmd, t_s_cmd) = if self.fault.is_some() {
