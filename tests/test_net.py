@@ -4,6 +4,7 @@ a few seconds; nothing is sent off the machine."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -310,6 +311,14 @@ def test_a_bad_path_argument_is_an_input_error_naming_it() -> None:
     with pytest.raises(ConfigError) as e2:
         net.run_master(s, "127.0.0.1:0", "127.0.0.1:9", device="phantom")
     assert e2.value.field == "device"
+    # a sensor fault is the simulated joint's: a real device refuses it (before the
+    # library is opened), not drops it
+    fault = dataclasses.replace(s.master_device, fault="nan", fault_start=0.01, fault_end=0.02)
+    faulty = s.replace(master_device=fault)
+    with pytest.raises(ConfigError) as e2:
+        net.run_master(faulty, "127.0.0.1:0", "127.0.0.1:9", device="openhaptics",
+                       hd_library="/nonexistent/libHD.so")  # fmt: skip
+    assert e2.value.field == "master_device.fault"
 
 
 FAKE_HD = Path(__file__).parent.parent / "crates/teleop-core/tests/fake_hd.c"
