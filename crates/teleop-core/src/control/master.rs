@@ -34,7 +34,7 @@ use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
 use crate::control::smc::{SlidingMode, SmcSettings};
 use crate::control::vim::{Vim, VimOutputs, VimSettings};
-use crate::control::{clamp_torque, friction, param_sd, Gains};
+use crate::control::{clamp_torque, observer_friction, param_sd, Gains};
 use crate::estimation::delay_observer::{AnyDelayObserver, DelayObserverSettings};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
@@ -389,7 +389,7 @@ impl Controller<MasterSide> for Master {
 
         // (24a) as DESIGN §3.3 reads it.
         let raw = self.gains.k_f * (t_h - t_fb + t_sliding) - t_h
-            + friction(vv, vc, qd, self.ieaob.eps());
+            + observer_friction(&self.ieaob, vv, vc, qd);
         if !raw.is_finite() && !safe {
             return Err(Error::numerical("master torque is not finite"));
         }

@@ -63,6 +63,18 @@ pub fn friction(vv: f64, vc: f64, qd: f64, eps: f64) -> f64 {
     vc * (qd / eps).tanh() + vv * qd
 }
 
+/// [`friction`] at the velocity `qd` with the smoothing of `ieaob`, its smooth sign taken
+/// from the observer ([`Ieaob::smooth_sign`](crate::estimation::ieaob::Ieaob::smooth_sign),
+/// which has it at hand for its own velocity estimate): the same value.
+pub(crate) fn observer_friction(
+    ieaob: &crate::estimation::ieaob::PhantomJoint1Ieaob,
+    vv: f64,
+    vc: f64,
+    qd: f64,
+) -> f64 {
+    vc * ieaob.smooth_sign(0, qd) + vv * qd
+}
+
 /// Standard deviations of a 1-DOF IEAOB's parameter estimates `[M̂, v̂_v, v̂_c]`, from
 /// the diagonal of its covariance.
 pub fn param_sd(p: &nalgebra::SMatrix<f64, 6, 6>) -> [f64; 3] {

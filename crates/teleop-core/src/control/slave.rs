@@ -19,7 +19,7 @@ use crate::control::link::{link_in_field, Controller, LinkEnd, SlaveSide};
 use crate::control::master::propagate_recovering;
 use crate::control::packet::{FeedbackPacket, ForwardPacket, AUX};
 use crate::control::safety::{tripped, Mode, SafetySettings, Supervisor};
-use crate::control::{clamp_torque, friction, param_sd, Gains};
+use crate::control::{clamp_torque, observer_friction, param_sd, Gains};
 use crate::estimation::ieaob::{IeaobSettings, PhantomJoint1Ieaob, Side};
 use crate::model::PhantomJoint1;
 use crate::{validate, Error, Result};
@@ -159,7 +159,7 @@ impl Controller<SlaveSide> for Slave {
             .sup
             .watchdog
             .decide(self.link.tick, peer_up, self.sup.guard.unfused_run());
-        let f = friction(vv, vc, qd, self.ieaob.eps());
+        let f = observer_friction(&self.ieaob, vv, vc, qd);
         // Before the first master sample: hold the current position.
         let (q_ref, qd_ref) = self.link.held.map_or((q, 0.0), |p| (p.q, p.qd));
         // (24b).
@@ -197,7 +197,8 @@ impl Controller<SlaveSide> for Slave {
             self.hold = None;
         }
         let u = Vector1::new(torque);
-        let qdd = self.ieaob.acceleration(&u)?;
+        // (The first RK4 stage of the propagation that follows, computed once.)
+        let qdd = self.ieaob.acceleration_ahead(&u)?;
         propagate_recovering(&mut self.ieaob, torque)?;
         self.sup.after_propagation(&mut self.ieaob, 0)?;
         self.link.out = SlaveOutputs {

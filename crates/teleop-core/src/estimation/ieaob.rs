@@ -271,7 +271,17 @@ pub struct Ieaob<R, const N: usize, const P: usize, const S: usize> {
     st: FilterState<N, S>,
     x0: SVector<f64, S>,
     p0: SMatrix<f64, S, S>,
+    /// The health check's bound on each variance, `HEALTH_GROWTH·P₀ᵢᵢ`.
+    p_bound: SVector<f64, S>,
     recoveries: u64,
+    /// The smooth sign at the last posterior (see [`SignMemo`]).
+    sign: SignMemo<N>,
+    /// The first RK4 stage of the next propagation, computed ahead by
+    /// [`Ieaob::acceleration_ahead`], with the state and torque it was computed at.
+    ahead: Option<Ahead<N, S>>,
+    /// Whether `st.x` and `st.p` are those the last propagation checked finite (and
+    /// stored), untouched since: the health check need not check them again.
+    checked_finite: bool,
 }
 
 pub use crate::estimation::health::{HealthFault, HEALTH_ASYMMETRY, HEALTH_GROWTH};
@@ -357,6 +367,8 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         for j in 0..N {
             h[(j, j)] = 1.0;
         }
+        let p_bound = SVector::<f64, S>::from_fn(|i, _| HEALTH_GROWTH * p0[(i, i)]);
+        let qd0: [f64; N] = core::array::from_fn(|j| x0[Self::QD + j]);
         Ok(Self {
             model,
             side,
@@ -382,8 +394,44 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             },
             x0,
             p0,
+            p_bound,
             recoveries: 0,
+            sign: SignMemo {
+                qd: qd0.map(f64::to_bits),
+                tanh: qd0.map(|v| (v / eps).tanh()),
+            },
+            ahead: None,
+            checked_finite: false,
         })
+    }
+
+    /// `tanh(v/ε)`, the smooth sign of joint `j` at the velocity `v`: the remembered value
+    /// when `v` is (bit for bit) the velocity of the last posterior, else computed.
+    #[inline]
+    fn smooth_sign_of(&self, j: usize, v: f64) -> f64 {
+        if v.to_bits() == self.sign.qd[j] {
+            self.sign.tanh[j]
+        } else {
+            (v / self.eps).tanh()
+        }
+    }
+
+    /// The smooth Coulomb sign `tanh(v/ε)` of joint `j` at the velocity `v` (`j < N`), as
+    /// the model uses it: for the friction a controller feeds forward at the observer's
+    /// velocity estimate, whose sign the observer has at hand.
+    pub fn smooth_sign(&self, j: usize, v: f64) -> f64 {
+        self.smooth_sign_of(j, v)
+    }
+
+    /// Remember the smooth sign at the current estimate's velocities.
+    fn remember_sign(&mut self) {
+        for j in 0..N {
+            let v = self.st.x[Self::QD + j];
+            if v.to_bits() != self.sign.qd[j] {
+                self.sign.qd[j] = v.to_bits();
+                self.sign.tanh[j] = (v / self.eps).tanh();
+            }
+        }
     }
 
     /// The rigid-body and friction terms at `(x, u)` and the acceleration `q̈` of (22a).
@@ -394,7 +442,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         let vv: SVector<f64, N> = x.fixed_rows::<N>(Self::VV).into_owned();
         let vc: SVector<f64, N> = x.fixed_rows::<N>(Self::VC).into_owned();
         let t: SVector<f64, N> = x.fixed_rows::<N>(Self::TEXT).into_owned();
-        let tanh = qd.map(|v| (v / self.eps).tanh());
+        let tanh = SVector::<f64, N>::from_fn(|j, _| self.smooth_sign_of(j, qd[j]));
         // (23) with the smooth sign.
         let tf = vc.component_mul(&tanh) + vv.component_mul(&qd);
         let b = u + t * self.side.sign()
@@ -498,7 +546,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         p: &SMatrix<f64, S, S>,
         u: &SVector<f64, N>,
     ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
-        self.predict_in(x, p, u, self.st.holding, self.dt)
+        self.predict_in(x, p, u, self.st.holding, self.dt, None)
     }
 
     /// [`Ieaob::predict`] over `span` seconds (a whole number of ticks) with the process
@@ -510,10 +558,14 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         u: &SVector<f64, N>,
         holding: bool,
         span: f64,
+        first: Option<Stage<N, S>>,
     ) -> Result<(SVector<f64, S>, SMatrix<f64, S, S>)> {
         // The Jacobian at the start serves twice: for the number of substeps and as the
-        // first stage of the first of them.
-        let first = self.f_and_rows(x, u)?;
+        // first stage of the first of them. `first`, when given, is `f_and_rows(x, u)`.
+        let first = match first {
+            Some(f) => f,
+            None => self.f_and_rows(x, u)?,
+        };
         let n = substeps_of_rows::<N, S>(&first.1, span)?;
         let dt = span / n as f64;
         let h = 0.5 * dt;
@@ -588,12 +640,13 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         let before = self.st;
         self.fuse(&y, false)?;
         let predicted = self
-            .predict_in(&self.st.x, &self.st.p, u, self.st.holding, self.dt)
+            .predict_in(&self.st.x, &self.st.p, u, self.st.holding, self.dt, None)
             .and_then(|(x, p)| check_finite(&x, &p).map(|()| (x, p)));
         match predicted {
             Ok((x_new, p_new)) => {
                 self.st.x = x_new;
                 self.st.p = p_new;
+                self.checked_finite = true;
             }
             Err(e) => {
                 self.st = before;
@@ -641,10 +694,18 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
             return Err(Error::input("ticks", "must be >= 1"));
         }
         let span = self.dt * f64::from(ticks);
-        let (x_new, p_new) = self.predict_in(&self.st.x, &self.st.p, u, self.st.holding, span)?;
+        // The first stage computed ahead, if it was computed at this very state and torque.
+        let first = self
+            .ahead
+            .take()
+            .filter(|a| same_bits(&a.x, &self.st.x) && same_bits(&a.u, u))
+            .map(|a| a.stage);
+        let (x_new, p_new) =
+            self.predict_in(&self.st.x, &self.st.p, u, self.st.holding, span, first)?;
         check_finite(&x_new, &p_new)?;
         self.st.x = x_new;
         self.st.p = p_new;
+        self.checked_finite = true;
         Ok(&self.st.x)
     }
 
@@ -654,10 +715,28 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         Ok(self.dynamics(&self.st.x, u)?.a)
     }
 
+    /// [`Ieaob::acceleration`] for a torque `u` the observer is then propagated with: the
+    /// acceleration is the first RK4 stage's, which is computed here and kept for the next
+    /// [`Ieaob::propagate`] (used only if the estimate and the torque are still, bit for
+    /// bit, those it was computed at). The same value, and the same error, as
+    /// [`Ieaob::acceleration`].
+    pub fn acceleration_ahead(&mut self, u: &SVector<f64, N>) -> Result<SVector<f64, N>> {
+        self.ahead = None;
+        let stage = self.f_and_rows(&self.st.x, u)?;
+        let a = stage.0.fixed_rows::<N>(Self::QD).into_owned();
+        self.ahead = Some(Ahead {
+            x: self.st.x,
+            u: *u,
+            stage,
+        });
+        Ok(a)
+    }
+
     /// Fuse `y` into the filter state, in place: every check that can fail comes first
     /// (the update itself leaves `x` and `P` as they were when it fails), so on error the
     /// observer is left as it was.
     fn fuse(&mut self, y: &SVector<f64, N>, hold_parameters: bool) -> Result<()> {
+        self.checked_finite = false;
         // A skipped measurement keeps the regime it was in.
         let mut holding = self.st.holding || hold_parameters;
         let fused = y.iter().all(|v| v.is_finite());
@@ -724,6 +803,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
                 }
             }
         }
+        self.remember_sign();
         Ok(())
     }
 
@@ -740,11 +820,12 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     }
 
     fn health(&self) -> Option<HealthFault> {
-        if health::non_finite(&self.st.x, &self.st.p) {
+        // (The propagation that stored `x` and `P` found them finite already.)
+        if !self.checked_finite && health::non_finite(&self.st.x, &self.st.p) {
             return Some(HealthFault::NonFinite);
         }
         for i in 0..S {
-            if self.st.p[(i, i)] > HEALTH_GROWTH * self.p0[(i, i)] {
+            if self.st.p[(i, i)] > self.p_bound[i] {
                 return Some(HealthFault::Unbounded);
             }
         }
@@ -757,6 +838,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     /// projected into the model's valid set, the jump detector's statistics cleared.
     /// Counted in [`Ieaob::recoveries`].
     pub fn recover(&mut self) {
+        self.checked_finite = false;
         self.st.p = self.p0;
         for (v, v0) in self.st.x.iter_mut().zip(self.x0.iter()) {
             if !v.is_finite() {
@@ -778,6 +860,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
     /// correlations cleared, so that the next update believes the reading. Counted in
     /// [`Ieaob::recoveries`].
     pub fn reacquire(&mut self, nu: &SVector<f64, N>) {
+        self.checked_finite = false;
         for j in 0..N {
             for &i in &[j, Self::QD + j] {
                 for k in 0..S {
@@ -895,6 +978,34 @@ impl<const S: usize> Noise<S> {
         let diagonal = (0..S).all(|i| (0..S).all(|j| i == j || m[(i, j)] == 0.0));
         Self { m, diagonal }
     }
+}
+
+/// `f(X, u)` and the Jacobian's rows `N..2N` at one state ([`Ieaob::f_and_rows`]).
+type Stage<const N: usize, const S: usize> = (SVector<f64, S>, SMatrix<f64, N, S>);
+
+/// A first RK4 stage computed ahead ([`Ieaob::acceleration_ahead`]) at `(x, u)`.
+#[derive(Debug, Clone, Copy)]
+struct Ahead<const N: usize, const S: usize> {
+    x: SVector<f64, S>,
+    u: SVector<f64, N>,
+    stage: Stage<N, S>,
+}
+
+/// The smooth sign `tanh(q̇_j/ε)` at the velocities of the last posterior, keyed on their
+/// bits: a function of `q̇` alone, which a controller's tick evaluates at the posterior up
+/// to three times (the model acceleration, the friction fed forward, the first RK4
+/// stage). Whatever the key, the value is the one `tanh` gives.
+#[derive(Debug, Clone, Copy)]
+struct SignMemo<const N: usize> {
+    qd: [u64; N],
+    tanh: [f64; N],
+}
+
+/// Whether `a` and `b` hold the same floats, bit for bit.
+fn same_bits<const R: usize>(a: &SVector<f64, R>, b: &SVector<f64, R>) -> bool {
+    a.iter()
+        .zip(b.iter())
+        .all(|(u, v)| u.to_bits() == v.to_bits())
 }
 
 /// What [`Ieaob::f_and_jacobian`] needs of the model at one state.
@@ -1161,6 +1272,83 @@ mod tests {
             substeps_of_rows::<1, 6>(&f2, 1e-3).unwrap(),
             substeps_of::<1, 6>(&fj, 1e-3).unwrap()
         );
+    }
+
+    /// Whether two observers hold the same estimate and covariance, bit for bit.
+    fn same_state(a: &PhantomJoint1Ieaob, b: &PhantomJoint1Ieaob) -> bool {
+        let bits = |m: &[f64]| m.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        bits(a.x().as_slice()) == bits(b.x().as_slice())
+            && bits(a.p().as_slice()) == bits(b.p().as_slice())
+    }
+
+    #[test]
+    fn remembered_sign_and_stage_ahead_are_the_computed_ones_bit_for_bit() {
+        // A controller's tick: fuse, the acceleration at the posterior, propagate. `a`
+        // uses what the observer remembers (the smooth sign, the first stage computed
+        // ahead); `b` computes everything afresh (its memory spoilt before each use).
+        let mut a = slave();
+        let mut b = slave();
+        let eps = a.eps();
+        let fresh = |o: &mut PhantomJoint1Ieaob| {
+            o.sign.qd = [f64::NAN.to_bits() ^ 1];
+            o.ahead = None;
+        };
+        for k in 0..400 {
+            let t = k as f64 * 1e-3;
+            // Varied readings and torques, exact zeros and a skipped reading among them.
+            let y = match k % 97 {
+                13 => f64::NAN,
+                29 => 0.0,
+                _ => 0.2 * (3.0 * t).sin() + 1e-4 * ((k * 7919) % 13) as f64,
+            };
+            let u = Vector1::new(if k % 31 == 0 {
+                0.0
+            } else {
+                0.05 * (5.0 * t).cos()
+            });
+            a.update(&Vector1::new(y)).unwrap();
+            b.update(&Vector1::new(y)).unwrap();
+            fresh(&mut b);
+            assert!(same_state(&a, &b), "{k}: update");
+            let qd = a.x()[1];
+            for v in [qd, -qd, 0.0, -0.0, 1e-3, qd * 0.5] {
+                assert_eq!(a.smooth_sign(0, v).to_bits(), (v / eps).tanh().to_bits());
+            }
+            let (vv, vc) = (a.x()[3], a.x()[4]);
+            assert_eq!(
+                crate::control::observer_friction(&a, vv, vc, qd).to_bits(),
+                crate::control::friction(vv, vc, qd, eps).to_bits()
+            );
+            let qdd_a = a.acceleration_ahead(&u).unwrap();
+            let qdd_b = b.acceleration(&u).unwrap();
+            assert_eq!(qdd_a[0].to_bits(), qdd_b[0].to_bits(), "{k}: acceleration");
+            // Every few ticks the torque changes after the acceleration: not used ahead.
+            let u2 = if k % 5 == 0 {
+                Vector1::new(u[0] + 1e-3)
+            } else {
+                u
+            };
+            a.propagate(&u2).unwrap();
+            fresh(&mut b);
+            b.propagate(&u2).unwrap();
+            assert!(same_state(&a, &b), "{k}: propagate");
+            // The health check that skips the finite check finds what the full one finds.
+            let mut c = a.clone();
+            c.checked_finite = false;
+            let want = c.check_health();
+            assert_eq!(a.check_health(), want, "{k}: health");
+            assert_eq!(b.check_health(), want, "{k}: health");
+            assert!(same_state(&a, &c) && same_state(&b, &c), "{k}: recovery");
+        }
+        // The stage ahead is not used once the estimate has moved.
+        let u = Vector1::new(0.01);
+        a.acceleration_ahead(&u).unwrap();
+        a.update(&Vector1::new(0.3)).unwrap();
+        b.update(&Vector1::new(0.3)).unwrap();
+        a.propagate(&u).unwrap();
+        fresh(&mut b);
+        b.propagate(&u).unwrap();
+        assert!(same_state(&a, &b));
     }
 
     #[test]
