@@ -141,6 +141,21 @@ impl Device {
         t: f64,
         dt: f64,
         torque: f64,
+        external: F,
+    ) -> f64 {
+        self.step_from(t, dt, torque, None, external)
+    }
+
+    /// [`Device::step`], the external torque of the first substep `first` when given: it
+    /// must be what `external(t, q, q̇)` returns at the state the tick starts from (a
+    /// caller that has just evaluated it there), and is then not evaluated again; the
+    /// other substeps evaluate `external`.
+    pub fn step_from<F: FnMut(f64, f64, f64) -> f64>(
+        &mut self,
+        t: f64,
+        dt: f64,
+        torque: f64,
+        first: Option<f64>,
         mut external: F,
     ) -> f64 {
         let u = self.saturate(torque);
@@ -150,28 +165,39 @@ impl Device {
         let s = self.settings;
         let n = s.substeps.max(1);
         let h = dt / f64::from(n);
-        for i in 0..n {
+        let ext = match first {
+            Some(v) => v,
+            None => external(t + f64::from(0_u32) * h, self.q, self.qd),
+        };
+        self.substep(&s, h, u, ext);
+        for i in 1..n {
             let ext = external(t + f64::from(i) * h, self.q, self.qd);
-            // Every force but Coulomb's.
-            let f = u + ext - s.v_v * self.qd;
-            if self.qd.abs() <= s.stiction_velocity {
-                if f.abs() <= s.v_c {
-                    self.qd = 0.0;
-                    self.stuck = true;
-                    continue;
-                }
-                let a = (f - s.v_c * f.signum()) / s.m;
-                self.qd += h * a;
-            } else {
-                let a = (f - s.v_c * self.qd.signum()) / s.m;
-                let next = self.qd + h * a;
-                // Coulomb friction may stop the joint, never reverse it.
-                self.qd = if next * self.qd < 0.0 { 0.0 } else { next };
-            }
-            self.stuck = false;
-            self.q += h * self.qd;
+            self.substep(&s, h, u, ext);
         }
         u
+    }
+
+    /// One substep of length `h` with the motor torque `u` and the external torque `ext`.
+    #[inline(always)]
+    fn substep(&mut self, s: &DeviceSettings, h: f64, u: f64, ext: f64) {
+        // Every force but Coulomb's.
+        let f = u + ext - s.v_v * self.qd;
+        if self.qd.abs() <= s.stiction_velocity {
+            if f.abs() <= s.v_c {
+                self.qd = 0.0;
+                self.stuck = true;
+                return;
+            }
+            let a = (f - s.v_c * f.signum()) / s.m;
+            self.qd += h * a;
+        } else {
+            let a = (f - s.v_c * self.qd.signum()) / s.m;
+            let next = self.qd + h * a;
+            // Coulomb friction may stop the joint, never reverse it.
+            self.qd = if next * self.qd < 0.0 { 0.0 } else { next };
+        }
+        self.stuck = false;
+        self.q += h * self.qd;
     }
 
     /// Position, rad.
@@ -209,6 +235,38 @@ mod tests {
 
     fn no_ext(_: f64, _: f64, _: f64) -> f64 {
         0.0
+    }
+
+    #[test]
+    fn a_given_first_external_torque_is_the_evaluated_one_bit_for_bit() {
+        // A wall-like spring and an operator-like impedance, torques that stick, break
+        // away and saturate: stepping with the first substep's torque given is stepping
+        // with it evaluated.
+        let s = DeviceSettings::phantom();
+        let ext = |t: f64, q: f64, qd: f64| {
+            if q > 0.01 {
+                -(2.0 * (q - 0.01) + 0.005 * qd)
+            } else {
+                0.3 * ((1.7 * t).sin() * 0.05 - q) - 0.002 * qd
+            }
+        };
+        let (mut a, mut b) = (device(s), device(s));
+        for k in 0..3000 {
+            let t = k as f64 * DT;
+            let torque = match k % 11 {
+                0 => 0.0,
+                1 => 0.5 * s.v_c,
+                2 => 2.0,
+                _ => 0.004 * (3.1 * t).cos(),
+            };
+            let ta = a.step(t, DT, torque, ext);
+            let first = ext(t, b.q(), b.qd());
+            let tb = b.step_from(t, DT, torque, Some(first), ext);
+            assert_eq!(ta.to_bits(), tb.to_bits(), "{k}");
+            assert_eq!(a.q().to_bits(), b.q().to_bits(), "{k}");
+            assert_eq!(a.qd().to_bits(), b.qd().to_bits(), "{k}");
+            assert_eq!(a.stuck(), b.stuck(), "{k}");
+        }
     }
 
     #[test]

@@ -575,12 +575,17 @@ impl System {
         let t_e = self.wall.torque(q_s, qd_s);
         let op = &self.operator;
         let wall = &self.wall;
-        let t_m = self.master_dev.step(t, self.dt, t_m_cmd, |ts, q, qd| {
-            op.torque_near(ts, q, qd, hint)
-        });
+        // The first substep starts from (t, q, q̇), where the torques were just evaluated.
+        let t_m = self
+            .master_dev
+            .step_from(t, self.dt, t_m_cmd, Some(t_h), |ts, q, qd| {
+                op.torque_near(ts, q, qd, hint)
+            });
         let t_s = self
             .slave_dev
-            .step(t, self.dt, t_s_cmd, |_, q, qd| -wall.torque(q, qd));
+            .step_from(t, self.dt, t_s_cmd, Some(-t_e), |_, q, qd| {
+                -wall.torque(q, qd)
+            });
 
         let nan_m = MasterOutputs::nan();
         let nan_s = SlaveOutputs::nan();
@@ -1100,6 +1105,44 @@ pub fn run_many_with(
 mod tests {
     use super::*;
     use crate::sim::scenarios::paper_tuned;
+
+    #[test]
+    fn the_first_substep_reuses_the_torques_of_the_tick_bit_for_bit() {
+        // Each tick's devices against copies stepped as before, every substep's external
+        // torque evaluated: free motion, the wall (from ~1.45 s), the holds after 18 s.
+        let mut s = paper_tuned(3);
+        s.duration = 1e6;
+        let mut sys = System::new(&s).unwrap();
+        for _ in 0..19_000 {
+            let (mut m, mut sl, mut hint) = (
+                sys.master_dev.clone(),
+                sys.slave_dev.clone(),
+                sys.intent_hint,
+            );
+            let t = sys.k as f64 * sys.dt;
+            let rec = sys.tick().unwrap();
+            let op = &sys.operator;
+            let wall = &sys.wall;
+            let t_m = m.step(t, sys.dt, rec.t_m_cmd, |ts, q, qd| {
+                op.torque_near(ts, q, qd, &mut hint)
+            });
+            let t_s = sl.step(t, sys.dt, rec.t_s_cmd, |_, q, qd| -wall.torque(q, qd));
+            for (a, b) in [
+                (t_m, rec.t_m),
+                (t_s, rec.t_s),
+                (m.q(), sys.master_dev.q()),
+                (m.qd(), sys.master_dev.qd()),
+                (sl.q(), sys.slave_dev.q()),
+                (sl.qd(), sys.slave_dev.qd()),
+            ] {
+                assert_eq!(a.to_bits(), b.to_bits(), "tick {}", sys.k);
+            }
+            assert_eq!(m.stuck(), sys.master_dev.stuck());
+            assert_eq!(sl.stuck(), sys.slave_dev.stuck());
+            assert_eq!(hint, sys.intent_hint);
+        }
+        assert!(sys.fault().is_none());
+    }
 
     #[test]
     fn a_comparison_controller_records_only_the_columns_it_has() {
