@@ -1156,6 +1156,7 @@ fn mul_top<const N: usize, const S: usize>(
 
 /// `(I + G) P (I + G)ᵀ` for a `G` that is zero below its first `2N` rows:
 /// `A = P + G P` changes only those rows of `P`, `A + A Gᵀ` only those columns of `A`.
+#[inline(always)]
 fn congruence_top<const N: usize, const S: usize>(
     g: &SMatrix<f64, S, S>,
     p: &SMatrix<f64, S, S>,
