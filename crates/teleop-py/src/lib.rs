@@ -2,7 +2,7 @@
 //!
 //! One `*_py.rs` file per exposed family, each with a `register` function; errors map in
 //! one place, [`errors`]; long calls release the GIL, stop on Ctrl-C and catch panics in
-//! one place, [`interrupt`]. Binding code never unwraps: a panic would reach Python as
+//! one place, `interrupt`. Binding code never unwraps: a panic would reach Python as
 //! `PanicException`.
 
 use pyo3::prelude::*;

@@ -416,9 +416,13 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         }
     }
 
-    /// The smooth Coulomb sign `tanh(v/ε)` of joint `j` at the velocity `v` (`j < N`), as
-    /// the model uses it: for the friction a controller feeds forward at the observer's
-    /// velocity estimate, whose sign the observer has at hand.
+    /// The smooth Coulomb sign `tanh(v/ε)` of joint `j` at the velocity `v`, as the model
+    /// uses it: for the friction a controller feeds forward at the observer's velocity
+    /// estimate, whose sign the observer has at hand.
+    ///
+    /// # Panics
+    ///
+    /// If `j ≥ N` (there is no such joint).
     pub fn smooth_sign(&self, j: usize, v: f64) -> f64 {
         self.smooth_sign_of(j, v)
     }

@@ -236,7 +236,7 @@ impl Controller<MasterSide> for TdpaMaster {
     link_in_field!(MasterSide);
 
     /// The held packet forgotten ([`Controller::new_session`]) and the port's energy
-    /// accounts started again from zero ([`restart_port`]).
+    /// accounts started again from zero (`restart_port`).
     fn new_session(&mut self) {
         self.link.held.restart();
         restart_port(&mut self.port);
@@ -344,7 +344,7 @@ impl Controller<SlaveSide> for TdpaSlave {
     link_in_field!(SlaveSide);
 
     /// The held packet forgotten ([`Controller::new_session`]) and the port's energy
-    /// accounts started again from zero ([`restart_port`]); the drift `δ` is the slave's
+    /// accounts started again from zero (`restart_port`); the drift `δ` is the slave's
     /// own and is kept.
     fn new_session(&mut self) {
         self.link.held.restart();
