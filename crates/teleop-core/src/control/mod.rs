@@ -60,7 +60,12 @@ impl Gains {
 /// The same smoothing as the IEAOB's model, so that the friction fed forward is the one
 /// the observer identified.
 pub fn friction(vv: f64, vc: f64, qd: f64, eps: f64) -> f64 {
-    vc * (qd / eps).tanh() + vv * qd
+    friction_of_sign(vv, vc, qd, (qd / eps).tanh())
+}
+
+/// (23) with the smooth sign `sign = tanh(q̇/ε)` given.
+fn friction_of_sign(vv: f64, vc: f64, qd: f64, sign: f64) -> f64 {
+    vc * sign + vv * qd
 }
 
 /// [`friction`] at the velocity `qd` with the smoothing of `ieaob`, its smooth sign taken
@@ -72,7 +77,7 @@ pub(crate) fn observer_friction(
     vc: f64,
     qd: f64,
 ) -> f64 {
-    vc * ieaob.smooth_sign(0, qd) + vv * qd
+    friction_of_sign(vv, vc, qd, ieaob.smooth_sign(0, qd))
 }
 
 /// Standard deviations of a 1-DOF IEAOB's parameter estimates `[M̂, v̂_v, v̂_c]`, from

@@ -405,26 +405,22 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         })
     }
 
-    /// `tanh(v/ε)`, the smooth sign of joint `j` at the velocity `v`: the remembered value
-    /// when `v` is (bit for bit) the velocity of the last posterior, else computed.
+    /// The smooth Coulomb sign `tanh(v/ε)` of joint `j` at the velocity `v`, as the model
+    /// uses it: for the friction a controller feeds forward at the observer's velocity
+    /// estimate, whose sign the observer has at hand. The value remembered at the last
+    /// posterior's velocity is used when `v` is that velocity, bit for bit; any other is
+    /// computed.
+    ///
+    /// # Panics
+    ///
+    /// If `j ≥ N` (there is no such joint).
     #[inline]
-    fn smooth_sign_of(&self, j: usize, v: f64) -> f64 {
+    pub fn smooth_sign(&self, j: usize, v: f64) -> f64 {
         if v.to_bits() == self.sign.qd[j] {
             self.sign.tanh[j]
         } else {
             (v / self.eps).tanh()
         }
-    }
-
-    /// The smooth Coulomb sign `tanh(v/ε)` of joint `j` at the velocity `v`, as the model
-    /// uses it: for the friction a controller feeds forward at the observer's velocity
-    /// estimate, whose sign the observer has at hand.
-    ///
-    /// # Panics
-    ///
-    /// If `j ≥ N` (there is no such joint).
-    pub fn smooth_sign(&self, j: usize, v: f64) -> f64 {
-        self.smooth_sign_of(j, v)
     }
 
     /// Remember the smooth sign at the current estimate's velocities.
@@ -446,7 +442,7 @@ impl<R: RobotModel<N, P>, const N: usize, const P: usize, const S: usize> Ieaob<
         let vv: SVector<f64, N> = x.fixed_rows::<N>(Self::VV).into_owned();
         let vc: SVector<f64, N> = x.fixed_rows::<N>(Self::VC).into_owned();
         let t: SVector<f64, N> = x.fixed_rows::<N>(Self::TEXT).into_owned();
-        let tanh = SVector::<f64, N>::from_fn(|j, _| self.smooth_sign_of(j, qd[j]));
+        let tanh = SVector::<f64, N>::from_fn(|j, _| self.smooth_sign(j, qd[j]));
         // (23) with the smooth sign.
         let tf = vc.component_mul(&tanh) + vv.component_mul(&qd);
         let b = u + t * self.side.sign()

@@ -165,13 +165,12 @@ impl Device {
         let s = self.settings;
         let n = s.substeps.max(1);
         let h = dt / f64::from(n);
-        let ext = match first {
-            Some(v) => v,
-            None => external(t + f64::from(0_u32) * h, self.q, self.qd),
-        };
-        self.substep(&s, h, u, ext);
-        for i in 1..n {
-            let ext = external(t + f64::from(i) * h, self.q, self.qd);
+        let mut first = first;
+        for i in 0..n {
+            let ext = match first.take() {
+                Some(v) => v,
+                None => external(t + f64::from(i) * h, self.q, self.qd),
+            };
             self.substep(&s, h, u, ext);
         }
         u

@@ -542,13 +542,12 @@ const N_FIELDS: usize = TickRecord::NAMES.len();
 
 /// Which fields `finite` looks at, and how: those that must be neither NaN nor ±∞ by a
 /// mask, those that may be NaN but not ±∞ by index (a few); the sensor readings not at all.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Checks {
     /// All bits but the sign for a field that must be finite, else 0.
     finite: [u64; N_FIELDS],
-    /// The fields that may be NaN but not ±∞: the first `n_no_inf`.
-    no_inf: [usize; N_FIELDS],
-    n_no_inf: usize,
+    /// The fields that may be NaN but not ±∞.
+    no_inf: Vec<usize>,
 }
 
 impl Checks {
@@ -561,10 +560,7 @@ impl Checks {
         for (v, m) in values.iter().zip(&self.finite) {
             nan |= (v * 0.0).to_bits() & m;
         }
-        nan != 0
-            || self.no_inf[..self.n_no_inf]
-                .iter()
-                .any(|&i| values[i].is_infinite())
+        nan != 0 || self.no_inf.iter().any(|&i| values[i].is_infinite())
     }
 }
 
@@ -638,8 +634,7 @@ impl Scorer {
         let keep = TickRecord::recorded_by(a1);
         let mut checks = Checks {
             finite: [0; N_FIELDS],
-            no_inf: [0; N_FIELDS],
-            n_no_inf: 0,
+            no_inf: Vec::new(),
         };
         for i in keep {
             let name = TickRecord::NAMES[i];
@@ -647,8 +642,7 @@ impl Scorer {
                 continue;
             }
             if NAN_BY_DESIGN.contains(&name) {
-                checks.no_inf[checks.n_no_inf] = i;
-                checks.n_no_inf += 1;
+                checks.no_inf.push(i);
             } else {
                 checks.finite[i] = !(1 << 63);
             }
